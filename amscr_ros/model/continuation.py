@@ -1,0 +1,426 @@
+"""Batched branch following with fold detection and snapping.
+
+:func:`advance` moves every member of a batch along its own straight path in the
+parameter plane (field direction phi, magneto-elastic number Lambda), from ``t = 0`` to
+``t = 1``, staying on the stable branch it starts on:
+
+* predictor: the tangent d theta / dt = -H^-1 (dg/dphi dphi + dg/dLambda dLambda);
+* corrector: :func:`~amscr_ros.model.solver.newton_correct`;
+* a step is accepted when the corrector converged, the Hessian is positive definite and
+  no angle moved more than ``jump_tol``; otherwise the member's step is halved;
+* a step that shrinks below ``min_step`` brackets a fold (the branch ends): the robot
+  snaps. It relaxes from the last stable state, kicked along the critical eigenvector in
+  the downhill direction (the sign of the cubic term of the energy along it; at a
+  symmetric pitchfork, where that term vanishes, toward a positive tip angle), with the
+  safe minimizer, and the event is reported. With ``stop_at_fold`` the member stops
+  there instead (workspace).
+
+Members advance in lock-step but with their own step sizes, so one call serves one
+robot or thousands of design candidates.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from amscr_ros.model import energy as E
+from amscr_ros.model.linalg import factor_and_solve, is_positive_definite, smallest_eigenpair
+from amscr_ros.model.solver import DEFAULT_XTOL, minimize, newton_correct
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ContinuationOptions:
+    """Step control of branch following (angles in rad).
+
+    Attributes
+    ----------
+    max_step : float
+        Largest step in field direction (rad).
+    max_lambda_step : float
+        Largest step in Lambda relative to the larger end of the path.
+    min_step : float
+        A step below this (rad of phi, or the same fraction of ``max_lambda_step``)
+        that still fails brackets a fold; it is the precision of the reported snap.
+    jump_tol : float
+        Largest change of any angle in one accepted step (rad).
+    kick : float
+        Size of the kick along the critical eigenvector when snapping.
+    snap_min_jump : float
+        Tip-angle change (rad) below which a branch change is reported as a continuous
+        bifurcation rather than a snap.
+    xtol : float
+        Corrector tolerance (rad).
+    """
+
+    max_step: float = float(np.radians(1.0))
+    max_lambda_step: float = 0.1
+    min_step: float = 1e-9
+    jump_tol: float = 0.05
+    kick: float = 1e-2
+    snap_min_jump: float = float(np.radians(0.05))
+    xtol: float = DEFAULT_XTOL
+
+
+@dataclass(frozen=True)
+class BranchEvent:
+    """The end of a branch met by one member.
+
+    ``kind`` is ``"snap"`` (a jump to another branch), ``"bifurcation"`` (the branch
+    lost stability but the robot moved on continuously, as at a pitchfork) or ``"fold"``
+    (the member stopped there, ``stop_at_fold``). Angles in rad.
+    """
+
+    member: int
+    t: float
+    phi: float
+    lam: float
+    tip_before: float
+    tip_after: float
+    margin_before: float
+    kind: str
+    theta_before: Array = field(repr=False)
+    theta_after: Array = field(repr=False)
+
+
+@dataclass(frozen=True)
+class AdvanceResult:
+    """Outcome of :func:`advance`.
+
+    Attributes
+    ----------
+    theta : (B, n) array
+        Final states (at t = 1, or at the fold for stopped members).
+    t : (B,) array
+        Path fraction reached.
+    stopped : (B,) bool
+        Stopped at a fold (``stop_at_fold``).
+    events : list of BranchEvent
+        In the order met.
+    samples : dict of arrays
+        With ``record``: ``member``, ``t``, ``phi``, ``lam``, ``tip`` of every accepted
+        state (including the start), in the order accepted.
+    steps : int
+        Lock-step iterations used.
+    """
+
+    theta: Array
+    t: Array
+    stopped: NDArray[np.bool_]
+    events: list[BranchEvent]
+    samples: dict[str, Array]
+    steps: int
+
+
+class _Path:
+    def __init__(self, phi0: Array, lam0: Array, phi1: Array, lam1: Array, psi: Array, w: Array, n: int) -> None:
+        self.phi0, self.lam0 = phi0, lam0
+        self.dphi, self.dlam = phi1 - phi0, lam1 - lam0
+        self.psi, self.wn = psi, w / float(n * n)
+
+    def at(self, idx: NDArray[np.int64], t: Array) -> tuple[Array, Array, Array, Array]:
+        phi = self.phi0[idx] + t * self.dphi[idx]
+        lam = self.lam0[idx] + t * self.dlam[idx]
+        alpha = phi[:, None] - self.psi[idx]
+        mu = lam[:, None] * self.wn
+        return phi, lam, alpha, mu
+
+
+def _as_batch(x: object, bsz: int) -> Array:
+    return np.broadcast_to(np.asarray(x, dtype=np.float64), (bsz,)).copy()
+
+
+def advance(
+    theta: Array,
+    psi: Array,
+    w: Array,
+    *,
+    phi0: object,
+    lam0: object,
+    phi1: object,
+    lam1: object,
+    stop_at_fold: bool = False,
+    record: bool = False,
+    options: ContinuationOptions = ContinuationOptions(),
+) -> AdvanceResult:
+    """Follow the stable branch of every member from (phi0, lam0) to (phi1, lam1).
+
+    Parameters
+    ----------
+    theta : (B, n) array
+        Starting states (rad); an unstable start is relaxed first (reported as an event).
+    psi : (B, n) or (n,) array
+        Magnetization angles (rad).
+    w : (n,) array
+        Quadrature weights.
+    phi0, lam0, phi1, lam1 : float or (B,) array
+        Path ends: field direction (rad) and Lambda.
+    stop_at_fold : bool
+        Stop a member at its first fold instead of snapping.
+    record : bool
+        Keep every accepted state's tip angle (see :class:`AdvanceResult`).
+    """
+    theta = np.array(theta, dtype=np.float64, copy=True)
+    bsz, n = theta.shape
+    psi = np.broadcast_to(np.asarray(psi, dtype=np.float64), (bsz, n))
+    w = np.asarray(w, dtype=np.float64)
+    path = _Path(_as_batch(phi0, bsz), _as_batch(lam0, bsz), _as_batch(phi1, bsz), _as_batch(lam1, bsz), psi, w, n)
+    lam_ref = np.maximum(np.maximum(np.abs(path.lam0), np.abs(path.lam0 + path.dlam)), 1e-300)
+    units = np.maximum(np.abs(path.dphi) / options.max_step, np.abs(path.dlam) / (lam_ref * options.max_lambda_step))
+    h_max = np.where(units > 0, np.minimum(1.0, 1.0 / np.maximum(units, 1e-300)), 1.0)
+    h_min = np.where(units > 0, (options.min_step / options.max_step) / np.maximum(units, 1e-300), 1.0)
+    t = np.zeros(bsz)
+    h = h_max.copy()
+    done = units == 0
+    stopped = np.zeros(bsz, dtype=bool)
+    events: list[BranchEvent] = []
+    rec: list[tuple[Array, ...]] = []
+
+    everyone = np.arange(bsz)
+    phi_c, lam_c, alpha, mu = path.at(everyone, t)
+    hd = E.hessian_diagonal(theta, alpha, mu)
+    unstable = ~is_positive_definite(hd)
+    if np.any(unstable):
+        idx = np.flatnonzero(unstable)
+        _relax(theta, idx, t[idx], t[idx], path, options, events, stop_at_fold=False)
+    if record:
+        rec.append((everyone, t.copy(), phi_c, lam_c, theta[:, -1].copy()))
+
+    t_fail = np.full(bsz, np.inf)  # first failed path fraction beyond t: a bracket
+    steps = 0
+    while True:
+        act = np.flatnonzero(~done & ~stopped)
+        if act.size == 0:
+            break
+        steps += 1
+        th = theta[act]
+        t_now = t[act]
+        tf = t_fail[act]
+        bracketed = np.isfinite(tf)
+        verify = bracketed & ((tf - t_now) < h_min[act])
+        t_try = np.where(verify, tf, np.where(bracketed, 0.5 * (t_now + tf), np.minimum(t_now + h[act], 1.0)))
+        _, _, a_now, m_now = path.at(act, t_now)
+        c = a_now - th
+        co, si = np.cos(c), np.sin(c)
+        hd = E.stiffness_diagonal(n) + m_now * co
+        rhs = (m_now * co) * path.dphi[act, None] + (path.wn * si) * path.dlam[act, None]
+        tangent, _ = factor_and_solve(hd, rhs)
+        # next to a fold the tangent blows up: predict from the last state there
+        pred = th + np.where(bracketed, 0.0, t_try - t_now)[:, None] * tangent
+        phi_t, lam_t, a_t, m_t = path.at(act, t_try)
+        corr = newton_correct(pred, a_t, m_t, xtol=options.xtol)
+        jump = np.max(np.abs(corr.theta - th), axis=1)
+        ok = corr.converged & corr.stable & (jump <= options.jump_tol)
+        if np.any(ok):
+            sel = act[ok]
+            theta[sel] = corr.theta[ok]
+            t[sel] = t_try[ok]
+            grow = ~bracketed[ok]
+            h[sel[grow]] = np.minimum(2.0 * h[sel[grow]], h_max[sel[grow]])
+            cleared = sel[verify[ok]]  # the bracket was no fold, only a steep stretch
+            t_fail[cleared] = np.inf
+            h[cleared] = 4.0 * h_min[cleared]
+            done[sel] = t_try[ok] >= 1.0
+            if record:
+                rec.append((sel, t_try[ok], phi_t[ok], lam_t[ok], corr.theta[ok, -1]))
+        failed = ~ok
+        if np.any(failed):
+            plain = act[failed & ~bracketed]
+            h[plain] *= 0.5
+            t_fail[act[failed & ~verify]] = t_try[failed & ~verify]
+            fold = act[failed & verify]
+            if fold.size:
+                t_f = t_fail[fold].copy()
+                _relax(theta, fold, t[fold], t_f, path, options, events, stop_at_fold=stop_at_fold)
+                t_fail[fold] = np.inf
+                if stop_at_fold:
+                    stopped[fold] = True
+                else:
+                    phi_f, lam_f, _, _ = path.at(fold, t_f)
+                    t[fold] = t_f
+                    h[fold] = h_max[fold]
+                    done[fold] = t_f >= 1.0
+                    if record:
+                        rec.append((fold, t_f, phi_f, lam_f, theta[fold, -1].copy()))
+    samples: dict[str, Array] = {}
+    if record:
+        keys = ("member", "t", "phi", "lam", "tip")
+        cols = list(zip(*rec))
+        samples = {k: np.concatenate(v) for k, v in zip(keys, cols)}
+        samples["member"] = samples["member"].astype(np.int64)
+    events.sort(key=lambda ev: (ev.member, ev.t))
+    return AdvanceResult(theta, t, stopped, events, samples, steps)
+
+
+def _relax(
+    theta: Array,
+    idx: NDArray[np.int64],
+    t_before: Array,
+    t_after: Array,
+    path: _Path,
+    options: ContinuationOptions,
+    events: list[BranchEvent],
+    *,
+    stop_at_fold: bool,
+) -> None:
+    """Snap the members ``idx`` (in place): relax past the fold, or stop there."""
+    before = theta[idx].copy()
+    tb, ta = t_before, t_after
+    phi_b, lam_b, a_b, m_b = path.at(idx, tb)
+    hd = E.hessian_diagonal(before, a_b, m_b)
+    margin, v = smallest_eigenpair(hd)
+    t_mid = 0.5 * (tb + ta)
+    phi_m, lam_m, _, _ = path.at(idx, t_mid)
+    if stop_at_fold:
+        for j, b in enumerate(idx):
+            events.append(BranchEvent(int(b), float(t_mid[j]), float(phi_m[j]), float(lam_m[j]),
+                                      float(before[j, -1]), float("nan"), float(margin[j]), "fold",
+                                      before[j], before[j]))
+        return
+    _, _, a_a, m_a = path.at(idx, ta)
+    cubic = E.third_derivative_along(before, a_a, m_a, v)
+    scale = 1e-9 * np.sum(np.abs(m_a), axis=1) * np.max(np.abs(v), axis=1) ** 3
+    sign = np.where(np.abs(cubic) > scale, -np.sign(cubic), 1.0)
+    start = before + options.kick * sign[:, None] * v
+    res = minimize(start, a_a, m_a, xtol=options.xtol)
+    theta[idx] = res.theta
+    for j, b in enumerate(idx):
+        jump = abs(res.theta[j, -1] - before[j, -1])
+        kind = "snap" if jump >= options.snap_min_jump else "bifurcation"
+        events.append(BranchEvent(int(b), float(t_mid[j]), float(phi_m[j]), float(lam_m[j]),
+                                  float(before[j, -1]), float(res.theta[j, -1]), float(margin[j]), kind,
+                                  before[j], res.theta[j].copy()))
+
+
+@dataclass(frozen=True)
+class PathResult:
+    """Outcome of :func:`follow`: one state per waypoint.
+
+    Attributes
+    ----------
+    theta : (K, n) array
+        State at each waypoint reached (rad); rows after a stop are NaN.
+    reached : int
+        Number of waypoints reached (K unless stopped at a fold).
+    stable : (K,) bool
+        Hessian positive definite at each state.
+    branch : (K,) int
+        Branch index: 0 at the start, +1 after every snap or bifurcation.
+    events : list of BranchEvent
+        ``member`` is the index of the waypoint segment (the event lies between
+        waypoints ``member`` and ``member + 1``).
+    solves : int
+        Batched corrector calls used (work measure).
+    """
+
+    theta: Array
+    reached: int
+    stable: NDArray[np.bool_]
+    branch: NDArray[np.int64]
+    events: list[BranchEvent]
+    solves: int
+
+
+def follow(
+    theta0: Array,
+    psi: Array,
+    w: Array,
+    phis: Array,
+    lams: Array,
+    *,
+    stop_at_fold: bool = False,
+    options: ContinuationOptions = ContinuationOptions(),
+    chunk: int = 16,
+    max_chunk: int = 256,
+) -> PathResult:
+    """Follow one robot's stable branch through a sequence of waypoints (phi_k, Lambda_k).
+
+    Speculative batching: from the last accepted state, the next ``chunk`` waypoints are
+    predicted along the tangent and corrected together in one batched Newton solve; the
+    longest prefix that converged, is stable, and moves no angle more than ``jump_tol``
+    from one waypoint to the next is accepted, and the chunk grows. Where even the first
+    waypoint fails (next to a fold), the segment is handed to :func:`advance`, which
+    halves its step, brackets the fold and snaps (or stops, with ``stop_at_fold``).
+
+    Parameters
+    ----------
+    theta0 : (n,) array
+        State at the first waypoint (relaxed first if it is not a stable equilibrium).
+    psi : (n,) array
+        Magnetization angles (rad).
+    w : (n,) array
+        Quadrature weights.
+    phis, lams : (K,) arrays
+        Field direction (rad) and Lambda at each waypoint.
+    """
+    phis = np.asarray(phis, dtype=np.float64)
+    lams = np.asarray(lams, dtype=np.float64)
+    psi = np.asarray(psi, dtype=np.float64)
+    w = np.asarray(w, dtype=np.float64)
+    n = psi.size
+    k_total = phis.size
+    wn = w / float(n * n)
+    out = np.full((k_total, n), np.nan)
+    stable = np.zeros(k_total, dtype=bool)
+    branch = np.zeros(k_total, dtype=np.int64)
+    events: list[BranchEvent] = []
+    start = advance(np.asarray(theta0, dtype=np.float64)[None, :], psi, w,
+                    phi0=phis[0], lam0=lams[0], phi1=phis[0], lam1=lams[0], options=options)
+    out[0] = start.theta[0]
+    stable[0] = True
+    current_branch = len(start.events)
+    branch[0] = current_branch
+    events.extend(start.events)
+    i, solves = 0, 0
+    c = max(1, int(chunk))
+    kstiff = E.stiffness_diagonal(n)
+    while i < k_total - 1:
+        j = min(i + c, k_total - 1)
+        th_i = out[i]
+        cth = (phis[i] - psi) - th_i
+        co, si = np.cos(cth), np.sin(cth)
+        mu_i = lams[i] * wn
+        hd = (kstiff + mu_i * co)[None, :]
+        rhs = np.stack([mu_i * co, wn * si])
+        tang, _ = factor_and_solve(np.repeat(hd, 2, axis=0), rhs)
+        dphi = phis[i + 1:j + 1] - phis[i]
+        dlam = lams[i + 1:j + 1] - lams[i]
+        pred = th_i + dphi[:, None] * tang[0] + dlam[:, None] * tang[1]
+        alpha = phis[i + 1:j + 1, None] - psi
+        mu = lams[i + 1:j + 1, None] * wn
+        corr = newton_correct(pred, alpha, mu, xtol=options.xtol, max_iter=8)
+        solves += 1
+        prev = np.vstack([th_i[None, :], corr.theta[:-1]])
+        jump = np.max(np.abs(corr.theta - prev), axis=1)
+        ok = corr.converged & corr.stable & (jump <= options.jump_tol)
+        n_ok = int(np.argmin(ok)) if not np.all(ok) else ok.size
+        if n_ok:
+            out[i + 1:i + 1 + n_ok] = corr.theta[:n_ok]
+            stable[i + 1:i + 1 + n_ok] = True
+            branch[i + 1:i + 1 + n_ok] = current_branch
+            i += n_ok
+            c = min(2 * c, max_chunk) if n_ok == ok.size else max(1, n_ok)
+            continue
+        seg = advance(th_i[None, :], psi, w, phi0=phis[i], lam0=lams[i], phi1=phis[i + 1], lam1=lams[i + 1],
+                      stop_at_fold=stop_at_fold, options=options)
+        solves += seg.steps
+        for ev in seg.events:
+            events.append(_replace_member(ev, i))
+        if stop_at_fold and seg.stopped[0]:
+            return PathResult(out, i + 1, stable, branch, events, solves)
+        current_branch += len(seg.events)
+        out[i + 1] = seg.theta[0]
+        stable[i + 1] = True
+        branch[i + 1] = current_branch
+        i += 1
+        c = max(1, int(chunk))
+    return PathResult(out, k_total, stable, branch, events, solves)
+
+
+def _replace_member(ev: BranchEvent, member: int) -> BranchEvent:
+    from dataclasses import replace
+
+    return replace(ev, member=member)

@@ -1,0 +1,272 @@
+"""Equilibrium solvers: a safe, batched modified-Newton minimizer and a Newton corrector.
+
+:func:`minimize` finds a *stable* equilibrium (a local minimum of the energy) from any
+start: Newton steps on the tridiagonal Hessian where it is positive definite, a shifted
+(modified) Hessian where it is not, an escape along the direction of negative curvature
+at saddles (deterministic sign: the tip turns counter-clockwise when nothing else
+decides), steps bounded in size and an Armijo line search, so it never diverges and never
+produces NaN. :func:`newton_correct` is the plain Newton corrector used by continuation;
+it is fast and reports whether it converged to a positive-definite point.
+
+Numerical outcomes are returned in :class:`SolveResult`, never raised.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from amscr_ros.model import energy as E
+from amscr_ros.model.linalg import factor_and_solve, smallest_eigenpair
+
+Array = NDArray[np.float64]
+
+STATUS_CONVERGED = 0
+STATUS_MAX_ITER = 1
+STATUS_LINE_SEARCH = 2
+MESSAGES = {
+    STATUS_CONVERGED: "converged to a stable equilibrium (positive-definite Hessian)",
+    STATUS_MAX_ITER: "maximum number of iterations reached",
+    STATUS_LINE_SEARCH: "line search could not decrease the energy (round-off floor)",
+}
+
+DEFAULT_XTOL = 1e-10
+"""Convergence: the last Newton step is below this in every angle (rad)."""
+
+
+@dataclass(frozen=True)
+class SolveResult:
+    """Outcome of a batched solve.
+
+    Attributes
+    ----------
+    theta : (B, n) array
+        Angles (rad).
+    converged : (B,) bool
+        Newton step below ``xtol`` at a positive-definite Hessian.
+    stable : (B,) bool
+        Hessian positive definite at ``theta``.
+    iterations : (B,) int
+    status : (B,) int
+        Keys of :data:`MESSAGES`.
+    """
+
+    theta: Array
+    converged: NDArray[np.bool_]
+    stable: NDArray[np.bool_]
+    iterations: NDArray[np.int64]
+    status: NDArray[np.int64]
+
+    @property
+    def success(self) -> bool:
+        """All members converged to stable equilibria."""
+        return bool(np.all(self.converged & self.stable))
+
+    def messages(self) -> list[str]:
+        """Human-readable status of each member."""
+        return [MESSAGES[int(s)] for s in self.status]
+
+
+def _bcast(x: Array, shape: tuple[int, int]) -> Array:
+    return np.broadcast_to(np.asarray(x, dtype=np.float64), shape)
+
+
+def _clamp_steps(p: Array, max_step: float) -> Array:
+    big = np.max(np.abs(p), axis=1)
+    scale = np.where(big > max_step, max_step / np.maximum(big, 1e-300), 1.0)
+    return p * scale[:, None]
+
+
+def newton_correct(
+    theta0: Array,
+    alpha: Array,
+    mu: Array,
+    *,
+    xtol: float = DEFAULT_XTOL,
+    max_iter: int = 12,
+    max_step: float = 0.5,
+) -> SolveResult:
+    """Plain Newton iterations on the gradient from a predicted state (batched).
+
+    Converges quadratically near a regular equilibrium. Members whose Hessian stops being
+    positive definite, or that do not converge in ``max_iter``, are reported as such and
+    must be rejected by the caller (continuation halves its step).
+    """
+    theta = np.array(theta0, dtype=np.float64, copy=True)
+    bsz, n = theta.shape
+    alpha = _bcast(alpha, (bsz, n))
+    mu = _bcast(mu, (bsz, n))
+    converged = np.zeros(bsz, dtype=bool)
+    stable = np.zeros(bsz, dtype=bool)
+    iters = np.zeros(bsz, dtype=np.int64)
+    active = np.arange(bsz)
+    a, m = alpha, mu
+    for it in range(max_iter):
+        th = theta[active]
+        g, h = E.gradient_and_hessian(th, a, m)
+        p, pd = factor_and_solve(h, -g)
+        p = _clamp_steps(p, max_step)
+        theta[active] = th + p
+        iters[active] = it + 1
+        done = pd & (np.max(np.abs(p), axis=1) <= xtol)
+        converged[active[done]] = True
+        stable[active[done]] = True
+        keep = ~done & pd
+        # a member that lost positive definiteness is dropped (the caller rejects it)
+        if not np.any(keep):
+            break
+        active, a, m = active[keep], a[keep], m[keep]
+    return SolveResult(theta, converged, stable, iters, np.where(converged, STATUS_CONVERGED, STATUS_MAX_ITER))
+
+
+def minimize(
+    theta0: Array,
+    alpha: Array,
+    mu: Array,
+    *,
+    n_free: int | None = None,
+    xtol: float = DEFAULT_XTOL,
+    max_iter: int = 500,
+    max_step: float = 0.5,
+    newton_region: float = 0.05,
+) -> SolveResult:
+    """Relax each member of a batch to a stable equilibrium (a local energy minimum).
+
+    Parameters
+    ----------
+    theta0 : (B, n) array
+        Starting angles (rad).
+    alpha : (B, n) or (n,) array
+        phi - psi_i (rad).
+    mu : (B, n) or (n,) array
+        Lambda w_i / n^2.
+    n_free : int, optional
+        Only the first ``n_free`` angles move (the others are held, e.g. the tip angle of
+        an energy map); the stability verdict then refers to that block of the Hessian.
+    xtol : float
+        Convergence threshold on the Newton step (rad).
+    max_iter : int
+        Iteration cap per member.
+    max_step : float
+        Largest change of any angle in one iteration (rad).
+    newton_region : float
+        Positive-definite Newton steps smaller than this (rad) are taken without a line
+        search (where the energy differences are at round-off level).
+
+    Returns
+    -------
+    SolveResult
+    """
+    theta = np.array(theta0, dtype=np.float64, copy=True)
+    bsz, n = theta.shape
+    k = n if n_free is None else int(n_free)
+    alpha = _bcast(alpha, (bsz, n))
+    mu = _bcast(mu, (bsz, n))
+    converged = np.zeros(bsz, dtype=bool)
+    stable = np.zeros(bsz, dtype=bool)
+    status = np.full(bsz, STATUS_MAX_ITER, dtype=np.int64)
+    iters = np.zeros(bsz, dtype=np.int64)
+    if k == 0:
+        h = E.hessian_diagonal(theta, alpha, mu)
+        return SolveResult(theta, np.ones(bsz, bool), np.ones(bsz, bool), iters, np.zeros(bsz, np.int64))
+    active = np.arange(bsz)
+    for it in range(max_iter):
+        if active.size == 0:
+            break
+        th = theta[active]
+        a, m = alpha[active], mu[active]
+        g_full, h_full = E.gradient_and_hessian(th, a, m)
+        g, h = g_full[:, :k], h_full[:, :k]
+        p, pd = factor_and_solve(h, -g)
+        iters[active] = it + 1
+        small = np.max(np.abs(p), axis=1)
+        done = pd & (small <= xtol)
+        if np.any(done):
+            sel = active[done]
+            theta[sel, :k] += p[done]
+            converged[sel] = True
+            stable[sel] = True
+            status[sel] = STATUS_CONVERGED
+        go = ~done
+        if not np.any(go):
+            active = active[:0]
+            break
+        active, th, a, m, g, h, p, pd = active[go], th[go], a[go], m[go], g[go], h[go], p[go], pd[go]
+        nonpd = ~pd
+        if np.any(nonpd):
+            p[nonpd] = _modified_step(h[nonpd], g[nonpd])
+        p = _clamp_steps(p, max_step)
+        quick = pd & (np.max(np.abs(p), axis=1) <= newton_region)
+        new = th.copy()
+        new[quick, :k] += p[quick]
+        slow = ~quick
+        failed = np.zeros(active.size, dtype=bool)
+        if np.any(slow):
+            new_s, ok = _line_search(th[slow], a[slow], m[slow], g[slow], p[slow], k)
+            new[slow] = new_s
+            failed[np.flatnonzero(slow)[~ok]] = True
+        theta[active] = new
+        if np.any(failed):
+            sel = active[failed]
+            status[sel] = STATUS_LINE_SEARCH
+            # at the round-off floor: accept the point if it is a minimum
+            h_chk = E.hessian_diagonal(theta[sel], alpha[sel], mu[sel])[:, :k]
+            _, pd_chk = factor_and_solve(h_chk, np.zeros_like(h_chk))
+            stable[sel] = pd_chk
+            converged[sel] = pd_chk
+            status[sel[pd_chk]] = STATUS_CONVERGED
+            active = active[~failed]
+    if active.size:
+        h_chk = E.hessian_diagonal(theta[active], alpha[active], mu[active])[:, :k]
+        _, pd_chk = factor_and_solve(h_chk, np.zeros_like(h_chk))
+        stable[active] = pd_chk
+    return SolveResult(theta, converged, stable, iters, status)
+
+
+def _modified_step(h: Array, g: Array) -> Array:
+    """Descent step where the Hessian is indefinite: shifted Newton, or negative curvature."""
+    lam, v = smallest_eigenpair(h)
+    shift = -lam + np.maximum(1e-3, 0.1 * np.abs(lam))
+    p, _ = factor_and_solve(h + shift[:, None], -g)
+    stuck = np.max(np.abs(p), axis=1) < 1e-4
+    if np.any(stuck):
+        # at (or next to) a saddle: leave along the eigenvector of negative curvature,
+        # downhill if the gradient says so, otherwise toward a positive tip angle (v_n >= 0)
+        gv = np.sum(g[stuck] * v[stuck], axis=1)
+        sign = np.where(gv > 1e-12 * (1.0 + np.max(np.abs(g[stuck]), axis=1)), -1.0, 1.0)
+        p[stuck] = 0.1 * sign[:, None] * v[stuck]
+    return p
+
+
+def _line_search(
+    th: Array, a: Array, m: Array, g: Array, p: Array, k: int, *, c1: float = 1e-4, max_halvings: int = 40
+) -> tuple[Array, NDArray[np.bool_]]:
+    """Armijo backtracking, batched; returns the new states and which members moved."""
+    e0 = E.total_energy(th, a, m)
+    slope = np.sum(g * p, axis=1)
+    # a non-descent direction (round-off) is replaced by steepest descent
+    bad = slope >= 0.0
+    if np.any(bad):
+        p = p.copy()
+        p[bad] = -g[bad]
+        p[bad] = _clamp_steps(p[bad], 0.5)
+        slope = np.sum(g * p, axis=1)
+    out = th.copy()
+    ok = np.zeros(th.shape[0], dtype=bool)
+    step = np.ones(th.shape[0])
+    todo = np.arange(th.shape[0])
+    floor = 1e-15 * (1.0 + np.abs(e0))
+    for _ in range(max_halvings):
+        trial = th[todo].copy()
+        trial[:, :k] += step[todo, None] * p[todo]
+        e1 = E.total_energy(trial, a[todo], m[todo])
+        accept = e1 <= e0[todo] + c1 * step[todo] * slope[todo]
+        accept |= (e1 < e0[todo]) & (np.abs(step[todo] * slope[todo]) < floor[todo])
+        out[todo[accept]] = trial[accept]
+        ok[todo[accept]] = True
+        todo = todo[~accept]
+        if todo.size == 0:
+            break
+        step[todo] *= 0.5
+    return out, ok
