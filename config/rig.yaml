@@ -1,0 +1,17 @@
+# Calibration and limits of the 3-axis Helmholtz-coil rig (SI units).
+# Read by amscr_ros.rig.coils.load_rig_config; every key is optional (defaults shown).
+
+# Rows of the coil constant matrix K in (A/m)/A: H = K I. Column j is the field per
+# ampere in coil j; off-diagonal terms are cross-coupling. 20 A -> 50 kA/m per axis.
+coil_constant_matrix:
+  - [2500.0, 0.0, 0.0]
+  - [0.0, 2500.0, 0.0]
+  - [0.0, 0.0, 2500.0]
+
+current_limit_a: 20.0             # per coil, A; requests beyond are scaled down as a vector
+working_field_a_per_m: 30000.0    # experiments' field, A/m (12 A per axis at most)
+max_field_a_per_m: 50000.0        # largest accepted request, A/m
+ramp_tau_s: 0.05                  # first-order ramp of the commanded currents, s (0 = immediate)
+command_timeout_s: 0.5            # watchdog: no request for this long -> ramp to 0 A, s
+temperature_limit_c: 70.0         # driver faults above this coil temperature, degC
+power_limit_w: 1500.0             # driver faults above this total coil power (sum R I^2), W
