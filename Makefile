@@ -1,0 +1,67 @@
+# amscr_ros: one-command set-up, tests, demo and benchmarks. See docs/setup.md.
+#
+#   make setup   the venv in .venv with ROS 2 Jazzy, amscr_msgs and all deps (once;
+#                re-runs only when requirements/, tools/setup_env.sh, setup.py or the
+#                message definitions change)
+#   make test    the test suite (PYTEST_ARGS="-m slow", "-k name", ... are passed on)
+#   make demo    a simulated rig experiment
+#   make bench   the benchmarks
+#   make clean   remove .venv and colcon's build/, install/, log/ (keeps cache/pip)
+
+SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
+.DEFAULT_GOAL := help
+
+VENV := .venv
+PY := $(VENV)/bin/python
+
+# The stamp's name carries a hash of what decides the installed set, so changing a pin
+# gives a new stamp and a new set-up; other inputs only need to be newer than it.
+REQUIREMENTS := $(sort $(wildcard requirements/*.txt))
+SETUP_HASH := $(shell cat $(REQUIREMENTS) tools/setup_env.sh tools/venv_env.py | sha256sum | cut -c1-16)
+STAMP := $(VENV)/.amscr-setup-$(SETUP_HASH)
+SETUP_INPUTS := $(REQUIREMENTS) tools/setup_env.sh tools/venv_env.py setup.py setup.cfg \
+	package.xml $(wildcard msg_defs/amscr_msgs/*.txt msg_defs/amscr_msgs/*.xml \
+	msg_defs/amscr_msgs/msg/*.msg)
+
+# DDS discovery stays on the loopback interface for everything started from here.
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+# ROS node logs go to log/ros in the repo unless you chose a place.
+export ROS_LOG_DIR ?= $(CURDIR)/log/ros
+# Left by the ros-wheels-bootstrapper in processes it started; it must not reach ours.
+unexport _ROS_WHEELS_BOOTSTRAP_COMPLETE
+
+# With a distribution install of ROS 2 Jazzy, commands run with it and the venv's
+# colcon install of amscr_msgs sourced; with the wheels nothing needs sourcing.
+ROS_DISTRO_SETUP ?= /opt/ros/jazzy/setup.bash
+ifneq ($(wildcard $(ROS_DISTRO_SETUP)),)
+ROS_ENV := set +u; source $(ROS_DISTRO_SETUP); source $(VENV)/local_setup.bash; set -u;
+else
+ROS_ENV :=
+endif
+
+PYTEST_ARGS ?=
+
+.PHONY: help setup test demo bench clean
+
+help:
+	@sed -n '3,10s/^# \{0,1\}//p' $(firstword $(MAKEFILE_LIST))
+
+setup: $(STAMP)
+
+$(STAMP): $(SETUP_INPUTS)
+	bash tools/setup_env.sh $@
+
+test: setup
+	$(ROS_ENV) $(PY) -m pytest -q $(PYTEST_ARGS)
+
+# TODO(cli owner): replace with the real experiment once the CLI has it, e.g.
+#   $(VENV)/bin/amscr rig --robot conventional ...
+demo: setup
+	$(ROS_ENV) $(VENV)/bin/amscr demo
+
+bench: setup
+	$(ROS_ENV) $(VENV)/bin/amscr bench
+
+clean:
+	rm -rf $(VENV) build install log
