@@ -1,0 +1,58 @@
+"""Root pytest configuration: a private, loopback-only ROS 2 graph for each test session.
+
+Set at import time, before any test module can import rclpy (DDS reads these when the
+first context is created):
+
+- ``ROS_DOMAIN_ID``: derived from the pid, 1..101 (the range Fast DDS's default port
+  mapping keeps clear of Linux's ephemeral ports), so two sessions on one machine (two
+  developers, CI) do not see each other's nodes. ``AMSCR_TEST_ROS_DOMAIN_ID`` picks one.
+- ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``: discovery never leaves the machine.
+- ``ROS_LOG_DIR``: node log files go to ``log/ros`` in the repo (unless set).
+
+Markers (registered in pytest.ini): ``slow`` (deselected by default) and ``ros`` (needs
+rclpy; skipped, with the reason, where rclpy is not installed).
+"""
+from __future__ import annotations
+
+import importlib.util
+import os
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+DOMAIN_ENV = "AMSCR_TEST_ROS_DOMAIN_ID"
+MAX_DOMAIN_ID = 101
+
+
+def session_domain_id(pid: int | None = None) -> int:
+    """The ROS domain of this test session: ``$AMSCR_TEST_ROS_DOMAIN_ID`` or 1 + pid % 101."""
+    chosen = os.environ.get(DOMAIN_ENV)
+    if chosen:
+        value = int(chosen)
+        if not 0 <= value <= MAX_DOMAIN_ID:
+            raise ValueError(f"{DOMAIN_ENV}={chosen} is outside 0..{MAX_DOMAIN_ID}")
+        return value
+    return 1 + (os.getpid() if pid is None else pid) % MAX_DOMAIN_ID
+
+
+os.environ["ROS_DOMAIN_ID"] = str(session_domain_id())
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.setdefault("ROS_LOG_DIR", str(REPO / "log" / "ros"))
+
+HAVE_RCLPY = importlib.util.find_spec("rclpy") is not None
+
+
+def pytest_report_header(config: pytest.Config) -> str:
+    return (f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} "
+            f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']} "
+            f"rclpy={'yes' if HAVE_RCLPY else 'not installed'}")
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    if HAVE_RCLPY:
+        return
+    skip = pytest.mark.skip(reason="needs rclpy (run `make test`, which sets up .venv)")
+    for item in items:
+        if item.get_closest_marker("ros") is not None:
+            item.add_marker(skip)
