@@ -1,0 +1,3 @@
+name: ideal
+description: Ideal rig; no coil, robot or camera effects.
+seed: 0
