@@ -1,0 +1,221 @@
+"""Workspace of a pattern: the extreme tip angles on the branch that starts at phi = 0.
+
+The robot starts straight, the field is ramped up at phi = 0, then phi is swept up (+)
+and down (-) on that stable branch until it ends (the first fold). Reported per side
+(model.md, "Workspace"): the extreme tip angle reached before the snap, the tip angle at
+the snap (smaller in magnitude when the tip peaks before the fold) and the phi of the
+snap. The usable workspace is +-max(|theta_max-|, |theta_max+|).
+
+Two engines give the same numbers: :func:`workspace` follows one robot with speculative
+batching (:func:`~amscr_ros.model.continuation.follow`); :func:`workspace_batch` runs
+many robots in lock-step (:func:`~amscr_ros.model.continuation.advance`) for design scans.
+Extremes between samples are refined with the parabola through the three samples around
+the largest one.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from amscr_ros.model.continuation import ContinuationOptions, advance, follow
+from amscr_ros.model.errors import validate_scalar
+from amscr_ros.model.robot import Robot
+
+Array = NDArray[np.float64]
+
+DEFAULT_PHI_LIMIT_RAD = float(np.radians(720.0))
+DEFAULT_STEP_RAD = float(np.radians(1.0))
+
+
+@dataclass(frozen=True)
+class Workspace:
+    """Workspace of one robot (angles in rad; ``nan`` where a side never snaps).
+
+    Attributes
+    ----------
+    lam : float
+    tip_at_zero : float
+        Tip angle at phi = 0 after the ramp (0 for a symmetric pattern).
+    max_plus, max_minus : float
+        Largest / smallest tip angle on the + / - sweep before its snap.
+    phi_at_max_plus, phi_at_max_minus : float
+        Field direction where those are reached.
+    snap_plus_phi, snap_minus_phi : float
+        Field direction of the fold that ends each side (nan: none within the limit).
+    snap_plus_tip, snap_minus_tip : float
+        Tip angle at that fold.
+    """
+
+    lam: float
+    tip_at_zero: float
+    max_plus: float
+    max_minus: float
+    phi_at_max_plus: float
+    phi_at_max_minus: float
+    snap_plus_phi: float
+    snap_plus_tip: float
+    snap_minus_phi: float
+    snap_minus_tip: float
+
+    @property
+    def usable(self) -> float:
+        """Half-width of the usable workspace, max(|theta_max-|, |theta_max+|) (rad)."""
+        return max(abs(self.max_minus), abs(self.max_plus))
+
+    def as_dict(self) -> dict[str, float | None]:
+        """JSON-friendly, in degrees (None where a side never snaps)."""
+        def deg(x: float) -> float | None:
+            return None if not np.isfinite(x) else float(np.degrees(x))
+
+        return {
+            "lambda": self.lam,
+            "tip_at_zero_deg": deg(self.tip_at_zero),
+            "max_plus_deg": deg(self.max_plus),
+            "max_minus_deg": deg(self.max_minus),
+            "phi_at_max_plus_deg": deg(self.phi_at_max_plus),
+            "phi_at_max_minus_deg": deg(self.phi_at_max_minus),
+            "snap_plus_phi_deg": deg(self.snap_plus_phi),
+            "snap_plus_tip_deg": deg(self.snap_plus_tip),
+            "snap_minus_phi_deg": deg(self.snap_minus_phi),
+            "snap_minus_tip_deg": deg(self.snap_minus_tip),
+            "usable_deg": deg(self.usable),
+        }
+
+
+def refine_extreme(x: Array, y: Array, *, maximum: bool) -> tuple[float, float]:
+    """Extreme of sampled y(x): the sample, improved by a parabola through its neighbours.
+
+    Returns (x_extreme, y_extreme). A sample at either end is returned as it is.
+    """
+    yy = y if maximum else -y
+    k = int(np.argmax(yy))
+    if 0 < k < yy.size - 1:
+        x0, x1, x2 = x[k - 1], x[k], x[k + 1]
+        y0, y1, y2 = yy[k - 1], yy[k], yy[k + 1]
+        d01, d12, d02 = x1 - x0, x2 - x1, x2 - x0
+        if d01 > 0 and d12 > 0 or d01 < 0 and d12 < 0:
+            # divided differences: parabola p(x) = y1 + b (x - x1) + c (x - x1)^2
+            c = ((y2 - y1) / d12 - (y1 - y0) / d01) / d02
+            b = (y2 - y1) / d12 - c * d12
+            if c < 0:
+                dx = -b / (2 * c)
+                if abs(dx) <= max(abs(d01), abs(d12)):
+                    ym = y1 + b * dx + c * dx * dx
+                    return float(x1 + dx), float(ym if maximum else -ym)
+    return float(x[k]), float(y[k])
+
+
+def _ramp(robot: Robot, options: ContinuationOptions) -> Array:
+    ramp = follow(np.zeros(robot.n), robot.psi, robot.weights, np.zeros(2), np.array([0.0, robot.lam]), options=options)
+    return ramp.theta[-1]
+
+
+def workspace(
+    robot: Robot,
+    *,
+    phi_limit_rad: float = DEFAULT_PHI_LIMIT_RAD,
+    step_rad: float = DEFAULT_STEP_RAD,
+    options: ContinuationOptions = ContinuationOptions(),
+) -> Workspace:
+    """Workspace of one robot (see module docstring).
+
+    Parameters
+    ----------
+    phi_limit_rad : float
+        How far each side is swept when it does not snap (rad).
+    step_rad : float
+        Sampling step of phi (rad); folds are located to ``options.min_step``.
+    """
+    limit = validate_scalar("phi limit (rad)", phi_limit_rad, low=1e-3, high=1e4)
+    step = validate_scalar("phi step (rad)", step_rad, low=1e-6, high=1.0)
+    start = _ramp(robot, options)
+    grid = np.arange(0.0, limit + 0.5 * step, step)
+    sides = []
+    for sign in (1.0, -1.0):
+        phis = sign * grid
+        res = follow(start, robot.psi, robot.weights, phis, np.full(phis.size, robot.lam),
+                     stop_at_fold=True, options=options)
+        tips = res.theta[: res.reached, -1]
+        ph = phis[: res.reached]
+        folds = [ev for ev in res.events if ev.kind == "fold"]
+        if folds:
+            ph = np.append(ph, folds[0].phi)
+            tips = np.append(tips, folds[0].tip_before)
+            snap_phi, snap_tip = folds[0].phi, folds[0].tip_before
+        else:
+            snap_phi = snap_tip = float("nan")
+        x_ext, y_ext = refine_extreme(ph, tips, maximum=sign > 0)
+        sides.append((x_ext, y_ext, snap_phi, snap_tip))
+    (pp, tp, sp, stp), (pm, tm, sm, stm) = sides
+    return Workspace(robot.lam, float(start[-1]), tp, tm, pp, pm, sp, stp, sm, stm)
+
+
+@dataclass(frozen=True)
+class WorkspaceBatch:
+    """Workspaces of B robots of equal n (arrays of shape (B,), rad; nan: no snap)."""
+
+    lam: Array
+    tip_at_zero: Array
+    max_plus: Array
+    max_minus: Array
+    snap_plus_phi: Array
+    snap_plus_tip: Array
+    snap_minus_phi: Array
+    snap_minus_tip: Array
+
+    def member(self, b: int) -> Workspace:
+        """Member ``b`` as a :class:`Workspace` (phi of the extremes not kept: nan)."""
+        return Workspace(float(self.lam[b]), float(self.tip_at_zero[b]), float(self.max_plus[b]),
+                         float(self.max_minus[b]), float("nan"), float("nan"), float(self.snap_plus_phi[b]),
+                         float(self.snap_plus_tip[b]), float(self.snap_minus_phi[b]), float(self.snap_minus_tip[b]))
+
+
+def workspace_batch(
+    psi: Array,
+    weights: Array,
+    lam: Array | float,
+    *,
+    phi_limit_rad: float = DEFAULT_PHI_LIMIT_RAD,
+    options: ContinuationOptions = ContinuationOptions(),
+    sides: tuple[int, ...] = (1, -1),
+) -> WorkspaceBatch:
+    """Workspaces of a batch of robots (psi (B, n), lam (B,) or scalar) in lock-step."""
+    psi = np.atleast_2d(np.asarray(psi, dtype=np.float64))
+    bsz, n = psi.shape
+    lam_b = np.broadcast_to(np.asarray(lam, dtype=np.float64), (bsz,)).copy()
+    ramp = advance(np.zeros((bsz, n)), psi, weights, phi0=0.0, lam0=0.0, phi1=0.0, lam1=lam_b, options=options)
+    start = ramp.theta
+    nside = len(sides)
+    theta0 = np.tile(start, (nside, 1))
+    psi2 = np.tile(psi, (nside, 1))
+    lam2 = np.tile(lam_b, nside)
+    phi_end = np.concatenate([np.full(bsz, s * phi_limit_rad) for s in sides])
+    res = advance(theta0, psi2, weights, phi0=0.0, lam0=lam2, phi1=phi_end, lam1=lam2,
+                  stop_at_fold=True, record=True, options=options)
+    smp = res.samples
+    ext = np.full(nside * bsz, np.nan)
+    snap_phi = np.full(nside * bsz, np.nan)
+    snap_tip = np.full(nside * bsz, np.nan)
+    for ev in res.events:
+        if ev.kind == "fold":
+            snap_phi[ev.member] = ev.phi
+            snap_tip[ev.member] = ev.tip_before
+    order = np.lexsort((smp["t"], smp["member"]))
+    mem, ph, tip = smp["member"][order], smp["phi"][order], smp["tip"][order]
+    bounds = np.searchsorted(mem, np.arange(nside * bsz + 1))
+    for m in range(nside * bsz):
+        x = ph[bounds[m]:bounds[m + 1]]
+        y = tip[bounds[m]:bounds[m + 1]]
+        if np.isfinite(snap_phi[m]):
+            x, y = np.append(x, snap_phi[m]), np.append(y, snap_tip[m])
+        ext[m] = refine_extreme(x, y, maximum=sides[m // bsz] > 0)[1]
+    by_side = {s: slice(i * bsz, (i + 1) * bsz) for i, s in enumerate(sides)}
+    nan = np.full(bsz, np.nan)
+
+    def pick(arr: Array, s: int) -> Array:
+        return arr[by_side[s]] if s in by_side else nan
+
+    return WorkspaceBatch(lam_b, start[:, -1].copy(), pick(ext, 1), pick(ext, -1), pick(snap_phi, 1),
+                          pick(snap_tip, 1), pick(snap_phi, -1), pick(snap_tip, -1))
