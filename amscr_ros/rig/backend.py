@@ -16,8 +16,9 @@ name is not built at all::
     actual current -> K_true ([calibration_mismatch], else the model K) -> true field
 
 The coil plant is ideal, or :class:`CoilResponse` (L dI/dt = V - R I with the supply
-voltage limit, integrated exactly). Time ``t`` (s) is passed in explicitly and must not
-go back.
+voltage limit, integrated exactly). Time ``t`` (s, monotonic) is passed in explicitly;
+a call stamped before the previous one is taken at the previous time (simulated time
+never goes back, and a late zero command still takes effect).
 """
 from __future__ import annotations
 
@@ -31,7 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from amscr_ros.rig.coils import CoilCalibration, validate_calibration_matrix
-from amscr_ros.rig.errors import BackendError, CoilError, validate_array, validate_scalar
+from amscr_ros.rig.errors import BackendError, CoilError, validate_array
 from amscr_ros.rig.scene import Scene, check_number, check_parameter, register_effect
 
 FloatArray = NDArray[np.float64]
@@ -567,9 +568,11 @@ class SimulatedCoilBackend:
             raise BackendError(f"{what}: the backend is closed")
         if isinstance(t, bool) or not isinstance(t, (int, float, np.integer, np.floating)) or not math.isfinite(t):
             raise BackendError(f"{what}: time t must be a finite number of seconds, got {t!r}")
-        if self._t is not None and t < self._t:
-            raise BackendError(f"{what}: time t={t!r} s is before the last call at {self._t!r} s; time must not go back")
-        self._t = float(t)
+        # Simulated time never goes back: a call stamped before the last one (another
+        # consumer's clock read a moment earlier, or a stale e-stop stamp) acts at the
+        # last time, so that a zero command always goes through.
+        if self._t is None or t > self._t:
+            self._t = float(t)
         self._transport.release(self._t)
         self._plant.advance_to(self._t)
 

@@ -319,13 +319,19 @@ class RigConfig:
         if not isinstance(self.calibration, CoilCalibration):
             raise RigConfigError(f"calibration must be a CoilCalibration, got {type(self.calibration).__name__}")
         e = RigConfigError
-        limit = validate_scalar("current_limit_a", self.current_limit_a, low=0.0, low_open=True, high=1e4, unit="A", error=e)
-        max_field = validate_scalar("max_field_a_per_m", self.max_field_a_per_m, low=0.0, low_open=True, high=1e7, unit="A/m", error=e)
-        work = validate_scalar("working_field_a_per_m", self.working_field_a_per_m, low=0.0, high=max_field, unit="A/m", error=e)
+        limit = validate_scalar("current_limit_a", self.current_limit_a,
+                                low=0.0, low_open=True, high=1e4, unit="A", error=e)
+        max_field = validate_scalar("max_field_a_per_m", self.max_field_a_per_m,
+                                    low=0.0, low_open=True, high=1e7, unit="A/m", error=e)
+        work = validate_scalar("working_field_a_per_m", self.working_field_a_per_m,
+                               low=0.0, high=max_field, unit="A/m", error=e)
         validate_scalar("ramp_tau_s", self.ramp_tau_s, low=0.0, high=60.0, unit="s", error=e)
-        validate_scalar("command_timeout_s", self.command_timeout_s, low=0.0, low_open=True, allow_inf=True, unit="s", error=e)
-        validate_scalar("temperature_limit_c", self.temperature_limit_c, low=-50.0, high=500.0, unit="degC", error=e)
-        validate_scalar("power_limit_w", self.power_limit_w, low=0.0, low_open=True, allow_inf=True, unit="W", error=e)
+        validate_scalar("command_timeout_s", self.command_timeout_s,
+                        low=0.0, low_open=True, allow_inf=True, unit="s", error=e)
+        validate_scalar("temperature_limit_c", self.temperature_limit_c,
+                        low=-50.0, high=500.0, unit="degC", error=e)
+        validate_scalar("power_limit_w", self.power_limit_w,
+                        low=0.0, low_open=True, allow_inf=True, unit="W", error=e)
         need = work * self.calibration.max_in_plane_current_per_field()
         if need > limit * (1.0 + 1e-12):
             raise RigConfigError(

@@ -80,7 +80,7 @@ def validate_array(
         raise error(f"{name} must be numbers, got {value!r}") from err
     if shape is not None:
         tail = arr.shape[arr.ndim - len(shape):] if arr.ndim >= len(shape) else None
-        if tail is None or any(want is not None and got != want for got, want in zip(tail, shape)):
+        if tail is None or any(want is not None and got != want for got, want in zip(tail, shape, strict=True)):
             want_txt = "(..., " + ", ".join("n" if s is None else str(s) for s in shape) + ")"
             raise error(f"{name} must have shape {want_txt}, got shape {arr.shape}")
     finite = np.isfinite(arr)

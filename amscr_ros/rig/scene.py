@@ -350,7 +350,7 @@ def _coerce(value: Any, hint: Any, where: str) -> Any:
             raise SceneError(f"{where} must be a list of {len(args)} values, got {len(value)}")
         if not args:
             return tuple(value)
-        return tuple(_coerce(v, a, f"{where}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
+        return tuple(_coerce(v, a, f"{where}[{i}]") for i, (v, a) in enumerate(zip(value, args, strict=True)))
     return value
 
 

@@ -56,11 +56,12 @@ def test_make_backend_unknown_lists_known() -> None:
     assert BACKENDS["simulated"] is SimulatedCoilBackend
 
 
-def test_time_must_not_go_back_and_closed_rejects() -> None:
-    b = make_backend("simulated")
-    b.command(np.zeros(3), 1.0)
-    with pytest.raises(BackendError, match="before the last call"):
-        b.measured_currents(0.5)
+def test_time_never_goes_back_and_closed_rejects() -> None:
+    b = backend_with(CommandLatency(delay_s=0.1))
+    b.command([1.0, 0.0, 0.0], 1.0)
+    b.command(np.zeros(3), 0.5)  # stale stamp: taken at t = 1.0, so it follows the first command
+    np.testing.assert_array_equal(b.measured_currents(1.1), [0.0, 0.0, 0.0])
+    np.testing.assert_array_equal(b.measured_currents(0.2), [0.0, 0.0, 0.0])
     with pytest.raises(BackendError, match="finite"):
         b.command([np.nan, 0, 0], 2.0)
     b.close()

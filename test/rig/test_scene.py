@@ -149,7 +149,8 @@ def test_register_effect_contract(scratch_registry: dict[str, dict[str, type]]) 
     with pytest.raises(SceneError, match="must be a frozen dataclass"):
         register_effect("robot", "mutable")(dataclass(type("Mutable", (), {"__annotations__": {"a": float}, "a": 1.0})))
     with pytest.raises(SceneError, match="every parameter needs a default; missing for a"):
-        register_effect("robot", "nodefault")(dataclass(frozen=True)(type("NoDef", (), {"__annotations__": {"a": float}})))
+        no_default = dataclass(frozen=True)(type("NoDef", (), {"__annotations__": {"a": float}}))
+        register_effect("robot", "nodefault")(no_default)
     with pytest.raises(SceneError, match="unknown effect group 'lights'"):
         register_effect("lights", "x")
     with pytest.raises(SceneError, match=r"parameter g=-1\.0 out of range; allowed: \[0, 100\] m/s\^2"):

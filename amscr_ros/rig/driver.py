@@ -1,0 +1,343 @@
+"""The coil driver's logic, without ROS: states, field requests, ramp, watchdog, limits.
+
+:class:`CoilDriver` turns field requests (magnitude A/m, direction rad, model.md
+convention) into coil currents ``I = K^-1 H``, limits them as a whole vector
+(:func:`~amscr_ros.rig.coils.limit_currents`), ramps the commanded currents toward the
+target with a first-order lag, and sends them to a :class:`~amscr_ros.rig.backend.CoilBackend`.
+Time ``t`` (s, monotonic) is passed in; nothing here reads a clock, so tests and the
+ROS node (which calls :meth:`CoilDriver.step` from a timer) drive it the same way.
+
+States (:class:`DriverMode`)::
+
+    DISABLED --enable()--> ENABLED --disable()--> DISABLED
+    any --emergency_stop() or a fault--> ESTOP --reset()--> DISABLED   (latched)
+
+Outside ENABLED the output is 0 A at once. In ENABLED the target is the last request's
+limited currents, or 0 A when no request arrived for ``command_timeout_s`` (watchdog,
+flagged until the next request). A backend fault, a coil temperature above
+``temperature_limit_c`` or a coil power above ``power_limit_w`` latches ESTOP with a
+``fault`` text. Every command sent passes a final per-coil clip to the current limit:
+no input can make the driver command more.
+"""
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from amscr_ros.rig.backend import BackendStatus, CoilBackend, SimulatedCoilBackend
+from amscr_ros.rig.coils import LimitedCurrents, RigConfig, in_plane_field, limit_currents
+from amscr_ros.rig.errors import CoilError, DriverError, RigInputError, validate_scalar
+
+FloatArray = NDArray[np.float64]
+
+
+class DriverMode(str, enum.Enum):
+    """Driver states; the values are the names used in messages and diagnostics."""
+
+    DISABLED = "disabled"
+    ENABLED = "enabled"
+    ESTOP = "estop"
+
+
+@dataclass(frozen=True)
+class Transition:
+    """Outcome of a state change request (maps onto a std_srvs/Trigger response).
+
+    Attributes
+    ----------
+    ok : bool
+        True if the driver is in the requested state afterwards.
+    message : str
+        One line for the operator.
+    state : DriverMode
+        The state afterwards.
+    """
+
+    ok: bool
+    message: str
+    state: DriverMode
+
+
+def _frozen(values: Any) -> FloatArray:
+    arr = np.array(values, dtype=np.float64)
+    arr.flags.writeable = False
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class DriverState:
+    """Snapshot of the driver after :meth:`CoilDriver.step` (arrays read-only, shape (3,)).
+
+    Attributes
+    ----------
+    t : float
+        Time of the snapshot, s.
+    state : DriverMode
+        DISABLED, ENABLED or ESTOP.
+    requested_a : ndarray
+        Currents of the last accepted request after limiting, A (0 if none since reset).
+    target_a : ndarray
+        What the ramp heads for now, A: ``requested_a``, or 0 when not enabled or when
+        the watchdog tripped.
+    commanded_a : ndarray
+        Currents sent to the backend, A; ``|commanded_a| <= current_limit_a`` always.
+    measured_a : ndarray
+        Currents the backend reports, A.
+    field_a_per_m : ndarray
+        Field of the measured currents with the model K, A/m.
+    saturated : bool
+        The last request needed more than the limit and was scaled down.
+    saturation_scale : float
+        Factor of that scaling, in (0, 1] (1 if not saturated).
+    watchdog_tripped : bool
+        No request for ``command_timeout_s``: the target is 0 A until the next request.
+    fault : str or None
+        Why the driver latched ESTOP (None for a healthy driver or a plain e-stop).
+    temperature_c, power_w : float or None
+        From the backend status (None where the backend measures none), deg C and W.
+    """
+
+    t: float
+    state: DriverMode
+    requested_a: FloatArray
+    target_a: FloatArray
+    commanded_a: FloatArray
+    measured_a: FloatArray
+    field_a_per_m: FloatArray
+    saturated: bool
+    saturation_scale: float
+    watchdog_tripped: bool
+    fault: str | None
+    temperature_c: float | None = None
+    power_w: float | None = None
+
+
+class CoilDriver:
+    """ROS-free coil driver: states, requests, ramp, watchdog, limits and faults.
+
+    Parameters
+    ----------
+    backend : CoilBackend, optional
+        The amplifiers; default an ideal :class:`SimulatedCoilBackend` with the
+        config's calibration.
+    config : RigConfig, optional
+        Calibration and limits (``config/rig.yaml``); default :class:`RigConfig`.
+    """
+
+    def __init__(self, backend: CoilBackend | None = None, *, config: RigConfig | None = None) -> None:
+        self.config = config if config is not None else RigConfig()
+        if not isinstance(self.config, RigConfig):
+            raise RigInputError(f"config must be a RigConfig, got {type(self.config).__name__}")
+        self.backend: CoilBackend = (
+            backend if backend is not None else SimulatedCoilBackend(calibration=self.config.calibration)
+        )
+        self._limit = self.config.current_limit_a
+        self._mode = DriverMode.DISABLED
+        self._fault: str | None = None
+        self._t: float | None = None
+        self._closed = False
+        self._requested = np.zeros(3)
+        self._last_request_t: float | None = None
+        self._saturated = False
+        self._scale = 1.0
+        self._commanded = np.zeros(3)
+
+    # -- properties --------------------------------------------------------------------
+    @property
+    def state(self) -> DriverMode:
+        """Current state."""
+        return self._mode
+
+    @property
+    def fault(self) -> str | None:
+        """The latched fault text, if any."""
+        return self._fault
+
+    @property
+    def commanded_a(self) -> FloatArray:
+        """Currents last sent to the backend, A, shape (3,) (a copy)."""
+        return self._commanded.copy()
+
+    # -- transitions -------------------------------------------------------------------
+    def enable(self) -> Transition:
+        """DISABLED -> ENABLED. Refused while ESTOP is latched (``reset()`` first)."""
+        self._check_open("enable")
+        if self._mode is DriverMode.ESTOP:
+            why = self._fault or "e-stop"
+            return Transition(False, f"emergency stop latched ({why}); call reset() first", self._mode)
+        if self._mode is DriverMode.ENABLED:
+            return Transition(True, "already enabled", self._mode)
+        self._mode = DriverMode.ENABLED
+        return Transition(True, "enabled", self._mode)
+
+    def disable(self) -> Transition:
+        """ENABLED -> DISABLED: the output drops to 0 A at once. ESTOP stays latched."""
+        self._check_open("disable")
+        if self._mode is DriverMode.ESTOP:
+            return Transition(False, "emergency stop latched; call reset() first", self._mode)
+        self._mode = DriverMode.DISABLED
+        self._zero_now()
+        return Transition(True, "disabled", self._mode)
+
+    def emergency_stop(self, reason: str | None = None) -> Transition:
+        """Latch ESTOP from any state and command 0 A at once (at the last known time).
+
+        Parameters
+        ----------
+        reason : str, optional
+            Stored as the fault text (None for an operator e-stop).
+        """
+        self._check_open("emergency_stop")
+        self._latch(reason)
+        return Transition(True, "emergency stop latched" + (f": {reason}" if reason else ""), self._mode)
+
+    def reset(self) -> Transition:
+        """Leave ESTOP (or any state) to DISABLED; clears the fault and the last request."""
+        self._check_open("reset")
+        self._mode = DriverMode.DISABLED
+        self._fault = None
+        self._requested = np.zeros(3)
+        self._last_request_t = None
+        self._saturated, self._scale = False, 1.0
+        self._zero_now()
+        return Transition(True, "reset; disabled", self._mode)
+
+    # -- requests and stepping -----------------------------------------------------------
+    def request_field(self, magnitude_a_per_m: float, direction_rad: float, t: float) -> LimitedCurrents:
+        """Ask for an in-plane field ``|H| (-sin phi, cos phi, 0)``; takes effect in :meth:`step`.
+
+        Parameters
+        ----------
+        magnitude_a_per_m : float
+            |H|, A/m, in [0, ``config.max_field_a_per_m``].
+        direction_rad : float
+            phi, rad (any finite value; model.md convention).
+        t : float
+            Time of the request, s (not before the last step); feeds the watchdog.
+
+        Returns
+        -------
+        LimitedCurrents
+            The target currents (A, shape (3,)), the scale and the saturated flag.
+
+        Raises
+        ------
+        CoilError
+            Non-finite or out-of-range magnitude or direction; the request is dropped
+            and the previous target kept.
+        """
+        self._check_open("request_field")
+        mag = validate_scalar("field magnitude", magnitude_a_per_m, low=0.0,
+                              high=self.config.max_field_a_per_m, unit="A/m", error=CoilError)
+        phi = validate_scalar("field direction", direction_rad, unit="rad", error=CoilError)
+        t = self._check_time(t, "request_field")
+        currents = self.config.calibration.currents(in_plane_field(mag, phi))
+        limited = limit_currents(currents, self._limit)
+        self._requested = np.asarray(limited.currents_a, dtype=np.float64).copy()
+        self._saturated = bool(limited.saturated)
+        self._scale = float(limited.scale)
+        self._last_request_t = t
+        return limited
+
+    def step(self, t: float) -> DriverState:
+        """Advance to time ``t`` (s): faults, watchdog, ramp; command the backend.
+
+        Returns
+        -------
+        DriverState
+            The snapshot after commanding.
+        """
+        self._check_open("step")
+        t = self._check_time(t, "step")
+        dt = 0.0 if self._t is None else t - self._t
+        self._t = t
+        status = self.backend.status(t)
+        self._check_status(status)
+
+        watchdog = (
+            self._last_request_t is not None and t - self._last_request_t > self.config.command_timeout_s
+        )
+        if self._mode is DriverMode.ENABLED:
+            target = np.zeros(3) if watchdog else self._requested
+            tau = self.config.ramp_tau_s
+            alpha = 1.0 if tau == 0.0 else -math.expm1(-dt / tau)
+            commanded = self._commanded + alpha * (target - self._commanded)
+        else:
+            target = np.zeros(3)
+            commanded = np.zeros(3)
+        self._send(commanded, t)
+        measured = np.asarray(self.backend.measured_currents(t), dtype=np.float64)
+        return DriverState(
+            t=t,
+            state=self._mode,
+            requested_a=_frozen(self._requested),
+            target_a=_frozen(target),
+            commanded_a=_frozen(self._commanded),
+            measured_a=_frozen(measured),
+            field_a_per_m=_frozen(self.config.calibration.matrix @ measured),
+            saturated=self._saturated,
+            saturation_scale=self._scale,
+            watchdog_tripped=bool(watchdog),
+            fault=self._fault,
+            temperature_c=status.temperature_c,
+            power_w=status.power_w,
+        )
+
+    def shutdown(self) -> None:
+        """Command 0 A, disable and close the backend. Safe to call twice."""
+        if self._closed:
+            return
+        self._mode = DriverMode.DISABLED if self._mode is not DriverMode.ESTOP else self._mode
+        self._zero_now()
+        self.backend.close()
+        self._closed = True
+
+    def __enter__(self) -> CoilDriver:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.shutdown()
+
+    # -- internals -----------------------------------------------------------------------
+    def _check_open(self, what: str) -> None:
+        if self._closed:
+            raise DriverError(f"{what}: the coil driver is shut down")
+
+    def _check_time(self, t: Any, what: str) -> float:
+        if isinstance(t, bool) or not isinstance(t, (int, float, np.integer, np.floating)) or not math.isfinite(t):
+            raise RigInputError(f"{what}: time t must be a finite number of seconds, got {t!r}")
+        if self._t is not None and t < self._t:
+            raise RigInputError(f"{what}: time t={t!r} s is before the last step at {self._t!r} s")
+        return float(t)
+
+    def _check_status(self, status: BackendStatus) -> None:
+        if self._mode is DriverMode.ESTOP:
+            return
+        cfg = self.config
+        if status.fault is not None:
+            self._latch(f"backend fault: {status.fault}")
+        elif status.temperature_c is not None and status.temperature_c > cfg.temperature_limit_c:
+            self._latch(f"over-temperature: {status.temperature_c:.1f} degC > limit {cfg.temperature_limit_c:g} degC")
+        elif status.power_w is not None and status.power_w > cfg.power_limit_w:
+            self._latch(f"over-power: {status.power_w:.0f} W > limit {cfg.power_limit_w:g} W")
+
+    def _latch(self, reason: str | None) -> None:
+        self._mode = DriverMode.ESTOP
+        if reason is not None or self._fault is None:
+            self._fault = reason
+        self._zero_now()
+
+    def _zero_now(self) -> None:
+        if self._t is not None:
+            self._send(np.zeros(3), self._t)
+
+    def _send(self, currents: FloatArray, t: float) -> None:
+        # The ramp of limited targets stays inside the limit; this clip is the backstop.
+        safe = np.clip(np.nan_to_num(currents, nan=0.0, posinf=0.0, neginf=0.0), -self._limit, self._limit)
+        self._commanded = safe
+        self.backend.command(safe, t)
