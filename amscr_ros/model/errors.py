@@ -74,8 +74,8 @@ def validate_int(name: str, value: Any, *, low: int, high: int | None = None) ->
     v = int(value)
     if v < low or (high is not None and v > high):
         hi_txt = "" if high is None else f", {high}"
-        rng = f"[{low}{hi_txt}]" if high is not None else f">= {low}"
-        raise ModelInputError(f"{name} must be {rng}, got {v}")
+        rng = f"[{low}{hi_txt}]" if high is not None else f"[{low}, inf)"
+        raise ModelInputError(f"{name} must be in {rng}, got {v}")
     return v
 
 
