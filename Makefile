@@ -33,7 +33,7 @@ unexport _ROS_WHEELS_BOOTSTRAP_COMPLETE
 
 # With a distribution install of ROS 2 Jazzy, commands run with it and the venv's
 # colcon install of amscr_msgs sourced; with the wheels nothing needs sourcing.
-ROS_DISTRO_SETUP ?= /opt/ros/jazzy/setup.bash
+export ROS_DISTRO_SETUP ?= /opt/ros/jazzy/setup.bash
 ifneq ($(wildcard $(ROS_DISTRO_SETUP)),)
 ROS_ENV := set +u; source $(ROS_DISTRO_SETUP); source $(VENV)/local_setup.bash; set -u;
 else
