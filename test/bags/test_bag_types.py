@@ -1,0 +1,102 @@
+"""The typestore, message builders and CDR helpers; the bag tools import no ROS."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from amscr_ros.bags import topics as T
+from amscr_ros.bags import types as M
+from amscr_ros.bags.errors import BagTypeError
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def test_typestore_has_jazzy_and_our_types() -> None:
+    store = M.get_typestore()
+    assert store is M.get_typestore()  # cached
+    for spec in T.DEFAULT_TOPICS:
+        assert spec.msgtype in store.fielddefs, spec.msgtype
+    coil = store.types["amscr_msgs/msg/CoilCurrents"]
+    assert (coil.STATE_DISABLED, coil.STATE_ENABLED, coil.STATE_ESTOP) == (0, 1, 2)
+
+
+def test_msg_dir_lookup(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    monkeypatch.delenv(M.MSG_DIR_ENV, raising=False)
+    assert M.find_msg_dir() == REPO / "msg_defs" / "amscr_msgs" / "msg"
+    monkeypatch.setenv(M.MSG_DIR_ENV, str(tmp_path))
+    with pytest.raises(BagTypeError, match="holds no .msg file"):
+        M.find_msg_dir()
+    (tmp_path / "Ping.msg").write_text("uint32 seq\n")
+    assert M.find_msg_dir() == tmp_path
+    assert "amscr_msgs/msg/Ping" in M.new_typestore().fielddefs
+    (tmp_path / "Bad.msg").write_text("float64[ x\n")
+    with pytest.raises(BagTypeError, match=r"Bad\.msg: Could not parse") as info:
+        M.load_msg_types(tmp_path)
+    assert "\n" not in str(info.value)
+    (tmp_path / "Bad.msg").write_text("Hedaer header  # a typo of a type\n")
+    with pytest.raises(BagTypeError, match=r"Bad\.msg: field 'header' has unknown type"):
+        M.new_typestore()
+
+
+def test_cdr_round_trip_every_builder() -> None:
+    t = 1_234_567_890_123
+    messages = [
+        M.make_field_request(t, 30e3, -1.5), M.make_field_state(t, 30e3, 0.5),
+        M.make_coil_currents(t, measured=[1.0, 2.0, 3.0], saturated=True,
+                             saturation_scale=0.5),
+        M.make_posture(t, [0.1, 0.2]), M.make_tip_measurement(t, 0.3, valid=False,
+                                                              reason="no robot found"),
+        M.make_experiment_event(t, 3, "sweep", "abort", detail="estop"),
+        M.make_image(t, np.zeros((48, 64), np.uint8)),
+        M.make_camera_info(t, 64, 48, fx=1.0, fy=1.0, cx=0.0, cy=0.0),
+        M.make_line_strip_marker(t, [0.0], [0.0]),
+        M.make_diagnostic_array(t, [{"name": "x"}]),
+    ]
+    for msg in messages:
+        back = M.deserialize(M.serialize(msg), M.msgtype_of(msg))
+        assert M.stamp_ns(back) == t
+        assert M.serialize(back) == M.serialize(msg)
+    state = messages[1]
+    assert np.isclose(state.field_a_per_m.x, -30e3 * np.sin(0.5))
+    assert np.isclose(state.field_a_per_m.y, 30e3 * np.cos(0.5))
+    assert messages[3].tip_angle_rad == 0.2  # defaults to the last segment angle
+
+
+def test_builders_validate_input() -> None:
+    with pytest.raises(ValueError, match="magnitude must be finite and >= 0"):
+        M.make_field_request(0, -1.0, 0.0)
+    with pytest.raises(ValueError, match="direction must be finite"):
+        M.make_field_request(0, 1.0, float("nan"))
+    with pytest.raises(ValueError, match="has no field"):
+        M.make_message("std_msgs/msg/Header", stamp_ns=3)
+    with pytest.raises(ValueError, match="expected 3 values"):
+        M.make_coil_currents(0, measured=[1.0, 2.0])
+    with pytest.raises(ValueError, match="mono8"):
+        M.make_image(0, np.zeros((4, 4, 3), np.uint8))
+    with pytest.raises(BagTypeError, match="unknown message type"):
+        M.make_message("amscr_msgs/msg/Nope")
+    with pytest.raises(BagTypeError, match="cannot deserialize"):
+        M.deserialize(b"\x00\x01\x00\x00\x01", "amscr_msgs/msg/Posture")
+    with pytest.raises(BagTypeError, match="not a rosbags message"):
+        M.serialize(object())
+
+
+def test_no_ros_needed() -> None:
+    """The bag tools import neither rclpy nor any ROS package; topics.py imports nothing."""
+    code = (
+        "import sys\n"
+        "sys.modules['rclpy'] = None\n"  # importing rclpy now fails
+        "import amscr_ros.bags.topics\n"
+        "assert 'rosbags' not in sys.modules and 'numpy' not in sys.modules\n"
+        "import amscr_ros.bags.types, amscr_ros.bags.writer, amscr_ros.bags.reader\n"
+        "import amscr_ros.bags.replay\n"
+        "amscr_ros.bags.types.get_typestore()\n"
+        "ros = sorted(m for m, v in sys.modules.items() if v is not None and m.split('.')[0] in "
+        "{'rclpy', 'rosidl_runtime_py', 'rosbag2_py', 'std_msgs', 'sensor_msgs'})\n"
+        "assert not ros, ros\n"
+    )
+    subprocess.run([sys.executable, "-c", code], cwd=REPO, check=True, timeout=60)
