@@ -32,13 +32,17 @@ def plot_energy_map(emap: EnergyMap, path: str | Path, *, response: Response | N
     fig, axes = plt.subplots(1, 3, figsize=(16, 5.2), sharey=True, constrained_layout=True)
     extent = (phi[0], phi[-1], tip[0], tip[-1])
     for ax, data, title in zip(axes, (emap.elastic, emap.magnetic, emap.total), ("elastic", "magnetic", "total")):
-        im = ax.imshow(data * scale, origin="lower", extent=extent, aspect="auto", cmap="viridis")
+        vals = data * scale
+        # the elastic part grows without bound at large |theta_n|: clip the colours to the
+        # range where the postures are, so that the valleys (minima) stay visible
+        vmin, vmax = (np.percentile(vals, 0.5), np.percentile(vals, 60)) if title == "total" else (None, None)
+        im = ax.imshow(vals, origin="lower", extent=extent, aspect="auto", cmap="viridis", vmin=vmin, vmax=vmax)
         ax.set_title(f"{title} energy E* (uJ)")
         ax.set_xlabel("field direction phi (deg)")
         fig.colorbar(im, ax=ax, shrink=0.85)
     axes[0].set_ylabel("tip angle theta_n (deg)")
     mp, mt = emap.minima()
-    axes[2].plot(np.degrees(mp), np.degrees(mt), ",", color="white", alpha=0.8, label="stable minima")
+    axes[2].plot(np.degrees(mp), np.degrees(mt), "o", ms=1.2, mew=0, color="white", label="stable minima")
     if response is not None:
         axes[2].plot(np.degrees(response.phi_rad), np.degrees(response.tip_rad), "-", color="red", lw=0.8,
                      label="sweep 0 -> +360 -> -360 -> 0 deg")
