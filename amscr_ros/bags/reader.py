@@ -280,10 +280,13 @@ def _open_complete(bag_path: Path, target: Path, storage_path: Path, note: str) 
                start, end, False, note, MappingProxyType(custom), typestore, source)
 
 
-def _complete_source(bag_path: Path, target: Path) -> Callable[[set[str]],
-                                                                 Iterator[tuple[str, int, str,
-                                                                                bytes]]]:
-    def source(wanted: set[str]) -> Iterator[tuple[str, int, str, bytes]]:
+_Raw = tuple[str, int, str, bytes]  # topic, log time (ns), message type, CDR bytes
+_Source = Callable[[set[str]], Iterator[_Raw]]
+
+
+def _complete_source(bag_path: Path, target: Path) -> _Source:
+    """Raw messages of a complete bag, in time order, through rosbags' reader."""
+    def source(wanted: set[str]) -> Iterator[_Raw]:
         from rosbags.rosbag2 import Reader
 
         try:
@@ -465,7 +468,7 @@ def _open_partial(bag_path: Path, storage_path: Path, reason: str) -> Bag | None
     warning = (f"partial read of {storage_path.name}: {reason}; using {total} messages from "
                f"{scan.chunks} complete chunks{stop}")
 
-    def source(wanted: set[str]) -> Iterator[tuple[str, int, str, bytes]]:
+    def source(wanted: set[str]) -> Iterator[_Raw]:
         rescan = _Scan(storage_path)
         for messages in rescan.batches():
             for m in messages:
