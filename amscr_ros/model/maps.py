@@ -120,31 +120,101 @@ def energy_map(robot: Robot, phi_rad: ArrayLike, tip_rad: ArrayLike, *, progress
     ramp = np.arange(1, n + 1) / n
     done_rows = 0
 
-    def solve_row(j: int, theta: Array) -> Array:
+    def solve_row(j: int, theta: Array) -> tuple[Array, Array]:
         nonlocal done_rows
         theta[:, -1] = tips[j]
-        res = minimize(theta, alpha, mu, n_free=n - 1)
-        th = res.theta
-        el = E.elastic_energy(th)
-        mg = E.magnetic_energy(th, alpha, mu)
+        th, ok, el, mg, tangent = _newton_row(theta, alpha, mu)
+        stable[j] = ok
+        if not np.all(ok):
+            # the few columns Newton did not settle go to the safe minimizer
+            bad = np.flatnonzero(~ok)
+            res = minimize(theta[bad], alpha[bad], mu, n_free=n - 1)
+            th[bad] = res.theta
+            stable[j, bad] = res.stable
+            el[bad] = E.elastic_energy(th[bad])
+            mg[bad] = E.magnetic_energy(th[bad], alpha[bad], mu)
+            tangent[bad] = _tip_tangent(th[bad], alpha[bad], mu)
         elastic[j], magnetic[j], total[j] = el, mg, el + mg
-        stable[j] = res.stable
         done_rows += 1
         if progress is not None:
             progress(done_rows)  # type: ignore[operator]
-        return th
+        return th, tangent
 
     first = np.tile(ramp * tips[start], (npsi, 1))
-    th0 = solve_row(start, first)
+    th0, tan0 = solve_row(start, first)
     for direction in (1, -1):
-        th = th0.copy()
+        th, tangent = th0.copy(), tan0
         j = start + direction
         while 0 <= j < ntip:
-            dtip = tips[j] - tips[j - direction]
-            th = th + dtip * _tip_tangent(th, alpha, mu)
-            th = solve_row(j, th)
+            th = th + (tips[j] - tips[j - direction]) * tangent
+            th, tangent = solve_row(j, th)
             j += direction
     return EnergyMap(phis, tips, total, elastic, magnetic, stable, robot.params.energy_scale_j(n), robot)
+
+
+def _newton_row(
+    theta: Array, alpha: Array, mu: Array, *, xtol: float = 1e-10, max_iter: int = 6
+) -> tuple[Array, NDArray[np.bool_], Array, Array, Array]:
+    """Newton on the inner problem (tip held) for one row of the map.
+
+    Works on the transposed (n, P) layout so that each of the tridiagonal sweeps reads
+    one contiguous row of P values, and returns what the map needs from the same
+    factorization: states (P, n), converged at a positive-definite inner Hessian (P,),
+    elastic and magnetic energies (P,), and the tip tangent d theta / d theta_n (P, n).
+    The energies use the phase before the last (sub-``xtol``) step: their error is
+    second order in that step.
+    """
+    bsz, n = theta.shape
+    if n == 1:
+        el = 0.5 * theta[:, 0] ** 2
+        mg = -mu[0] * np.cos(alpha[:, 0] - theta[:, 0])
+        return theta.copy(), np.ones(bsz, dtype=bool), el, mg, np.ones_like(theta)
+    tt = np.ascontiguousarray(theta.T)
+    at = np.ascontiguousarray(alpha.T)
+    mu_c = np.asarray(mu, dtype=np.float64)[:, None]
+    k = n - 1
+    kdiag = E.stiffness_diagonal(n)[:k, None]
+    ok = np.zeros(bsz, dtype=bool)
+    for _ in range(max_iter):
+        c = at - tt
+        sn = np.sin(c)
+        co = np.cos(c)
+        g = 2.0 * tt[:k]
+        g[1:] -= tt[: k - 1]
+        g -= tt[1:]
+        g -= mu_c[:k] * sn[:k]
+        h = kdiag + mu_c[:k] * co[:k]
+        # LDL^T of tridiag(-1, h, -1) and the solve of H p = -g, row by row
+        d = np.empty_like(h)
+        y = np.empty_like(h)
+        d[0] = h[0]
+        y[0] = -g[0]
+        for i in range(1, k):
+            r = 1.0 / d[i - 1]
+            d[i] = h[i] - r
+            y[i] = y[i - 1] * r - g[i]
+        pd = np.all(d > 0.0, axis=0)
+        p = np.empty_like(h)
+        p[k - 1] = y[k - 1] / d[k - 1]
+        for i in range(k - 2, -1, -1):
+            p[i] = (y[i] + p[i + 1]) / d[i]
+        step = np.max(np.abs(p), axis=0)
+        p *= np.minimum(1.0, 0.5 / np.maximum(step, 1e-300))
+        tt[:k] += p
+        ok = pd & (step <= xtol)
+        if np.all(ok | ~pd):
+            break
+    diff = np.diff(tt, axis=0, prepend=0.0)
+    el = 0.5 * np.einsum("ij,ij->j", diff, diff)
+    mg = -np.einsum("ij,ij->j", np.broadcast_to(mu_c, co.shape), co)
+    tan = np.empty_like(tt)
+    tan[k] = 1.0
+    tan[k - 1] = 1.0 / d[k - 1]
+    for i in range(k - 2, -1, -1):
+        tan[i] = tan[i + 1] / d[i]
+    tan[:k] = np.where(pd, tan[:k], 0.0)
+    ok &= np.all(np.isfinite(tt), axis=0)
+    return np.ascontiguousarray(tt.T), ok, el, mg, np.ascontiguousarray(tan.T)
 
 
 def _tip_tangent(theta: Array, alpha: Array, mu: Array) -> Array:
