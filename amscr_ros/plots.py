@@ -64,7 +64,8 @@ def plot_design_curve(scan: TipScan, path: str | Path, *, conventional: Workspac
     fig, ax = plt.subplots(figsize=(7.5, 4.5), constrained_layout=True)
     tips = np.degrees(scan.tips)
     ax.plot(tips, np.degrees(scan.abs_max_minus), label="|theta_max-|")
-    ax.plot(tips, np.degrees(scan.workspaces.max_plus), "--", label="theta_max+")
+    if np.any(np.isfinite(scan.workspaces.max_plus)):
+        ax.plot(tips, np.degrees(scan.workspaces.max_plus), "--", label="theta_max+")
     lo, hi = np.degrees(scan.plateau)
     ax.axvspan(lo, hi, color="orange", alpha=0.25, label=f"plateau (within 0.1 deg): {lo:.1f}..{hi:.1f} deg")
     ax.plot(np.degrees(scan.optimal_tip), abs(np.degrees(scan.optimal_max_minus)), "o", color="red",

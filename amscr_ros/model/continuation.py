@@ -222,16 +222,35 @@ def advance(
             h[sel[grow]] = np.minimum(2.0 * h[sel[grow]], h_max[sel[grow]])
             cleared = sel[verify[ok]]  # the bracket was no fold, only a steep stretch
             t_fail[cleared] = np.inf
-            h[cleared] = 4.0 * h_min[cleared]
+            h[cleared] = np.maximum(t_try[ok][verify[ok]] - t_now[ok][verify[ok]], 4.0 * h_min[cleared])
             done[sel] = t_try[ok] >= 1.0
             if record:
                 rec.append((sel, t_try[ok], phi_t[ok], lam_t[ok], corr.theta[ok, -1]))
         failed = ~ok
         if np.any(failed):
-            plain = act[failed & ~bracketed]
+            fresh = failed & ~bracketed
+            plain = act[fresh]
             h[plain] *= 0.5
             t_fail[act[failed & ~verify]] = t_try[failed & ~verify]
             fold = act[failed & verify]
+            # a new bracket where the corrector lost definiteness or did not converge
+            # (a step that only moved too far is no fold): locate the fold directly
+            suspect = fresh & ~(corr.converged & corr.stable)
+            if np.any(suspect) and n <= _FOLD_SOLVE_MAX_N:
+                cand = act[suspect]
+                th_f, t_star, found = solve_fold(theta[cand], t[cand], path, cand)
+                found &= (t_star >= t[cand] - 1e-12) & (t_star <= t_fail[cand] + 1e-12)
+                found &= np.max(np.abs(th_f - theta[cand]), axis=1) <= 4.0 * options.jump_tol + 0.2
+                if np.any(found):
+                    hit = cand[found]
+                    theta[hit] = th_f[found]
+                    t[hit] = t_star[found]
+                    t_fail[hit] = np.minimum(t_star[found] + h_min[hit], 1.0)
+                    fold = np.concatenate([fold, hit])
+                # no fold in the bracket: the step was only too long; keep halving it
+                # without a bracket until it is below the minimum (then bisect as usual)
+                miss = cand[~found]
+                t_fail[miss[h[miss] >= h_min[miss]]] = np.inf
             if fold.size:
                 t_f = t_fail[fold].copy()
                 _relax(theta, fold, t[fold], t_f, path, options, events, stop_at_fold=stop_at_fold)
@@ -253,6 +272,103 @@ def advance(
         samples["member"] = samples["member"].astype(np.int64)
     events.sort(key=lambda ev: (ev.member, ev.t))
     return AdvanceResult(theta, t, stopped, events, samples, steps)
+
+
+_FOLD_SOLVE_MAX_N = 48
+"""Up to this n, folds are located by a dense Newton solve of the fold system."""
+
+
+def solve_fold(
+    theta: Array, t0: Array, path: _Path, idx: NDArray[np.int64], *, max_iter: int = 12, tol: float = 1e-12
+) -> tuple[Array, Array, NDArray[np.bool_]]:
+    """Locate folds (limit points) of the branches through ``theta`` (Moore-Spence system).
+
+    Unknowns theta (n), v (n) and the path fraction t; equations g(theta, t) = 0,
+    H(theta, t) v = 0 and l.v = 1 with l the critical eigenvector at the start. Newton on
+    the dense (2n + 1) system, batched. Returns the fold states, their t, and which
+    members converged to a fold whose Hessian has exactly one zero eigenvalue and is
+    otherwise positive definite (a regular fold, not a pitchfork or a saddle).
+    """
+    m, n = theta.shape
+    th = theta.copy()
+    t = np.array(t0, dtype=np.float64, copy=True)
+    _, _, a0, m0 = path.at(idx, t)
+    _, v = smallest_eigenpair(E.hessian_diagonal(th, a0, m0))
+    ell = v.copy()
+    dphi = path.dphi[idx][:, None]
+    dmu = path.dlam[idx][:, None] * path.wn
+    kd = E.stiffness_diagonal(n)
+    ok = np.zeros(m, dtype=bool)
+    size = 2 * n + 1
+    r = np.arange(n)
+    live = np.arange(m)
+    full_idx = idx
+    res_prev = np.full(m, np.inf)
+    for it in range(max_iter):
+        idx = full_idx[live]
+        _, _, a, mu = path.at(idx, t[live])
+        th_l, v_l = th[live], v[live]
+        c = a - th_l
+        sn, co = np.sin(c), np.cos(c)
+        hdiag = kd + mu * co
+        g = E.stiffness_product(th_l) - mu * sn
+        hv = hdiag * v_l
+        hv[:, :-1] -= v_l[:, 1:]
+        hv[:, 1:] -= v_l[:, :-1]
+        res = np.concatenate([g, hv, (np.sum(ell[live] * v_l, axis=1) - 1.0)[:, None]], axis=1)
+        ml = live.size
+        dph, dm = dphi[live], dmu[live]
+        jac = np.zeros((ml, size, size))
+        # dg/dtheta = H, dg/dt
+        jac[:, r, r] = hdiag
+        jac[:, r[:-1], r[1:]] = -1.0
+        jac[:, r[1:], r[:-1]] = -1.0
+        jac[:, r, size - 1] = -dm * sn - mu * co * dph
+        # d(Hv)/dtheta = diag(mu sin c v), d(Hv)/dv = H, d(Hv)/dt
+        jac[:, n + r, r] = mu * sn * v_l
+        jac[:, n + r, n + r] = hdiag
+        jac[:, n + r[:-1], n + r[1:]] = -1.0
+        jac[:, n + r[1:], n + r[:-1]] = -1.0
+        jac[:, n + r, size - 1] = (dm * co - mu * sn * dph) * v_l
+        jac[:, size - 1, n + r] = ell[live]
+        try:
+            step = np.linalg.solve(jac, -res[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            break
+        step = np.where(np.isfinite(step), step, 0.0)
+        big = np.max(np.abs(step[:, :n]), axis=1)
+        step *= np.minimum(1.0, 0.3 / np.maximum(big, 1e-300))[:, None]
+        th[live] += step[:, :n]
+        v[live] += step[:, n:2 * n]
+        t[live] += step[:, -1]
+        rnorm = np.max(np.abs(res), axis=1)
+        conv = (np.max(np.abs(step), axis=1) <= tol) & (rnorm <= 1e-9)
+        ok[live] = conv
+        # drop members that converged, or whose residual stopped shrinking
+        diverging = (it >= 3) & (rnorm > 0.5 * res_prev[live])
+        res_prev[live] = rnorm
+        live = live[~conv & ~diverging]
+        if live.size == 0:
+            break
+    idx = full_idx
+    _, _, a, mu = path.at(idx, t)
+    hdiag = E.hessian_diagonal(th, a, mu)
+    lam1 = _two_smallest(hdiag)
+    scale = 1e-6 * (1.0 + np.max(np.abs(hdiag), axis=1))
+    ok &= (np.abs(lam1[:, 0]) <= scale) & (lam1[:, 1] > 10 * scale) & np.isfinite(t)
+    return th, t, ok
+
+
+def _two_smallest(hdiag: Array) -> Array:
+    m, n = hdiag.shape
+    if n == 1:
+        return np.column_stack([hdiag[:, 0], np.full(m, np.inf)])
+    dense = np.zeros((m, n, n))
+    r = np.arange(n)
+    dense[:, r, r] = hdiag
+    dense[:, r[:-1], r[1:]] = -1.0
+    dense[:, r[1:], r[:-1]] = -1.0
+    return np.linalg.eigvalsh(dense)[:, :2]
 
 
 def _relax(

@@ -73,9 +73,15 @@ def scan_tip_angle(
     tips_rad: ArrayLike,
     *,
     pattern: str = "linear",
+    sides: tuple[int, ...] = (-1,),
+    phi_limit_rad: float = 2.0 * np.pi,
     options: ContinuationOptions = ContinuationOptions(),
 ) -> TipScan:
-    """Workspaces of ``robot`` with ``pattern`` at every psi_tip in ``tips_rad`` (batched)."""
+    """Workspaces of ``robot`` with ``pattern`` at every psi_tip in ``tips_rad`` (batched).
+
+    By default only the - side is swept (the design target is |theta_max-|), up to one
+    turn; ``sides=(1, -1)`` adds theta_max+ (nan where a side was not swept).
+    """
     if pattern not in PATTERN_SHAPES or pattern == "uniform":
         names = ", ".join(p for p in PATTERN_SHAPES if p != "uniform")
         raise ModelInputError(f"pattern for a psi_tip scan must be one of {names}, got {pattern!r}")
@@ -83,7 +89,7 @@ def scan_tip_angle(
     if tips.size == 0:
         raise ModelInputError("psi_tip (rad) needs at least one value")
     psi = np.stack([Pattern(pattern, float(t))(robot.s_nodes) for t in tips])
-    ws = workspace_batch(psi, robot.weights, robot.lam, options=options)
+    ws = workspace_batch(psi, robot.weights, robot.lam, options=options, sides=sides, phi_limit_rad=phi_limit_rad)
     return TipScan(pattern, tips, ws)
 
 

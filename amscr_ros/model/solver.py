@@ -31,6 +31,9 @@ MESSAGES = {
     STATUS_LINE_SEARCH: "line search could not decrease the energy (round-off floor)",
 }
 
+_COLUMN_BATCH = 64
+"""Batches at least this large take the column-wise kernel :func:`newton_columns`."""
+
 DEFAULT_XTOL = 1e-10
 """Convergence: the last Newton step is below this in every angle (rad)."""
 
@@ -95,6 +98,12 @@ def newton_correct(
     """
     theta = np.array(theta0, dtype=np.float64, copy=True)
     bsz, n = theta.shape
+    if bsz >= _COLUMN_BATCH and n >= 2:
+        cols = newton_columns(theta.T, np.broadcast_to(alpha, (bsz, n)).T, np.broadcast_to(mu, (bsz, n)).T,
+                              xtol=xtol, max_iter=max_iter, max_step=max_step)
+        ok = cols.converged
+        return SolveResult(np.ascontiguousarray(cols.theta.T), ok, ok.copy(), np.full(bsz, max_iter),
+                           np.where(ok, STATUS_CONVERGED, STATUS_MAX_ITER))
     alpha = _bcast(alpha, (bsz, n))
     mu = _bcast(mu, (bsz, n))
     converged = np.zeros(bsz, dtype=bool)
@@ -270,3 +279,113 @@ def _line_search(
             break
         step[todo] *= 0.5
     return out, ok
+
+
+@dataclass(frozen=True)
+class NewtonColumns:
+    """Outcome of :func:`newton_columns` (transposed layout, one problem per column).
+
+    Attributes
+    ----------
+    theta : (n, B) array
+    converged : (B,) bool
+        Last step below ``xtol`` with a positive-definite Hessian at every iteration.
+    pivots : (k, B) array
+        LDL^T pivots of the (free block of the) Hessian at the last iterate.
+    cos, sin : (n, B) arrays
+        cos and sin of phi - psi - theta at the last iterate (before its final step).
+    """
+
+    theta: Array
+    converged: NDArray[np.bool_]
+    pivots: Array
+    cos: Array
+    sin: Array
+
+
+def newton_columns(
+    theta_t: Array,
+    alpha_t: Array,
+    mu_t: Array,
+    *,
+    n_free: int | None = None,
+    xtol: float = DEFAULT_XTOL,
+    max_iter: int = 12,
+    max_step: float = 0.5,
+) -> NewtonColumns:
+    """Plain Newton for a large batch stored column-wise: arrays (n, B).
+
+    The same iteration as :func:`newton_correct`, laid out so that each sweep of the
+    tridiagonal factorization reads one contiguous row of B values; this is several
+    times faster for batches of hundreds or thousands of short rods. ``n_free = n - 1``
+    holds the last angle (the tip) fixed. A column whose Hessian stops being positive
+    definite is reported not converged.
+    """
+    tt_all = np.array(theta_t, dtype=np.float64, copy=True)
+    n, bsz = tt_all.shape
+    k = n if n_free is None else int(n_free)
+    at_all = np.broadcast_to(np.asarray(alpha_t, dtype=np.float64), (n, bsz))
+    mu_all = np.broadcast_to(np.asarray(mu_t, dtype=np.float64), (n, bsz))
+    kdiag = E.stiffness_diagonal(n)[:k, None]
+    converged = np.zeros(bsz, dtype=bool)
+    d_all = np.zeros((k, bsz))
+    co_all = np.zeros((n, bsz))
+    sn_all = np.zeros((n, bsz))
+    idx = np.arange(bsz)
+    tt, at, mu = tt_all, at_all, mu_all
+    last_step = np.full(bsz, np.inf)
+    for it in range(max_iter):
+        c = at - tt
+        sn = np.sin(c)
+        co = np.cos(c)
+        # gradient rows 0..k-1: K theta - mu sin (theta_0 = 0; K_nn = 1)
+        g = 2.0 * tt[:k]
+        g[1:] -= tt[: k - 1]
+        if k == n:
+            g[: n - 1] -= tt[1:]
+            g[n - 1] -= tt[n - 1]
+        else:
+            g -= tt[1 : k + 1]
+        g -= mu[:k] * sn[:k]
+        h = kdiag + mu[:k] * co[:k]
+        d = np.empty_like(h)
+        y = np.empty_like(h)
+        d[0] = h[0]
+        y[0] = -g[0]
+        for i in range(1, k):
+            r = 1.0 / d[i - 1]
+            d[i] = h[i] - r
+            y[i] = y[i - 1] * r - g[i]
+        pd = np.all(d > 0.0, axis=0)
+        p = np.empty_like(h)
+        p[k - 1] = y[k - 1] / d[k - 1]
+        for i in range(k - 2, -1, -1):
+            p[i] = (y[i] + p[i + 1]) / d[i]
+        step = np.max(np.abs(p), axis=0)
+        p *= np.minimum(1.0, max_step / np.maximum(step, 1e-300))
+        tt[:k] += p
+        done = pd & (step <= xtol)
+        # give up on columns that lost definiteness or stopped converging (the caller
+        # halves its step); keep the rest
+        stalled = ~pd | ((it >= 2) & (step > 0.5 * last_step[idx]))
+        last_step[idx] = step
+        finished = done | stalled
+        if np.any(finished):
+            sel = idx[finished]
+            tt_all[:, sel] = tt[:, finished]
+            d_all[:, sel] = d[:, finished]
+            co_all[:, sel] = co[:, finished]
+            sn_all[:, sel] = sn[:, finished]
+            converged[sel] = done[finished]
+            keep = ~finished
+            if not np.any(keep):
+                idx = idx[:0]
+                break
+            idx = idx[keep]
+            tt, at, mu = tt[:, keep], at[:, keep], mu[:, keep]
+    if idx.size:
+        tt_all[:, idx] = tt
+    tt = tt_all
+    d, co, sn = d_all, co_all, sn_all
+    converged &= np.all(np.isfinite(tt), axis=0)
+    return NewtonColumns(tt, converged, d, co, sn)
