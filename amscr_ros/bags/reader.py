@@ -26,6 +26,7 @@ from types import MappingProxyType, TracebackType
 from typing import TYPE_CHECKING, Any, Callable, Iterable, Iterator, Literal, Mapping, NamedTuple
 
 from amscr_ros.bags.errors import BagReadError
+from amscr_ros.bags.types import deserialize_cdr
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
@@ -148,7 +149,7 @@ class Bag:
                 yield BagMessage(topic, t_ns, data)
                 continue
             try:
-                msg = self._typestore.deserialize_cdr(data, msgtype)
+                msg = deserialize_cdr(self._typestore, data, msgtype)
             except Exception as err:  # SerdeError, struct.error, ValueError, ...
                 raise BagReadError(f"bag {self.path}: cannot deserialize {msgtype} on {topic} "
                                    f"at t={t_ns} ns: {err}") from err

@@ -227,14 +227,42 @@ def deserialize(data: bytes | bytearray | memoryview, msgtype: str, *,
     BagTypeError
         Unknown type, or the bytes are not a valid CDR message of that type.
     """
-    from rosbags.serde import SerdeError
-
     store = typestore if typestore is not None else get_typestore()
     _check_known(store, msgtype)
     try:
-        return store.deserialize_cdr(data, msgtype)
-    except (SerdeError, ValueError, IndexError) as err:
+        return deserialize_cdr(store, data, msgtype)
+    except Exception as err:  # SerdeError, struct.error, ValueError, IndexError
         raise BagTypeError(f"cannot deserialize {len(data)} bytes as {msgtype}: {err}") from err
+
+
+MAX_TRAILING_BYTES = 16
+"""Bytes after the end of a CDR message that :func:`deserialize_cdr` tolerates."""
+
+
+def deserialize_cdr(store: Typestore, data: bytes | bytearray | memoryview,
+                    msgtype: str) -> Any:
+    """``store.deserialize_cdr`` that tolerates a few trailing bytes after the message.
+
+    rosbags rejects more than 3 bytes after the message ("CDR message size mismatch").
+    ``rclpy.serialization.serialize_message`` on Jazzy can return a buffer 8 bytes longer
+    than the message (seen with amscr_msgs/Posture; what a raw subscription receives over
+    DDS is exact), so up to :data:`MAX_TRAILING_BYTES` are accepted here. Raises rosbags'
+    ``SerdeError`` (or struct/value errors) otherwise.
+    """
+    from rosbags.serde import SerdeError
+
+    try:
+        return store.deserialize_cdr(data, msgtype)
+    except SerdeError as err:
+        if "size mismatch" not in str(err):
+            raise
+        view = memoryview(data)
+        msgdef = store.get_msgdef(msgtype)
+        func = msgdef.deserialize_cdr_le if view[1] else msgdef.deserialize_cdr_be
+        message, pos = func(view[4:], 0, msgdef.cls, store)
+        if len(view) - 4 - pos > MAX_TRAILING_BYTES:
+            raise
+        return message
 
 
 def _check_known(store: Typestore, msgtype: str) -> None:

@@ -59,7 +59,7 @@ class ContinuationOptions:
     max_step: float = float(np.radians(1.0))
     max_lambda_step: float = 0.1
     min_step: float = 1e-9
-    jump_tol: float = 0.05
+    jump_tol: float = 0.1
     kick: float = 1e-2
     snap_min_jump: float = float(np.radians(0.05))
     xtol: float = DEFAULT_XTOL

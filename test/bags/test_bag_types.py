@@ -66,6 +66,15 @@ def test_cdr_round_trip_every_builder() -> None:
     assert messages[3].tip_angle_rad == 0.2  # defaults to the last segment angle
 
 
+def test_trailing_bytes_tolerated() -> None:
+    """rclpy's serialize_message can hand back a few bytes more than the message."""
+    cdr = M.serialize(M.make_posture(5, [0.1, 0.2], snapped=True))
+    back = M.deserialize(cdr + b"\x7f\x00\x00\x87\xbe\x56\x10\x00", "amscr_msgs/msg/Posture")
+    assert back.snapped and M.stamp_ns(back) == 5
+    with pytest.raises(BagTypeError, match="size mismatch"):
+        M.deserialize(cdr + bytes(64), "amscr_msgs/msg/Posture")
+
+
 def test_builders_validate_input() -> None:
     with pytest.raises(ValueError, match="magnitude must be finite and >= 0"):
         M.make_field_request(0, -1.0, 0.0)
