@@ -253,7 +253,8 @@ def advance(
                 t_fail[miss[h[miss] >= h_min[miss]]] = np.inf
             if fold.size:
                 t_f = t_fail[fold].copy()
-                _relax(theta, fold, t[fold], t_f, path, options, events, stop_at_fold=stop_at_fold)
+                t_f = _relax(theta, fold, t[fold], t_f, path, options, events, stop_at_fold=stop_at_fold,
+                             skip=0.5 * h_max[fold])
                 t_fail[fold] = np.inf
                 if stop_at_fold:
                     stopped[fold] = True
@@ -381,8 +382,16 @@ def _relax(
     events: list[BranchEvent],
     *,
     stop_at_fold: bool,
-) -> None:
-    """Snap the members ``idx`` (in place): relax past the fold, or stop there."""
+    skip: Array | None = None,
+) -> Array:
+    """Snap the members ``idx`` (in place): relax past the fold, or stop there.
+
+    At a symmetric (pitchfork) point, where the cubic term along the critical direction
+    vanishes, the new branches grow like the square root of the distance: the member
+    then relaxes ``skip`` further along its path (half a normal step), toward a positive
+    tip angle, instead of right next to the singular point. Returns the path fraction
+    each member relaxed at.
+    """
     before = theta[idx].copy()
     tb, ta = t_before, t_after
     phi_b, lam_b, a_b, m_b = path.at(idx, tb)
@@ -395,20 +404,25 @@ def _relax(
             events.append(BranchEvent(int(b), float(t_mid[j]), float(phi_m[j]), float(lam_m[j]),
                                       float(before[j, -1]), float("nan"), float(margin[j]), "fold",
                                       before[j], before[j]))
-        return
+        return np.asarray(ta, dtype=np.float64)
     _, _, a_a, m_a = path.at(idx, ta)
     cubic = E.third_derivative_along(before, a_a, m_a, v)
-    scale = 1e-9 * np.sum(np.abs(m_a), axis=1) * np.max(np.abs(v), axis=1) ** 3
-    sign = np.where(np.abs(cubic) > scale, -np.sign(cubic), 1.0)
+    scale = np.sum(np.abs(m_a), axis=1) * np.max(np.abs(v), axis=1) ** 3
+    symmetric = np.abs(cubic) <= 1e-6 * scale
+    sign = np.where(symmetric, 1.0, -np.sign(cubic))
+    if skip is not None and np.any(symmetric):
+        ta = np.where(symmetric, np.minimum(ta + skip, 1.0), ta)
+        _, _, a_a, m_a = path.at(idx, ta)
     start = before + options.kick * sign[:, None] * v
     res = minimize(start, a_a, m_a, xtol=options.xtol)
     theta[idx] = res.theta
     for j, b in enumerate(idx):
         jump = abs(res.theta[j, -1] - before[j, -1])
-        kind = "snap" if jump >= options.snap_min_jump else "bifurcation"
+        kind = "snap" if jump >= options.snap_min_jump and not symmetric[j] else "bifurcation"
         events.append(BranchEvent(int(b), float(t_mid[j]), float(phi_m[j]), float(lam_m[j]),
                                   float(before[j, -1]), float(res.theta[j, -1]), float(margin[j]), kind,
                                   before[j], res.theta[j].copy()))
+    return np.asarray(ta, dtype=np.float64)
 
 
 @dataclass(frozen=True)
