@@ -236,7 +236,10 @@ def minimize(
 def _modified_step(h: Array, g: Array) -> Array:
     """Descent step where the Hessian is indefinite: shifted Newton, or negative curvature."""
     lam, v = smallest_eigenpair(h)
-    shift = -lam + np.maximum(1e-3, 0.1 * np.abs(lam))
+    # shift the smallest eigenvalue to 10 % of its magnitude: relative to the matrix'
+    # own soft scale (which is ~1/n^2 for a long rod), never a fixed floor that would
+    # dwarf it and stall the iteration
+    shift = -lam + np.maximum(0.1 * np.abs(lam), 1e-14 * (1.0 + np.max(np.abs(h), axis=1)))
     p, _ = factor_and_solve(h + shift[:, None], -g)
     stuck = np.max(np.abs(p), axis=1) < 1e-4
     if np.any(stuck):
