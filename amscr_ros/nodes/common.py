@@ -1,0 +1,109 @@
+"""What every node shares: the Jazzy ``main()`` runner, QoS profiles, parameter helpers.
+
+Nodes are thin adapters: message -> arrays -> core -> message. This module and
+:mod:`amscr_ros.nodes.convert` are the only places that know rclpy idioms shared by all.
+"""
+from __future__ import annotations
+
+import os
+from typing import Any, Callable, Sequence
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
+
+from amscr_ros.bags.topics import QOS_SENSOR_DATA, TOPICS
+
+RELIABLE_QOS = QoSProfile(depth=10)
+"""Commands and states: keep last 10, reliable, volatile (rig.md)."""
+SENSOR_QOS = qos_profile_sensor_data
+"""Images and camera info: best effort, keep last 5 (rig.md)."""
+
+
+def qos_for(topic: str) -> QoSProfile:
+    """The QoS profile of a topic of the graph (see :mod:`amscr_ros.bags.topics`)."""
+    spec = TOPICS.get(topic)
+    return SENSOR_QOS if spec is not None and spec.qos == QOS_SENSOR_DATA else RELIABLE_QOS
+
+
+def float_param(
+    node: Node, name: str, default: float, description: str, *, low: float, high: float, read_only: bool = False
+) -> float:
+    """Declare a double parameter with a range and a description; return its value."""
+    desc = ParameterDescriptor(
+        description=description,
+        read_only=read_only,
+        floating_point_range=[FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)],
+    )
+    return float(node.declare_parameter(name, float(default), desc).value)
+
+
+def int_param(
+    node: Node, name: str, default: int, description: str, *, low: int, high: int, read_only: bool = False
+) -> int:
+    """Declare an integer parameter with a range and a description; return its value."""
+    desc = ParameterDescriptor(
+        description=description, read_only=read_only,
+        integer_range=[IntegerRange(from_value=int(low), to_value=int(high), step=1)],
+    )
+    return int(node.declare_parameter(name, int(default), desc).value)
+
+
+def str_param(node: Node, name: str, default: str, description: str, *, read_only: bool = True) -> str:
+    """Declare a string parameter (read-only by default: structure, not tuning)."""
+    desc = ParameterDescriptor(description=description, read_only=read_only)
+    return str(node.declare_parameter(name, str(default), desc).value)
+
+
+def bool_param(node: Node, name: str, default: bool, description: str, *, read_only: bool = False) -> bool:
+    """Declare a boolean parameter."""
+    desc = ParameterDescriptor(description=description, read_only=read_only)
+    return bool(node.declare_parameter(name, bool(default), desc).value)
+
+
+def reject_parameters(validators: dict[str, Callable[[Any], str | None]]) -> Callable[[list[Any]], SetParametersResult]:
+    """A set-parameters callback running ``validators[name](value)`` -> error text or None."""
+
+    def callback(params: list[Any]) -> SetParametersResult:
+        for p in params:
+            check = validators.get(p.name)
+            if check is not None:
+                err = check(p.value)
+                if err:
+                    return SetParametersResult(successful=False, reason=f"{p.name}: {err}")
+        return SetParametersResult(successful=True)
+
+    return callback
+
+
+def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+    """``main()`` the Jazzy way (ros2/demos): spin inside ``try``; catch Ctrl-C and
+    external shutdown; then ``destroy_node()`` and ``rclpy.try_shutdown()``.
+
+    Discovery stays on the loopback interface unless the caller chose otherwise.
+    A node whose configuration is invalid prints one line and exits with status 2.
+    """
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    from amscr_ros.errors import AmscrError
+
+    rclpy.init(args=args)
+    node = None
+    status = 0
+    try:
+        node = factory()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except AmscrError as err:
+        print(f"{getattr(factory, '__name__', 'node')}: error: {err}", flush=True)
+        status = 2
+    finally:
+        if node is not None:
+            close = getattr(node, "close", None)
+            if callable(close):
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status
