@@ -230,3 +230,45 @@ def _tip_tangent(theta: Array, alpha: Array, mu: Array) -> Array:
     x, pd = factor_and_solve(hd, rhs)
     out[:, : n - 1] = np.where(pd[:, None], x, 0.0)
     return out
+
+
+def trace_branch(emap: EnergyMap, *, direction: int = 1, start_tip_rad: float = 0.0,
+                 max_jump_rad: float | None = None) -> tuple[Array, Array, float]:
+    """Follow a valley of the map from phi = 0 (or the nearest column) along phi.
+
+    At each column the local minimum of E*(phi, .) nearest to the previous tip angle is
+    taken, within ``max_jump_rad`` (default: 4 tip-grid steps); the valley ends where
+    no such minimum remains (a snap, to the map's resolution). Returns the traced phi
+    and tip angles (rad) and the phi where it ended (nan if it reached the map edge).
+    This is how the reference analysis read workspaces off its maps.
+    """
+    e = emap.total
+    dtip = float(np.min(np.diff(emap.tip_rad)))
+    jump = 4.0 * dtip if max_jump_rad is None else float(max_jump_rad)
+    is_min = np.zeros_like(e, dtype=bool)
+    is_min[1:-1] = (e[1:-1] < e[:-2]) & (e[1:-1] <= e[2:]) & emap.inner_stable[1:-1]
+    j = int(np.argmin(np.abs(emap.phi_rad)))
+    step = 1 if direction > 0 else -1
+    tip = start_tip_rad
+    phis, tips = [], []
+    end = float("nan")
+    while 0 <= j < emap.phi_rad.size:
+        cand = np.flatnonzero(is_min[:, j])
+        if cand.size == 0:
+            end = float(emap.phi_rad[j])
+            break
+        vals = emap.tip_rad[cand]
+        k = int(np.argmin(np.abs(vals - tip)))
+        if abs(vals[k] - tip) > jump and phis:
+            end = float(emap.phi_rad[j])
+            break
+        i = int(cand[k])
+        tip = float(vals[k])
+        # sub-grid minimum: vertex of the parabola through the three grid values
+        y0, y1, y2 = e[i - 1, j], e[i, j], e[i + 1, j]
+        den = y0 - 2.0 * y1 + y2
+        refined = tip + (0.5 * (y0 - y2) / den * dtip if den > 0 else 0.0)
+        phis.append(float(emap.phi_rad[j]))
+        tips.append(refined)
+        j += step
+    return np.asarray(phis), np.asarray(tips), end
