@@ -1,0 +1,83 @@
+"""Every tolerance of the test/model suite, in one place, each with its reason.
+
+Tests get them through the ``tol`` fixture (test/model/conftest.py); nothing else in
+test/model writes a tolerance literal.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    # --- kernels against naive references -------------------------------------------
+    fd_step: float = 1e-5
+    """Central-difference step (rad): truncation h^2 |e'''| ~ 1e-10 vs round-off eps/h ~ 1e-11."""
+    fd_gradient_rel: float = 1e-8
+    """|g - g_fd| / (1 + |g|) for central differences of the energy."""
+    fd_hessian_rel: float = 1e-8
+    """|H - H_fd| / (1 + |H|) for central differences of the gradient."""
+    energy_split_rel: float = 1e-13
+    """elastic + magnetic vs total and vs a loop over segments (pure round-off)."""
+    solve_rel: float = 1e-10
+    """factor_and_solve vs numpy.linalg.solve on well-conditioned matrices (cond < 1e4)."""
+    eig_abs: float = 1e-10
+    """smallest eigenvalue / eigenvector vs numpy.linalg.eigh (matrix entries O(1))."""
+    pd_margin: float = 1e-8
+    """Random matrices whose smallest eigenvalue is closer to 0 than this are not judged."""
+
+    # --- solvers -------------------------------------------------------------------
+    gradient_rel: float = 1e-9
+    """|g|_inf / (|K theta|_inf + max mu) at a reported equilibrium (xtol 1e-10 in angles)."""
+    minimize_vs_scipy: float = 1e-7
+    """Angles (rad) of minimize(n_free) vs scipy.optimize.minimize (gtol 1e-12)."""
+    max_minimize_iterations: int = 50
+    """minimize from straight, default robot, random phi (measured max: 10)."""
+    reference_sweep_solves: int = 280
+    """respond() 0 -> 360 -> -360 -> 0 deg in 0.5 deg: measured 141 solves; ~2x."""
+
+    # --- physics -------------------------------------------------------------------
+    linear_theory_rel_per_lambda: float = 1.01
+    """Small Lambda: |theta - theta_lin|_inf <= ||K^-1 diag(mu)||_inf |theta|_inf
+    <= Lambda (n + 1) / (2 n) |theta|_inf; this factor (times that bound) allows O(Lambda^2)."""
+    order_tol: float = 0.2
+    """Observed convergence order within +-0.2 of the stated one."""
+    buckling_rel: float = 1e-9
+    """buckling_lambda vs bisection on positive definiteness (bisection to 1e-12)."""
+    elastica_vs_shooting: float = 1e-8
+    """solve_elastica (tol 1e-10) vs an independent shooting solution (rtol 1e-12), tip in rad."""
+    n1_analytic: float = 1e-12
+    """n = 1: residual of theta = Lambda w sin(phi - theta - psi) (rad)."""
+
+    # --- equivalences, histories ---------------------------------------------------
+    round_off: float = 1e-9
+    """Exact equivalences and repeated states: Newton converged to xtol = 1e-10."""
+    fold_phi: float = 1e-6
+    """Snap.phi_rad vs the fold of the extended system (continuation min_step = 1e-9)."""
+    fold_offset: float = 1e-4
+    """A sweep ending this far (rad) before / after the fold gives no snap / one snap."""
+    fold_residual: float = 1e-11
+    """Residual of the extended fold system at the accepted root."""
+    wrap_step_deg: float = 5.0
+    """Largest tip change between 0.5 deg waypoints off a snap (measured: 2.5 deg at a fold)."""
+
+    # --- workspace, design, maps ---------------------------------------------------
+    workspace_agree: float = 1e-6
+    """workspace vs workspace_batch: extremes and snap phi (rad)."""
+    calibration_lam_rel: float = 1e-6
+    target_deg_abs: float = 1e-4
+    plateau_deg: float = 0.1
+    """model.md: the plateau is where |theta_max-| is within 0.1 deg of the optimum."""
+    parabola: float = 1e-12
+    """refine_extreme on exact parabolas (round-off of three-point divided differences)."""
+    map_energy_abs: float = 1e-9
+    """E* vs scipy.optimize.minimize (BFGS, gtol 1e-12): energies O(1), quadratic near a minimum."""
+    circle_residual_mm: float = 1e-6
+    arc_fine_mm: float = 1e-6
+    """Mold arc end with 20001 points (trapezoid error bound ~2e-8 mm)."""
+
+
+TOL = Tolerances()
+DEG = float(np.pi / 180.0)
