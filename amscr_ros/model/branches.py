@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 from amscr_ros.model import energy as E
 from amscr_ros.model.continuation import ContinuationOptions, follow
 from amscr_ros.model.linalg import factor_and_solve
-from amscr_ros.model.response import BranchFollower, Snap, _field_lambda
+from amscr_ros.model.response import BranchFollower, Snap, _field_lambda, ramp_up
 from amscr_ros.model.robot import Robot
 
 Array = NDArray[np.float64]
@@ -142,8 +142,7 @@ def build_table(robot: Robot, magnitude_a_per_m: float | None = None, *,
     """Compute the principal branch table (see module docstring)."""
     lam = float(_field_lambda(robot, magnitude_a_per_m))
     psi, w = robot.psi, robot.weights
-    ramp = follow(np.zeros(robot.n), psi, w, np.zeros(2), np.array([0.0, lam]), options=options)
-    start = ramp.theta[-1]
+    start = ramp_up(robot, 0.0, lam, options=options).theta[-1]
     limit = 4.0 * np.pi
     grid = np.arange(0.0, limit + 0.5 * step_rad, step_rad)
     sides = []

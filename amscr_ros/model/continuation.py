@@ -20,7 +20,7 @@ robot or thousands of design candidates.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -229,13 +229,17 @@ def advance(
         failed = ~ok
         if np.any(failed):
             fresh = failed & ~bracketed
-            plain = act[fresh]
-            h[plain] *= 0.5
-            t_fail[act[failed & ~verify]] = t_try[failed & ~verify]
-            fold = act[failed & verify]
-            # a new bracket where the corrector lost definiteness or did not converge
-            # (a step that only moved too far is no fold): locate the fold directly
+            h[act[fresh]] *= 0.5
+            # a step that converged to a stable state but moved too far was only too
+            # long: halve it, no bracket. A corrector that lost definiteness or did not
+            # converge suggests a fold: bracket it (and locate it directly below)
             suspect = fresh & ~(corr.converged & corr.stable)
+            tiny = fresh & (h[act] < h_min[act])
+            new_bracket = suspect | tiny
+            t_fail[act[new_bracket]] = t_try[new_bracket]
+            shrink = failed & bracketed & ~verify
+            t_fail[act[shrink]] = t_try[shrink]
+            fold = act[failed & verify]
             if np.any(suspect) and n <= _FOLD_SOLVE_MAX_N:
                 cand = act[suspect]
                 th_f, t_star, found = solve_fold(theta[cand], t[cand], path, cand)
@@ -408,8 +412,18 @@ def _relax(
     _, _, a_a, m_a = path.at(idx, ta)
     cubic = E.third_derivative_along(before, a_a, m_a, v)
     scale = np.sum(np.abs(m_a), axis=1) * np.max(np.abs(v), axis=1) ** 3
-    symmetric = np.abs(cubic) <= 1e-6 * scale
-    sign = np.where(symmetric, 1.0, -np.sign(cubic))
+    symmetric = np.abs(cubic) <= 1e-3 * scale  # (nearly) a pitchfork: the robot is (nearly) straight
+    # Which way to leave: at a fold (critical eigenvalue ~ 0) the cubic term decides;
+    # where the state is already a saddle (critical eigenvalue clearly negative, as just
+    # past a pitchfork) both ways descend: keep leaning the way the robot already leans,
+    # and from an exactly symmetric state go toward a positive tip angle.
+    lam_after, _ = smallest_eigenpair(E.hessian_diagonal(before, a_a, m_a))
+    saddle = lam_after < -1e-6 * (1.0 + np.abs(margin))
+    lean = np.sum(v * before, axis=1)
+    leaning = np.abs(lean) > 1e-6  # below a micro-radian, round-off, not a lean
+    lean_sign = np.where(leaning, np.sign(lean), 1.0)
+    sign = np.where(saddle | symmetric, np.where(symmetric & ~leaning, 1.0, lean_sign),
+                    -np.sign(cubic))
     if skip is not None and np.any(symmetric):
         ta = np.where(symmetric, np.minimum(ta + skip, 1.0), ta)
         _, _, a_a, m_a = path.at(idx, ta)
@@ -537,11 +551,20 @@ def follow(
         seg = advance(th_i[None, :], psi, w, phi0=phis[i], lam0=lams[i], phi1=phis[i + 1], lam1=lams[i + 1],
                       stop_at_fold=stop_at_fold, options=options)
         solves += seg.steps
+        new_events = 0
         for ev in seg.events:
-            events.append(_replace_member(ev, i))
+            prev = events[-1] if events else None
+            if (prev is not None and prev.kind == ev.kind == "bifurcation" and prev.member == i - 1
+                    and ev.t <= 1e-6 and prev.t >= 1.0 - 1e-6):
+                # one pitchfork that fell on a waypoint: the end of one segment and the
+                # start of the next saw the same branch change; report it once
+                events[-1] = replace(prev, tip_after=ev.tip_after, theta_after=ev.theta_after)
+                continue
+            events.append(replace(ev, member=i))
+            new_events += 1
         if stop_at_fold and seg.stopped[0]:
             return PathResult(out, i + 1, stable, branch, events, solves)
-        current_branch += len(seg.events)
+        current_branch += new_events
         out[i + 1] = seg.theta[0]
         stable[i + 1] = True
         branch[i + 1] = current_branch
@@ -549,8 +572,3 @@ def follow(
         c = max(1, int(chunk))
     return PathResult(out, k_total, stable, branch, events, solves)
 
-
-def _replace_member(ev: BranchEvent, member: int) -> BranchEvent:
-    from dataclasses import replace
-
-    return replace(ev, member=member)

@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from amscr_ros.model import energy as E
-from amscr_ros.model.continuation import BranchEvent, ContinuationOptions, follow
+from amscr_ros.model.continuation import BranchEvent, ContinuationOptions, PathResult, follow
 from amscr_ros.model.errors import ModelInputError, validate_finite, validate_scalar
 from amscr_ros.model.linalg import smallest_eigenpair, smallest_eigenvalue
 from amscr_ros.model.robot import Robot
@@ -137,6 +137,20 @@ def equilibrium(
     )
 
 
+RAMP_WAYPOINTS = 21
+"""The magnitude ramp from no field is followed through this many waypoints (5 % steps),
+which the speculative batching of :func:`~amscr_ros.model.continuation.follow` corrects in
+one or two batched solves."""
+
+
+def ramp_up(robot: Robot, phi_rad: float, lam: float, *,
+            options: ContinuationOptions = ContinuationOptions()) -> PathResult:
+    """Straight robot, no field -> Lambda = ``lam`` at direction ``phi_rad`` (the coils
+    being switched on). The last row of the result's ``theta`` is the ramped state."""
+    lams = np.linspace(0.0, lam, RAMP_WAYPOINTS)
+    return follow(np.zeros(robot.n), robot.psi, robot.weights, np.full(lams.size, phi_rad), lams, options=options)
+
+
 def sweep_path(phi_deg: ArrayLike, step_deg: float = 0.5) -> Array:
     """Field directions (rad) visiting ``phi_deg`` in order in steps of at most ``step_deg``.
 
@@ -226,10 +240,7 @@ def respond(
     lams = np.broadcast_to(_field_lambda(robot, magnitude_a_per_m), phis.shape).astype(np.float64)
     if phis.size == 0:
         raise ModelInputError("phi (rad) needs at least one direction")
-    # ramp the magnitude up at the first direction, then the history itself
-    ramp_phi = np.array([phis[0], phis[0]])
-    ramp_lam = np.array([0.0, lams[0]])
-    ramp = follow(np.zeros(robot.n), robot.psi, robot.weights, ramp_phi, ramp_lam, options=options)
+    ramp = ramp_up(robot, float(phis[0]), float(lams[0]), options=options)
     path = follow(ramp.theta[-1], robot.psi, robot.weights, phis, lams, options=options)
     events = tuple(_snap_from_event(ev) for ev in ramp.events) + tuple(
         _snap_from_event(ev) for ev in path.events

@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 
 from amscr_ros.model.continuation import ContinuationOptions, advance, follow
 from amscr_ros.model.errors import validate_scalar
+from amscr_ros.model.response import ramp_up
 from amscr_ros.model.robot import Robot
 
 Array = NDArray[np.float64]
@@ -107,11 +108,6 @@ def refine_extreme(x: Array, y: Array, *, maximum: bool) -> tuple[float, float]:
     return float(x[k]), float(y[k])
 
 
-def _ramp(robot: Robot, options: ContinuationOptions) -> Array:
-    ramp = follow(np.zeros(robot.n), robot.psi, robot.weights, np.zeros(2), np.array([0.0, robot.lam]), options=options)
-    return ramp.theta[-1]
-
-
 def workspace(
     robot: Robot,
     *,
@@ -130,7 +126,7 @@ def workspace(
     """
     limit = validate_scalar("phi limit (rad)", phi_limit_rad, low=1e-3, high=1e4)
     step = validate_scalar("phi step (rad)", step_rad, low=1e-6, high=1.0)
-    start = _ramp(robot, options)
+    start = ramp_up(robot, 0.0, robot.lam, options=options).theta[-1]
     grid = np.arange(0.0, limit + 0.5 * step, step)
     sides = []
     for sign in (1.0, -1.0):
