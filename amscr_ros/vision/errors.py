@@ -1,0 +1,17 @@
+"""Errors of the vision subsystem.
+
+A frame the tracker cannot use is never an exception (``measure_tip`` returns an invalid
+:class:`~amscr_ros.vision.tip.TipResult` with the reason); only invalid configuration
+(tracker options, a camera description without the needed fields) raises.
+"""
+from __future__ import annotations
+
+from amscr_ros.errors import AmscrError, InputError
+
+
+class VisionError(AmscrError):
+    """Root of the vision subsystem's errors."""
+
+
+class TrackerOptionsError(VisionError, InputError):
+    """An invalid tracker option or camera description; the message names it and the allowed range."""
