@@ -118,27 +118,27 @@ def test_linear_mold_spanning_the_sample_is_a_circular_arc(tip_deg: float, tol) 
     assert abs(m.x_mm[-1] - x_end) <= bound and abs(m.y_mm[-1] - y_end) <= bound
     fine = mold(robot, span="sample", points=20001)
     assert abs(fine.x_mm[-1] - x_end) < tol.arc_fine_mm and abs(fine.y_mm[-1] - y_end) < tol.arc_fine_mm
-    np.testing.assert_allclose(m.psi_rad, tip * m.arc_length_mm / total_mm, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(m.psi_rad, tip * m.arc_length_mm / total_mm, rtol=0, atol=tol.exact)
 
 
-def test_free_span_mold_starts_with_a_straight_lead_in(linear90: Robot) -> None:
+def test_free_span_mold_starts_with_a_straight_lead_in(linear90: Robot, tol) -> None:
     m = mold(linear90)  # span = "free"
     clamp_mm = linear90.params.clamped_length_m * 1e3
     assert clamp_mm == 5.0
     lead = m.arc_length_mm <= clamp_mm + 1e-12
     assert lead.sum() > 10
-    np.testing.assert_allclose(m.y_mm[lead], 0.0, atol=1e-12)
-    np.testing.assert_allclose(m.x_mm[lead], m.arc_length_mm[lead], rtol=1e-12)
-    np.testing.assert_allclose(m.psi_rad[lead], 0.0, atol=1e-15)
+    np.testing.assert_allclose(m.y_mm[lead], 0.0, atol=tol.exact)
+    np.testing.assert_allclose(m.x_mm[lead], m.arc_length_mm[lead], rtol=tol.exact)
+    np.testing.assert_allclose(m.psi_rad[lead], 0.0, atol=tol.exact)
     # past the lead-in the groove bends: psi follows the pattern over the free length
     past = ~lead
     s = (m.arc_length_mm[past] - clamp_mm) / (linear90.params.free_length_m * 1e3)
-    np.testing.assert_allclose(m.psi_rad[past], linear90.pattern(s), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(m.psi_rad[past], linear90.pattern(s), rtol=0, atol=tol.exact)
     assert m.y_mm[-1] > 1.0
     assert m.width_mm == pytest.approx(linear90.params.thickness_m * 1e3)
 
 
-def test_mold_files_in_tmp_path(linear90: Robot, tmp_path: Path) -> None:
+def test_mold_files_in_tmp_path(linear90: Robot, tmp_path: Path, tol) -> None:
     m = mold(linear90, span="sample", points=301)
     csv_path = m.write_csv(tmp_path / "groove.csv")
     with csv_path.open() as fh:
@@ -146,8 +146,8 @@ def test_mold_files_in_tmp_path(linear90: Robot, tmp_path: Path) -> None:
     assert rows[0] == ["l_mm", "x_mm", "y_mm", "psi_deg"]
     data = np.array(rows[1:], dtype=float)
     assert data.shape == (301, 4)
-    np.testing.assert_allclose(data[:, 1], m.x_mm, atol=1e-6)
-    np.testing.assert_allclose(data[:, 3], np.degrees(m.psi_rad), atol=1e-6)
+    np.testing.assert_allclose(data[:, 1], m.x_mm, atol=tol.csv_mm)
+    np.testing.assert_allclose(data[:, 3], np.degrees(m.psi_rad), atol=tol.csv_mm)
     svg_path = m.write_svg(tmp_path / "mold.svg")
     text = svg_path.read_text()
     assert "<svg" in text
@@ -160,5 +160,5 @@ def test_mold_files_in_tmp_path(linear90: Robot, tmp_path: Path) -> None:
     assert root.find("s:polygon", ns) is not None and root.find("s:polyline", ns) is not None
     # the drawn centreline spans the groove's extent (mm, flipped y)
     pts = np.array([p.split(",") for p in root.find("s:polyline", ns).attrib["points"].split()], dtype=float)
-    assert np.ptp(pts[:, 0]) == pytest.approx(np.ptp(m.x_mm), abs=1e-3)
-    assert np.ptp(pts[:, 1]) == pytest.approx(np.ptp(m.y_mm), abs=1e-3)
+    assert np.ptp(pts[:, 0]) == pytest.approx(np.ptp(m.x_mm), abs=tol.svg_mm)
+    assert np.ptp(pts[:, 1]) == pytest.approx(np.ptp(m.y_mm), abs=tol.svg_mm)

@@ -24,6 +24,9 @@ def test_ramp_at_phi_pi_chooses_the_positive_buckled_branch(phi0: float, robot: 
         assert ref.min_eig(res.theta[k], phis[k], robot) > 0  # never the straight saddle
     assert ref.relative_gradient(res.theta, phis, robot).max() < tol.gradient_rel
     assert any(ev.kind == "bifurcation" for ev in res.events)
+    first = res.events[0]  # the ramp left the straight state at the buckling threshold
+    assert first.kind == "bifurcation" and abs(first.tip_before_rad) < tol.fold_tip  # straight, near-singular H
+    assert first.lam == pytest.approx(buckling_lambda(robot), rel=tol.bifurcation_lam_rel)
     assert res.snaps == ()  # a pitchfork, not a fold: the robot moves on continuously
     again = respond(robot, phis)
     np.testing.assert_array_equal(again.theta, res.theta)
@@ -41,7 +44,7 @@ def test_ramp_at_phi_pi_is_positive_for_every_robot(n: int, discretization: str,
         assert ref.min_eig(res.theta[0], np.pi, robot) > 0
         assert [ev.kind for ev in res.events] == ["bifurcation"], lam
         lam_c = buckling_lambda(Robot(n=n, discretization=discretization))
-        assert res.events[0].lam == pytest.approx(lam_c, rel=1e-6)
+        assert res.events[0].lam == pytest.approx(lam_c, rel=tol.bifurcation_lam_rel)
         np.testing.assert_allclose(res.theta[0], equilibrium(robot, np.pi).theta, rtol=0, atol=tol.round_off)
 
 
@@ -63,7 +66,7 @@ def test_snap_phi_matches_the_fold_of_the_extended_system(robot_: Robot, tol, re
         assert resid < tol.fold_residual
         assert min(abs(phi_f - phis[k]), abs(phi_f - phis[k + 1])) <= abs(phis[k + 1] - phis[k])
         assert abs(snap.phi_rad - phi_f) < tol.fold_phi
-        assert abs(snap.tip_before_rad - theta_f[-1]) < 1e-2  # ~ sqrt(min_step) from the fold
+        assert abs(snap.tip_before_rad - theta_f[-1]) < tol.fold_tip
         assert abs(snap.tip_after_rad - snap.tip_before_rad) > np.radians(30)
 
 
@@ -82,7 +85,7 @@ def test_sweeps_ending_next_to_a_fold(robot: Robot, tol, ref) -> None:
         assert len(after.snaps) == earlier + 1
         assert before.stable.all() and after.stable.all()
         # just before the fold the branch is nearly critical, just after it is left
-        assert 0 < ref.min_eig(before.theta[-1], before.phi_rad[-1], robot) < 1e-2
+        assert 0 < ref.min_eig(before.theta[-1], before.phi_rad[-1], robot) < tol.near_fold_margin
         assert abs(after.tip_rad[-1] - snap.tip_after_rad) < np.radians(1)
 
 
@@ -127,14 +130,20 @@ def test_short_sweep_at_n_2000(tol, ref) -> None:
     assert np.all(np.diff(res.tip_rad) > 0)
     # n = 2000 is converged (first order): close to n = 1000
     coarse = respond(Robot(n=1000), phis)
-    assert np.abs(coarse.tip_rad - res.tip_rad).max() < 2e-3
+    assert np.abs(coarse.tip_rad - res.tip_rad).max() < tol.first_order_gap
 
 
-def test_one_snap_per_fold_at_large_n(ref) -> None:
+@pytest.mark.parametrize("n", [300, 1000, 2000])
+def test_one_snap_per_fold_at_large_n(n: int, tol, ref) -> None:
     """The relaxation after a fold of a long rod reaches the new equilibrium in one go."""
-    robot = Robot(n=300)
-    res = respond(robot, sweep_path([0, 250], 5))
-    assert len(res.events) == 1 and res.events[0].kind == "snap"
+    robot = Robot(n=n)
+    phis = sweep_path([0, 250], 5)
+    res = respond(robot, phis)
+    assert [ev.kind for ev in res.events] == ["snap"]
+    assert res.stable.all()
+    assert ref.relative_gradient(res.theta, phis, robot).max() < tol.gradient_rel
+    # the fold converges in n at first order toward the n = 10 value's neighbourhood
+    assert np.radians(200.0) < res.snaps[0].phi_rad < np.radians(204.0)
 
 
 # --- phi far beyond +-360 deg ------------------------------------------------------------
@@ -185,8 +194,8 @@ def test_1e5_step_sweep_back_and_forth_has_no_drift(robot: Robot, tol) -> None:
     leg2_top = slice(k, 2 * k + 1)       # 250 -> 0
     leg3_top = slice(4 * k, 5 * k + 1)   # 0 -> 250 (second time)
     leg4 = slice(5 * k, 6 * k + 1)       # 250 -> 0 (second time)
-    np.testing.assert_allclose(ph[leg3_top], ph[leg1], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(ph[leg4], ph[leg2_top], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ph[leg3_top], ph[leg1], rtol=0, atol=tol.exact)
+    np.testing.assert_allclose(ph[leg4], ph[leg2_top], rtol=0, atol=tol.exact)
     np.testing.assert_allclose(th[leg3_top], th[leg1], rtol=0, atol=tol.round_off)
     np.testing.assert_allclose(th[leg4], th[leg2_top], rtol=0, atol=tol.round_off)
     # the hysteresis is real: the same phi on different branches differs

@@ -115,7 +115,7 @@ def test_solve_elastica_matches_independent_shooting(linear90: Robot, tol, ref) 
         k0 = float(np.gradient(sol.theta, sol.s)[0])
         tip, _ = ref.shooting_elastica(linear90.lam, phi, linear90.pattern, k0 * 1.05)
         assert abs(sol.tip_rad - tip) < tol.elastica_vs_shooting
-        assert sol.theta[0] == pytest.approx(0.0, abs=1e-12)
+        assert sol.theta[0] == pytest.approx(0.0, abs=tol.exact)
 
 
 @pytest.mark.parametrize("name", ["paper", "trapezoid"])

@@ -17,11 +17,6 @@ def _dense(h: np.ndarray) -> np.ndarray:
     return out
 
 
-def _uses_lapack(b: int, n: int) -> bool:
-    # the documented split: batches up to max(8, n // 4) go through LAPACK one by one
-    return n >= 2 and b <= max(8, n // 4)
-
-
 # (batch, n, path): the vectorized path needs B > max(8, n // 4)
 CASES = [(3, 5, "lapack"), (8, 12, "lapack"), (40, 200, "lapack"),
          (30, 5, "vectorized"), (64, 12, "vectorized"), (64, 200, "vectorized"), (20, 1, "vectorized")]
@@ -29,8 +24,9 @@ CASES = [(3, 5, "lapack"), (8, 12, "lapack"), (40, 200, "lapack"),
 
 @pytest.mark.parametrize(("b", "n", "path"), CASES)
 def test_factor_and_solve_matches_numpy(b: int, n: int, path: str, tol) -> None:
-    assert _uses_lapack(b, n) == (path == "lapack")
     rng = np.random.default_rng(b * 1000 + n)
+    # the case exercises the intended code path (batches up to max(8, n // 4) go to LAPACK)
+    assert linalg._use_lapack(np.ones((b, n))) == (path == "lapack")
     # diagonally dominant (PD, cond < 1e4) and shifted (indefinite) matrices
     h_pd = rng.uniform(2.05, 5.0, size=(b, n))
     rhs = rng.normal(size=(b, n))

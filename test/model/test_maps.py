@@ -25,7 +25,7 @@ def test_map_equals_direct_constrained_minimization(coarse, robot: Robot, tol, r
         i, j = int(rng.integers(m.tip_rad.size)), int(rng.integers(m.phi_rad.size))
         direct = ref.constrained_min(robot, m.phi_rad[j], m.tip_rad[i], rng)
         assert m.total[i, j] == pytest.approx(direct, abs=tol.map_energy_abs), (i, j)
-    np.testing.assert_allclose(m.elastic + m.magnetic, m.total, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(m.elastic + m.magnetic, m.total, rtol=0, atol=tol.exact)
     assert np.all(m.elastic >= 0)
     assert m.energy_scale_j == pytest.approx(robot.params.bending_stiffness_n_m2 * robot.n
                                              / robot.params.free_length_m, rel=1e-15)

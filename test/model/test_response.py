@@ -26,7 +26,7 @@ def test_branch_follower_one_update_at_a_time_equals_respond(robot_: Robot, tol)
     assert [s.kind for s in snaps] == [s.kind for s in res.events]
     for a, b in zip(snaps, res.events):
         assert a.phi_rad == pytest.approx(b.phi_rad, abs=tol.fold_phi)
-        assert a.tip_before_rad == pytest.approx(b.tip_before_rad, abs=1e-6)
+        assert a.tip_before_rad == pytest.approx(b.tip_before_rad, abs=tol.round_off)
         assert a.tip_after_rad == pytest.approx(b.tip_after_rad, abs=tol.round_off)
     assert follower.branch == res.branch[-1]
     assert follower.margin > 0
@@ -58,18 +58,18 @@ def test_reference_sweep_solver_work_is_capped(robot: Robot, tol) -> None:
     assert 0 < res.solves < tol.reference_sweep_solves
 
 
-def test_hysteresis_same_phi_two_postures(robot: Robot) -> None:
+def test_hysteresis_same_phi_two_postures(robot: Robot, tol) -> None:
     """model.md: the response depends on history; the loop is closed (back at 0 deg, straight)."""
     phis = sweep_path(REFERENCE_SWEEP_DEG, 0.5)
     res = respond(robot, phis)
     at_180 = np.flatnonzero(np.isclose(phis, np.pi))
     tips = res.tip_rad[at_180]
     assert tips.size == 2 and tips.max() > 1.5 and tips.min() < -1.5
-    assert np.abs(res.theta[-1]).max() < 1e-12
+    assert np.abs(res.theta[-1]).max() < tol.exact
     # snaps alternate in sign and the loop is symmetric
     snaps = res.snaps
     np.testing.assert_allclose([s.phi_rad for s in snaps][:2],
-                               [-s.phi_rad for s in snaps][2:], rtol=0, atol=1e-6)
+                               [-s.phi_rad for s in snaps][2:], rtol=0, atol=tol.fold_phi)
     assert res.branch[-1] == len(res.events)
 
 

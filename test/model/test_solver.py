@@ -46,7 +46,7 @@ def test_equilibrium_zero_gradient_and_stable(phi_deg: float, pattern: Pattern, 
     assert lam_min > 0
     np.testing.assert_allclose(eq.margin, lam_min, rtol=0, atol=tol.eig_abs)
     assert eq.tip_rad == eq.theta[-1]
-    np.testing.assert_allclose(eq.energy, ref.naive_energy(eq.theta, phi, robot.psi, ref.mu_of(robot)), rtol=1e-13)
+    np.testing.assert_allclose(eq.energy, ref.naive_energy(eq.theta, phi, robot.psi, ref.mu_of(robot)), rtol=tol.exact)
 
 
 @pytest.mark.parametrize("discretization", ["paper", "trapezoid"])

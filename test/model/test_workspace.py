@@ -52,7 +52,7 @@ def test_uniform_robot_is_symmetric(n: int, discretization: str, tol) -> None:
     assert ws.max_plus > 0
     assert ws.max_plus == pytest.approx(-ws.max_minus, abs=tol.round_off)
     assert ws.snap_plus_phi == pytest.approx(-ws.snap_minus_phi, abs=tol.fold_phi)
-    assert ws.snap_plus_tip == pytest.approx(-ws.snap_minus_tip, abs=1e-3)
+    assert ws.snap_plus_tip == pytest.approx(-ws.snap_minus_tip, abs=tol.fold_tip)
     assert ws.usable == pytest.approx(ws.max_plus, abs=tol.round_off)
 
 
@@ -68,7 +68,7 @@ def test_tip_peaks_before_the_fold_for_the_default_robot(robot: Robot, tol, ref)
     phi_f, theta_f, resid = ref.fold(robot, res.theta[-1], path[-1])
     assert resid < tol.fold_residual
     assert abs(phi_f - ws.snap_plus_phi) < tol.fold_phi
-    assert abs(theta_f[-1] - ws.snap_plus_tip) < 1e-2  # the tip is ~ sqrt(min_step) from the fold
+    assert abs(theta_f[-1] - ws.snap_plus_tip) < tol.fold_tip
 
 
 def _dense_max_plus(robot: Robot, snap_phi: float) -> tuple[float, float]:

@@ -12,6 +12,9 @@ import numpy as np
 
 @dataclass(frozen=True)
 class Tolerances:
+    exact: float = 1e-12
+    """Pure floating-point round-off of a few operations on O(1) numbers."""
+
     # --- kernels against naive references -------------------------------------------
     fd_step: float = 1e-5
     """Central-difference step (rad): truncation h^2 |e'''| ~ 1e-10 vs round-off eps/h ~ 1e-11."""
@@ -60,6 +63,15 @@ class Tolerances:
     """A sweep ending this far (rad) before / after the fold gives no snap / one snap."""
     fold_residual: float = 1e-11
     """Residual of the extended fold system at the accepted root."""
+    bifurcation_lam_rel: float = 1e-6
+    """Lambda of the reported pitchfork vs buckling_lambda (continuation brackets it to ~1e-9)."""
+    fold_tip: float = 1e-3
+    """Tip at a reported snap vs at the fold (rad): the branch is ~ parabolic in phi there, so a
+    phi error of min_step = 1e-9 moves the tip by ~ sqrt(1e-9); measured 3e-5."""
+    near_fold_margin: float = 1e-2
+    """Smallest Hessian eigenvalue 1e-4 rad before a fold: ~ sqrt(1e-4) x O(0.1)."""
+    first_order_gap: float = 2e-3
+    """Tip (rad) of n = 1000 vs n = 2000 (paper, first order: ~ 1/n x O(1))."""
     wrap_step_deg: float = 5.0
     """Largest tip change between 0.5 deg waypoints off a snap (measured: 2.5 deg at a fold)."""
 
@@ -76,6 +88,10 @@ class Tolerances:
     """E* vs scipy.optimize.minimize (BFGS, gtol 1e-12): energies O(1), quadratic near a minimum."""
     circle_residual_mm: float = 1e-6
     arc_fine_mm: float = 1e-6
+    csv_mm: float = 1e-6
+    """CSV is written with 6 decimals."""
+    svg_mm: float = 1e-3
+    """SVG coordinates are written with 4 decimals."""
     """Mold arc end with 20001 points (trapezoid error bound ~2e-8 mm)."""
 
 
