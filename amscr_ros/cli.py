@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -19,6 +21,7 @@ from amscr_ros.errors import AmscrError, InputError
 
 EXIT_OK = 0
 EXIT_ERROR = 2
+EXIT_INTERNAL = 3
 
 
 class CliError(InputError):
@@ -484,7 +487,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         _finite_args(args)
         out = COMMANDS[args.command](args)
         if args.json:
-            json.dump(out, sys.stdout, allow_nan=False, default=_json_default)
+            json.dump(_finite_json(out), sys.stdout, allow_nan=False, default=_json_default)
             sys.stdout.write("\n")
         return EXIT_OK
     except AmscrError as err:
@@ -496,6 +499,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as err:
         print(f"amscr: error: {err.strerror or err}: {getattr(err, 'filename', '') or ''}".rstrip(": "), file=sys.stderr)
         return EXIT_ERROR
+    except Exception as err:  # noqa: BLE001 - the promise: one line, never a traceback
+        if os.environ.get("AMSCR_DEBUG"):
+            raise
+        print(f"amscr: internal error: {type(err).__name__}: {err} (set AMSCR_DEBUG=1 for the traceback; "
+              "please report it)", file=sys.stderr)
+        return EXIT_INTERNAL
+
+
+def _finite_json(obj: Any) -> Any:
+    """NaN and infinities become null: "no value" (a side that never snaps, say)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite_json(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite_json(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _finite_json(obj.tolist())
+    if isinstance(obj, np.floating):
+        return _finite_json(float(obj))
+    return obj
 
 
 def _json_default(obj: Any) -> Any:
