@@ -55,8 +55,8 @@ $(STAMP): $(SETUP_INPUTS)
 test: setup
 	$(ROS_ENV) $(PY) -m pytest -q $(PYTEST_ARGS)
 
-# TODO(cli owner): replace with the real experiment once the CLI has it, e.g.
-#   $(VENV)/bin/amscr rig --robot conventional ...
+# The main job: the reference sweep on the simulated rig (all six nodes on loopback) for
+# the conventional and the optimal linear-pattern robot, recorded under bags/, compared.
 demo: setup
 	$(ROS_ENV) $(VENV)/bin/amscr demo
 
