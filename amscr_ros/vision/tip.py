@@ -11,32 +11,37 @@ read by attribute (:class:`CameraGeometry`), so this module needs no rig import:
 Algorithm (:func:`measure_tip`)
 -------------------------------
 1. Input checks: a uint8 numpy array of the camera's size, mono (H, W) or colour
-   (H, W, 3|4, converted); anything else is an invalid measurement with a reason.
-2. Flat field: the background is estimated by a grey-level dilation (max filter, wider
-   than the robot) of a 4x downsampled frame, smoothed and scaled back up; the
-   *darkness* ``1 - I / background`` is ~0 on the background and ~1 - robot/background on
-   the robot, whatever the lighting gradient, vignette or glare. The clamp block (and a
-   thin band above its top edge, beside the robot) is removed.
-3. Centreline by marching from the clamp exit: the start point is the base pixel, the
-   start angle 0 (clamped along +y). Each step predicts the next centre ``step_mm``
-   ahead (extrapolating the curvature), samples the darkness across the robot there
-   (bilinear, three rows averaged) and moves the point to the middle of the two
-   half-level crossings, which is sub-pixel accurate and unbiased for a blurred edge.
-   The direction is carried from step to step, so the angle accumulates continuously:
-   a robot curled to 200 deg gives 200 deg, not -160 deg. The march stops where the
-   cross-section fades or narrows (the round cap), or fails with a reason where it
-   leaves the frame, widens (the robot touches itself or a dark object) or turns
-   implausibly fast.
-4. Tip: the free end is the half-level crossing along the extrapolated centreline past
-   the last centre, minus the cap radius (half the robot width; ``tip_cap="flat"`` for
-   a cut end).
-5. Angles are taken from the chords of the centreline in the world frame (after lens
-   undistortion if ``TrackerOptions.distortion`` is given), unwrapped from 0 at the
-   clamp; the tip angle is a least-squares quadratic in arc length over the last
-   ``fit_window_mm``, evaluated at the tip (exact for constant curvature and for a
-   linearly varying one).
-6. Sanity: the visible length must match ``expected_length_mm`` (an occluded or cut-off
-   tip is refused instead of reported short).
+   (H, W, 1|3|4, converted); anything else is an invalid measurement with a reason.
+2. Flat field: the background is estimated by a grey-level closing (wider than the
+   robot) of a 4x downsampled frame, smoothed and scaled back up; the *darkness*
+   ``(background - I) / background`` is ~0 on the background and ~1 - robot/background
+   on the robot, whatever the lighting gradient, vignette or glare. The clamp block (and
+   a thin band above its top edge, beside the robot) is removed.
+3. Coarse centreline by marching from the clamp exit (start angle 0: clamped along +y).
+   Each step predicts the next centre ``step_mm`` ahead, extrapolating the curvature,
+   samples the darkness across the robot there (bilinear, three rows averaged), finds
+   the dark runs at half the local peak, takes the one nearest the prediction and moves
+   the point to its darkness centroid. The direction is carried from step to step, so
+   the angle accumulates continuously: a robot curled to 200 deg gives 200 deg, not
+   -160 deg. The march stops where the robot fades or narrows (the round cap), and
+   fails with a reason where it leaves the frame, runs into the clamp, widens (the
+   robot touches itself or a dark object), splits (two branches) or turns implausibly.
+4. Tip: the half-level crossing along the extrapolated centreline past the last
+   centre, minus the cap radius (half the robot width; ``tip_cap="flat"`` for a cut end).
+5. Refinement, vectorized: cross-sections every ``refine_spacing_mm`` along the coarse
+   centreline move each point onto the darkness centroid (raw darkness, so the centroid
+   is linear in the grey levels and unbiased by noise).
+6. Tip angle: chords ``chord_mm`` long over the last ``fit_window_mm``, unwrapped from the
+   clamp, give a quadratic angle profile; from that reference curve, every pixel of the
+   band near the tip gets curvilinear coordinates and a weighted least-squares cubic of
+   the band's offset corrects the tangent at the tip (:func:`_pixel_tangent`: it uses
+   hundreds of pixels instead of a few cross-sections, so pixel-phase errors average
+   out). A correction beyond :data:`MAX_PIXEL_CORRECTION` is not trusted (the chord
+   estimate is kept, with a lower confidence).
+7. With ``TrackerOptions.distortion``, the clamp exit is looked for where the lens puts
+   it, and the centreline and the tip direction are undistorted before conversion to mm.
+8. Sanity: the visible length must match ``expected_length_mm`` within
+   ``length_tolerance_mm`` (an occluded or cut-off tip is refused instead of reported).
 
 ``previous_tip_angle_rad`` is only a tie-breaker: when two separate dark runs across the
 robot are equally close to the predicted path, the one that moves the angle toward the
@@ -98,9 +103,15 @@ class TrackerOptions:
     Parameters
     ----------
     step_mm : float
-        Marching step along the centreline, mm, in [0.1, 5].
+        Marching step of the coarse centreline, mm, in [0.1, 5].
+    refine_spacing_mm : float
+        Spacing of the refined centreline points, mm, in [0.02, 5].
     fit_window_mm : float
         Length of the tip end over which the tip angle is fitted, mm, in [0.5, 20].
+        A shorter window follows fast curvature changes, a longer one averages noise;
+        for a robot drawn as a coarse polyline keep it within the last segment.
+    chord_mm : float
+        Chord length of the first (centreline) estimate of the tip angle, mm, in [0.05, 10].
     expected_length_mm : float or None
         Free length of the robot, mm, in (0, 1000]; a visible centreline that differs by
         more than ``length_tolerance_mm`` is refused (occluded tip). None: no check.
@@ -229,27 +240,32 @@ def _darkness(gray: NDArray[np.uint8], robot_width_px: float) -> tuple[NDArray[n
     kernel = np.ones((k, k), np.uint8)
     bg_small = cv2.blur(cv2.erode(cv2.dilate(small, kernel), kernel), (3, 3))
     bg_level = float(np.median(bg_small))
-    bg = cv2.resize(bg_small, (w, h), interpolation=cv2.INTER_LINEAR).astype(np.float32)
-    np.maximum(bg, 1.0, out=bg)
-    dark = 1.0 - gray.astype(np.float32) / bg
+    bg = cv2.resize(bg_small, (w, h), interpolation=cv2.INTER_LINEAR)
+    # (bg - I) / bg in OpenCV (int16 difference, float32 quotient; x / 0 gives 0)
+    dark = cv2.divide(cv2.subtract(bg, gray, dtype=cv2.CV_16S), bg.astype(np.int16), dtype=cv2.CV_32F)
     return dark, bg_level
 
 
-def _remove_clamp(dark: NDArray[np.float32], geom: CameraGeometry, robot_width_px: float) -> None:
-    """Zero the darkness of the clamp block (and a band beside the robot above it)."""
+def _remove_clamp(dark: NDArray[np.float32], geom: CameraGeometry, robot_width_px: float,
+                  exit_u: float, exit_v: float) -> None:
+    """Zero the darkness of the clamp block (and of a band beside the robot above it).
+
+    ``(exit_u, exit_v)`` is the clamp exit in this image (the base pixel, moved by the
+    lens distortion if there is one).
+    """
     s = geom.px_per_mm
     h, w = dark.shape
     margin = 0.5 * s + 1.0
     half = 0.5 * geom.clamp_block_width_mm * s + margin
-    u_lo = max(0, int(math.floor(geom.base_u_px - half)))
-    u_hi = min(w, int(math.ceil(geom.base_u_px + half)) + 1)
-    v_top = int(math.floor(geom.base_v_px)) + 1
-    v_bot = min(h, int(math.ceil(geom.base_v_px + geom.clamp_block_length_mm * s + margin)) + 1)
+    u_lo = max(0, int(math.floor(exit_u - half)))
+    u_hi = min(w, int(math.ceil(exit_u + half)) + 1)
+    v_top = int(math.floor(exit_v)) + 1
+    v_bot = min(h, int(math.ceil(exit_v + geom.clamp_block_length_mm * s + margin)) + 1)
     dark[max(0, v_top):v_bot, u_lo:u_hi] = 0.0
-    band_top = max(0, int(math.floor(geom.base_v_px - margin)))
+    band_top = max(0, int(math.floor(exit_v - margin)))
     corridor = robot_width_px
-    left_hi = max(u_lo, int(math.floor(geom.base_u_px - corridor)))
-    right_lo = min(u_hi, int(math.ceil(geom.base_u_px + corridor)) + 1)
+    left_hi = max(u_lo, int(math.floor(exit_u - corridor)))
+    right_lo = min(u_hi, int(math.ceil(exit_u + corridor)) + 1)
     dark[band_top:max(0, v_top), u_lo:left_hi] = 0.0
     dark[band_top:max(0, v_top), right_lo:u_hi] = 0.0
 
@@ -395,6 +411,9 @@ def _fit_tip_angle(xy: NDArray[np.float64], s_nom: NDArray[np.float64], window: 
 DELTA_DEGREE = 3
 """Degree of the polynomial offset of the band from the reference curve in the tip fit."""
 
+MAX_PIXEL_CORRECTION = math.radians(5.0)
+"""Largest accepted change of the tip angle by the pixel fit over the centreline estimate, rad."""
+
 BAND_MARGIN_PX = 2.0
 """Half-width of the band used by the tip fit beyond the robot's radius, px."""
 
@@ -447,9 +466,17 @@ def _pixel_tangent(dark: NDArray[np.float32], tip: NDArray[np.float64], theta_po
     v_hi = min(h, int(math.ceil(ref_v.max() + pad)) + 1)
     if u_lo >= u_hi or v_lo >= v_hi:
         return theta0, 0.0, math.inf
-    vv, uu = np.mgrid[v_lo:v_hi, u_lo:u_hi]
-    pu = uu.ravel().astype(np.float64)
-    pv = vv.ravel().astype(np.float64)
+    # candidate pixels: a fat rasterized band around the reference (geometry only, so the
+    # selection does not depend on the grey levels)
+    mask = np.zeros((v_hi - v_lo, u_hi - u_lo), np.uint8)
+    poly = np.stack([ref_u - u_lo, ref_v - v_lo], axis=-1)
+    cv2.polylines(mask, [np.round(poly * 16.0).astype(np.int32).reshape(-1, 1, 2)], False, 1,
+                  int(2.0 * (radius + BAND_MARGIN_PX + 2.5)), cv2.LINE_8, 4)
+    iv, iu = np.nonzero(mask)
+    iv += v_lo
+    iu += u_lo
+    pu = iu.astype(np.float64)
+    pv = iv.astype(np.float64)
     # foot points on the reference: projection on the tip tangent, then two Newton steps
     q = np.clip((pu - tip[0]) * bu[0] + (pv - tip[1]) * bv[0], 0.0, reach)
     for _ in range(2):
@@ -460,7 +487,7 @@ def _pixel_tangent(dark: NDArray[np.float32], tip: NDArray[np.float64], theta_po
     ev = pv - np.interp(q, q_ref, ref_v)
     delta = eu * np.interp(q, q_ref, nu) + ev * np.interp(q, q_ref, nv)
     taper = min(TAPER_PX, 0.5 * window)
-    wgt = dark[v_lo:v_hi, u_lo:u_hi].ravel().astype(np.float64)
+    wgt = dark[iv, iu].astype(np.float64)
     wgt *= _smooth_step(q / taper) * _smooth_step((window - q) / taper)
     in_window = (q > 0.0) & (q < window)
     half = radius + BAND_MARGIN_PX
@@ -546,9 +573,15 @@ def measure_tip(
     dark, bg_level = _darkness(gray, w_px)
     if bg_level < 16.0:
         return _invalid(f"image too dark: background {bg_level:.0f} grey levels (no backlight?)")
-    _remove_clamp(dark, spec, w_px)
-
     u0, v0 = float(spec.base_u_px), float(spec.base_v_px)
+    k_mat = np.array([[spec.focal_px, 0.0, (width - 1) / 2.0], [0.0, spec.focal_px, (height - 1) / 2.0], [0.0, 0.0, 1.0]])
+    start_u, start_v = u0, v0
+    if options.distortion is not None:
+        # the clamp exit is at the base pixel of the ideal image; find it in the distorted one
+        ray = np.array([[(u0 - k_mat[0, 2]) / k_mat[0, 0], (v0 - k_mat[1, 2]) / k_mat[1, 1], 1.0]])
+        seen = cv2.projectPoints(ray, np.zeros(3), np.zeros(3), k_mat, np.asarray(options.distortion))[0]
+        start_u, start_v = (float(x) for x in seen.reshape(2))
+    _remove_clamp(dark, spec, w_px, start_u, start_v)
     h = options.step_mm * s
     half_win = options.max_width_ratio * w_px + 2.0
     offs = np.arange(-half_win, half_win + 1e-9, 0.5)
@@ -559,10 +592,10 @@ def measure_tip(
     max_len_px = (1.5 * options.expected_length_mm * s) if options.expected_length_mm else 2.0 * (width + height)
     border = r_px + 1.0
     clamp_half = 0.5 * float(spec.clamp_block_width_mm) * s + r_px
-    clamp_u_lo, clamp_u_hi = u0 - clamp_half, u0 + clamp_half
+    clamp_u_lo, clamp_u_hi = start_u - clamp_half, start_u + clamp_half
 
-    pts_u = [u0]
-    pts_v = [v0]
+    pts_u = [start_u]
+    pts_v = [start_v]
     widths: list[float] = []
     peaks: list[float] = []
     theta = 0.0  # angle of the last chord (rad), starts along the clamp
@@ -571,10 +604,9 @@ def measure_tip(
     ref = math.nan  # robot darkness (median of cross-section peaks)
     tie_broken = False
 
-    def partial(k: int | None = None) -> NDArray[np.float64]:
-        uu = np.asarray(pts_u[:k])
-        vv = np.asarray(pts_v[:k])
-        return np.stack([(uu - u0) / s, (v0 - vv) / s], axis=-1)
+    def partial() -> NDArray[np.float64]:
+        uu, vv = np.asarray(pts_u), np.asarray(pts_v)
+        return np.stack([(uu - u0) / s, (v0 - vv) / s], axis=-1)  # mm (distorted if any)
 
     while True:
         th_pred = theta + kappa * h
@@ -589,7 +621,7 @@ def measure_tip(
                             np.array([[min(max(cv, 0.0), height - 1.0)]]))
             if float(probe[0, 0]) > 0.5 * ref:
                 return _invalid(f"robot leaves the frame at s = {s_px / s:.1f} mm", partial())
-        if s_px > 2.0 * w_px and clamp_u_lo <= cu <= clamp_u_hi and cv >= v0 - 0.5:
+        if s_px > 2.0 * w_px and clamp_u_lo <= cu <= clamp_u_hi and cv >= start_v - 0.5:
             return _invalid(f"robot runs into the clamp region at s = {s_px / s:.1f} mm", partial())
         prof3 = cv2.remap(dark, rows32 * du + offs32 * nu + cu, rows32 * dv + offs32 * nv + cv,
                           cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
@@ -706,11 +738,14 @@ def measure_tip(
     theta_poly = _fit_tip_angle(xy_img, s_nom / s, options.fit_window_mm, options.chord_mm)
     theta_poly_px = theta_poly / np.array([s * s, s, 1.0])  # same polynomial, arc length in px
     tip_angle, correction, rms_px = _pixel_tangent(dark, refined[-1], theta_poly_px, r_px, options.fit_window_mm * s)
+    fit_ok = math.isfinite(rms_px) and abs(correction) <= MAX_PIXEL_CORRECTION
+    if not fit_ok:  # the pixel fit failed or disagrees with the centreline: keep the chord estimate
+        tip_angle = float(theta_poly[-1])
 
     # ---- to the world frame (mm), undistorted
     uv = refined
     if options.distortion is not None:
-        k = np.array([[spec.focal_px, 0.0, (width - 1) / 2.0], [0.0, spec.focal_px, (height - 1) / 2.0], [0.0, 0.0, 1.0]])
+        k = k_mat
         criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-10)
         dtip = np.array([-math.sin(tip_angle), -math.cos(tip_angle)])
         both = np.vstack([uv, uv[-1:] + dtip])
@@ -737,7 +772,7 @@ def measure_tip(
     widths_arr = np.asarray(widths)
     width_q = float(np.mean(np.abs(widths_arr / w_px - 1.0) < 0.3))
     contrast_q = min(1.0, ref / 0.5)
-    fit_q = math.exp(-max(0.0, rms - 0.6) / 0.2)
+    fit_q = math.exp(-max(0.0, rms - 0.6) / 0.2) if fit_ok else 0.3
     confidence = contrast_q * width_q * fit_q * length_q * (0.5 if tie_broken else 1.0)
     return TipResult(
         valid=True,
