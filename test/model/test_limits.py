@@ -137,3 +137,24 @@ def test_discretizations_converge_to_the_elastica_at_their_order(
     for errs in (tip_err, max_err):
         orders = ref.observed_orders(ns, errs)
         assert np.all(np.abs(orders - order) < tol.order_tol), (name, orders)
+
+
+@pytest.mark.parametrize("name", ["paper", "trapezoid"])
+def test_convergence_study_all_patterns(name: str, tol, ref) -> None:
+    """Study: every named pattern at psi_tip = 90 deg, three field directions, n = 20 .. 640."""
+    ns = [20, 40, 80, 160, 320, 640]
+    for pattern in ("uniform", "linear", "square", "exponential", "sinusoidal"):
+        base = Robot(pattern=Pattern(pattern, float(np.radians(90))))
+        for phi in np.radians([45.0, 100.0, -130.0]):
+            sol = continuum.solve_elastica(base, phi, guess_n=800)
+            if name == "paper" and abs(np.gradient(sol.theta, sol.s)[0]) < 0.1:
+                # the paper rod's first-order term is proportional to the clamp moment theta'(0);
+                # where it (nearly) vanishes (sinusoidal at 45 deg: -0.014) the order is erratic
+                continue
+            # max-norm over the nodes (the tip error alone can cross zero for some patterns)
+            errs = []
+            for n in ns:
+                robot = base.with_(n=n, discretization=name)
+                errs.append(np.abs(equilibrium(robot, phi).theta - sol(robot.s_nodes)).max())
+            orders = ref.observed_orders(ns, errs)
+            assert np.all(np.abs(orders - DISCRETIZATIONS[name].order) < tol.order_tol), (pattern, phi, orders)

@@ -38,8 +38,9 @@ class Tolerances:
     """Angles (rad) of minimize(n_free) vs scipy.optimize.minimize (gtol 1e-12)."""
     max_minimize_iterations: int = 50
     """minimize from straight, default robot, random phi (measured max: 10)."""
-    reference_sweep_solves: int = 280
-    """respond() 0 -> 360 -> -360 -> 0 deg in 0.5 deg: measured 141 solves; ~2x."""
+    reference_sweep_solves: int = 90
+    """respond() 0 -> 360 -> -360 -> 0 deg in 0.5 deg, default robot: measured 42 solves at
+    12f4437 (141 at 5366b09); ~2x."""
 
     # --- physics -------------------------------------------------------------------
     linear_theory_rel_per_lambda: float = 1.01
