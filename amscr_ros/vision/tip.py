@@ -645,9 +645,27 @@ def measure_tip(
             ((abs(0.5 * (a + b) - centre_idx) * 0.5, a, b, t) for a, b, t in runs if (b - a) * 0.5 >= 0.5 * w_px),
             key=lambda c: c[0],
         )
-        if not cands or cands[0][0] > 0.8 * w_px:
-            break  # the robot ends here
-        dist, a, b, touches = cands[0]
+        near = [c for c in cands if c[0] <= 1.5 * w_px]
+        if len(near) > 1 and near[1][0] - near[0][0] < 0.5 * w_px:
+            # two separate dark runs equally close to the predicted path: a fork
+            if previous_tip_angle_rad is None or not math.isfinite(previous_tip_angle_rad):
+                return _invalid(f"centreline ambiguous at s = {s_px / s:.1f} mm: two branches", partial())
+            best = None
+            for cand in near[:2]:
+                off = (0.5 * (cand[1] + cand[2]) - centre_idx) * 0.5
+                qu, qv = cu + off * nu, cv + off * nv
+                th2 = theta + _wrap(math.atan2(-(qu - pts_u[-1]), -(qv - pts_v[-1])) - theta)
+                score = abs(th2 - previous_tip_angle_rad)
+                if best is None or score < best[0]:
+                    best = (score, cand)
+            assert best is not None
+            chosen = best[1]
+            tie_broken = True
+        elif near and near[0][0] <= 0.8 * w_px:
+            chosen = near[0]
+        else:
+            break  # nothing dark on the predicted path: the robot ends here
+        _, a, b, touches = chosen
         width_px = (b - a) * 0.5
         if touches or width_px > options.max_width_ratio * w_px:
             return _invalid(
@@ -655,22 +673,6 @@ def measure_tip(
                 "(robot touches itself or a dark object)",
                 partial(),
             )
-        if len(cands) > 1 and cands[1][0] - dist < 0.5 * w_px and cands[1][0] <= 0.8 * w_px:
-            # two separate dark runs equally close to the predicted path
-            if previous_tip_angle_rad is None or not math.isfinite(previous_tip_angle_rad):
-                return _invalid(f"centreline ambiguous at s = {s_px / s:.1f} mm: two branches", partial())
-            best = None
-            for _, a2, b2, _ in cands[:2]:
-                off = (0.5 * (a2 + b2) - centre_idx) * 0.5
-                qu, qv = cu + off * nu, cv + off * nv
-                th2 = theta + _wrap(math.atan2(-(qu - pts_u[-1]), -(qv - pts_v[-1])) - theta)
-                score = abs(th2 - previous_tip_angle_rad)
-                if best is None or score < best[0]:
-                    best = (score, a2, b2)
-            assert best is not None
-            _, a, b = best
-            width_px = (b - a) * 0.5
-            tie_broken = True
         off = _centroid(profile, a, b, r_px) * 0.5 - half_win
         qu, qv = cu + off * nu, cv + off * nv
         ddu, ddv = qu - pts_u[-1], qv - pts_v[-1]

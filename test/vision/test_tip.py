@@ -10,7 +10,15 @@ import cv2
 import numpy as np
 import pytest
 
-from amscr_ros.rig.camera import DEFAULT_CAMERA, CameraSpec, arc_shape, random_smooth_shape, render_robot, shape_from_angles
+from amscr_ros.rig.camera import (
+    DEFAULT_CAMERA,
+    CameraSpec,
+    arc_shape,
+    random_smooth_shape,
+    render_robot,
+    shape_from_angles,
+    world_to_pixel,
+)
 from amscr_ros.rig.camera_effects import (
     DefocusBlur,
     DroppedFrames,
@@ -32,6 +40,8 @@ EFFECTS_ANGLE_DEG = 2.0
 EFFECTS_RMS_DEG = 1.0
 EFFECTS_POSITION_MM = 0.3
 N_RANDOM = 40
+FUZZ_ANGLE_DEG = 3.0
+FUZZ_POSITION_MM = 0.5
 
 SPEC = DEFAULT_CAMERA
 
@@ -169,6 +179,44 @@ def test_lens_distortion_with_matching_coefficients():
         assert abs(angle) < 1.0 and pos < IDEAL_POSITION_MM
 
 
+def test_random_harsh_frames_are_right_or_refused():
+    # random mixes of strong effects: every frame is either refused with a reason or
+    # measured within FUZZ_ANGLE_DEG / FUZZ_POSITION_MM, never silently wrong, never raising
+    rng = np.random.default_rng(123)
+    valid = 0
+    for _ in range(60):
+        shape, tip = random_smooth_shape(rng, SPEC)
+        tx, ty = shape[-1] * 1e3
+        fx = []
+        if rng.random() < 0.7:
+            fx.append(SensorNoise(rng.uniform(0.0, 10.0)))
+        if rng.random() < 0.5:
+            fx.append(DefocusBlur(rng.uniform(0.0, 3.0)))
+        if rng.random() < 0.4:
+            fx.append(MotionBlur(rng.uniform(0.0, 8.0), rng.uniform(-180.0, 180.0)))
+        if rng.random() < 0.5:
+            fx.append(UnevenLighting(rng.uniform(0.0, 1.0), rng.uniform(-180.0, 180.0), rng.uniform(0.0, 0.6)))
+        if rng.random() < 0.3:
+            fx.append(Glare(tx + rng.uniform(-5, 5), ty + rng.uniform(-5, 5), rng.uniform(1, 6), rng.uniform(0, 200)))
+        if rng.random() < 0.3:
+            fx.append(Occluder(shape=str(rng.choice(["rect", "disc"])), x_mm=rng.uniform(-25, 25),
+                               y_mm=rng.uniform(-10, 28), width_mm=rng.uniform(0.5, 6), height_mm=rng.uniform(0.5, 6),
+                               grey=rng.uniform(0, 255)))
+        if rng.random() < 0.3:
+            fx.append(LensDistortion(k1=rng.uniform(-0.3, 0.1)))
+        img = apply_camera_effects(render_robot(shape, SPEC), fx, rng, 0.0)
+        d = distortion_coefficients(fx)
+        res = measure_tip(img, SPEC, options=TrackerOptions(distortion=tuple(d)) if d.any() else TrackerOptions())
+        if res.valid:
+            valid += 1
+            assert abs(math.degrees(res.tip_angle_rad - tip)) < FUZZ_ANGLE_DEG, fx
+            assert math.hypot(res.tip_x_mm - tx, res.tip_y_mm - ty) < FUZZ_POSITION_MM, fx
+            assert 0.0 < res.confidence <= 1.0
+        else:
+            assert res.reason
+    assert valid >= 50
+
+
 # ------------------------------------------------------------- unusable frames
 def test_occluded_tip_is_refused():
     shape = arc_shape(math.radians(60.0))
@@ -241,6 +289,23 @@ def test_curled_into_itself_or_the_clamp():
     assert_invalid(measure_tip(render_robot(curl, SPEC), SPEC), "ambiguous")
     into_clamp = arc_shape(math.radians(300.0))
     assert_invalid(measure_tip(render_robot(into_clamp, SPEC), SPEC), "clamp")
+
+
+def test_previous_angle_breaks_a_fork():
+    # a Y: straight to 15 mm, then two symmetric 10 mm branches at +-35 deg
+    from amscr_ros.rig.camera import _draw_rod
+
+    a = math.radians(35.0)
+    fork = np.array([0.0, 0.015])
+    img = render_robot(np.vstack([[0.0, 0.0], fork, fork + 0.010 * np.array([-math.sin(a), math.cos(a)])]), SPEC)
+    other = world_to_pixel(np.vstack([fork, fork + 0.010 * np.array([math.sin(a), math.cos(a)])]), SPEC)
+    _draw_rod(img, other, 0.5 * SPEC.robot_width_mm * SPEC.px_per_mm, SPEC.robot_grey)
+    options = TrackerOptions(expected_length_mm=None)
+    assert_invalid(measure_tip(img, SPEC, options=options), "two branches")
+    for sign in (1.0, -1.0):
+        res = measure_tip(img, SPEC, previous_tip_angle_rad=sign * a, options=options)
+        assert res.valid and math.degrees(res.tip_angle_rad) == pytest.approx(sign * 35.0, abs=IDEAL_ANGLE_DEG)
+        assert res.confidence <= 0.5
 
 
 # ------------------------------------------------------------------ options
