@@ -3,8 +3,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -354,7 +356,9 @@ def test_tracker_does_not_import_the_rig_or_ros():
         "bad = [m for m in sys.modules if m.startswith(('amscr_ros.rig', 'rclpy'))];"
         "assert not bad, bad"
     )
-    subprocess.run([sys.executable, "-c", code], check=True)
+    root = Path(__file__).resolve().parents[2]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")])}
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=root, env=env)
 
 
 def test_bench_tracker_reports_timing_without_asserting_it():
