@@ -41,6 +41,7 @@ from numpy.typing import NDArray
 
 from amscr_ros.rig.camera import DEFAULT_CAMERA, CameraError, CameraSpec, camera_matrix, world_to_pixel
 from amscr_ros.rig.scene import check_number, check_parameter, register_effect
+from amscr_ros.vision.cv_compat import undistort_pixels
 
 __all__ = [
     "CAMERA_EFFECT_ORDER",
@@ -283,9 +284,8 @@ def _distortion_maps(camera: CameraSpec, coeffs: tuple[float, ...], shape: tuple
     h, w = shape[:2]
     k = camera_matrix(camera)
     vv, uu = np.mgrid[0:h, 0:w].astype(np.float64)
-    pts = np.stack([uu.ravel(), vv.ravel()], axis=-1).reshape(-1, 1, 2)
-    criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-10)
-    ideal = cv2.undistortPoints(pts, k, np.asarray(coeffs), P=k, criteria=criteria).reshape(h, w, 2)
+    pts = np.stack([uu.ravel(), vv.ravel()], axis=-1)
+    ideal = undistort_pixels(pts, k, coeffs).reshape(h, w, 2)
     map_x = ideal[..., 0].astype(np.float32)
     map_y = ideal[..., 1].astype(np.float32)
     return cv2.convertMaps(map_x, map_y, cv2.CV_16SC2)

@@ -58,6 +58,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from amscr_ros.vision.cv_compat import undistort_pixels
 from amscr_ros.vision.errors import TrackerOptionsError
 
 __all__ = ["CameraGeometry", "TipResult", "TrackerOptions", "measure_tip"]
@@ -747,12 +748,8 @@ def measure_tip(
     # ---- to the world frame (mm), undistorted
     uv = refined
     if options.distortion is not None:
-        k = k_mat
-        criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-10)
         dtip = np.array([-math.sin(tip_angle), -math.cos(tip_angle)])
-        both = np.vstack([uv, uv[-1:] + dtip])
-        both = cv2.undistortPoints(both.reshape(-1, 1, 2), k, np.asarray(options.distortion), P=k,
-                                   criteria=criteria).reshape(-1, 2).astype(np.float64)
+        both = undistort_pixels(np.vstack([uv, uv[-1:] + dtip]), k_mat, options.distortion)
         uv, ahead = both[:-1], both[-1]
         du_t, dv_t = ahead - uv[-1]
         tip_angle = tip_angle + _wrap(math.atan2(-du_t, -dv_t) - tip_angle)
