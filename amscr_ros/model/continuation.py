@@ -101,8 +101,8 @@ class AdvanceResult:
     events : list of BranchEvent
         In the order met.
     samples : dict of arrays
-        With ``record``: ``member``, ``t``, ``phi``, ``lam``, ``tip`` of every accepted
-        state (including the start), in the order accepted.
+        With ``record``: ``member``, ``t``, ``phi``, ``lam``, ``tip`` and ``theta`` (the
+        whole state) of every accepted state (including the start), in the order accepted.
     steps : int
         Lock-step iterations used.
     """
@@ -187,7 +187,7 @@ def advance(
         idx = np.flatnonzero(unstable)
         _relax(theta, idx, t[idx], t[idx], path, options, events, stop_at_fold=False)
     if record:
-        rec.append((everyone, t.copy(), phi_c, lam_c, theta[:, -1].copy()))
+        rec.append((everyone, t.copy(), phi_c, lam_c, theta[:, -1].copy(), theta.copy()))
 
     t_fail = np.full(bsz, np.inf)  # first failed path fraction beyond t: a bracket
     steps = 0
@@ -225,7 +225,7 @@ def advance(
             h[cleared] = np.maximum(t_try[ok][verify[ok]] - t_now[ok][verify[ok]], 4.0 * h_min[cleared])
             done[sel] = t_try[ok] >= 1.0
             if record:
-                rec.append((sel, t_try[ok], phi_t[ok], lam_t[ok], corr.theta[ok, -1]))
+                rec.append((sel, t_try[ok], phi_t[ok], lam_t[ok], corr.theta[ok, -1], corr.theta[ok]))
         failed = ~ok
         if np.any(failed):
             fresh = failed & ~bracketed
@@ -268,10 +268,10 @@ def advance(
                     h[fold] = h_max[fold]
                     done[fold] = t_f >= 1.0
                     if record:
-                        rec.append((fold, t_f, phi_f, lam_f, theta[fold, -1].copy()))
+                        rec.append((fold, t_f, phi_f, lam_f, theta[fold, -1].copy(), theta[fold].copy()))
     samples: dict[str, Array] = {}
     if record:
-        keys = ("member", "t", "phi", "lam", "tip")
+        keys = ("member", "t", "phi", "lam", "tip", "theta")
         cols = list(zip(*rec))
         samples = {k: np.concatenate(v) for k, v in zip(keys, cols)}
         samples["member"] = samples["member"].astype(np.int64)

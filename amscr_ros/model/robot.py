@@ -19,7 +19,7 @@ from amscr_ros.model.patterns import Pattern
 MU0 = 4e-7 * np.pi
 """Vacuum permeability (T m / A); the classical value, within 1e-9 of CODATA."""
 
-DEFAULT_MAGNETIZATION_A_PER_M = 45479.56286
+DEFAULT_MAGNETIZATION_A_PER_M = 45479.64768
 """Magnetization of the shipped default robot (A/m), calibrated so that the ``paper``
 discretization with n = 10 gives theta_max = 123 deg for the uniform pattern at 30 kA/m
 (model.md). Reproduce with ``amscr calibrate --target-deg 123``; test/model/test_design.py

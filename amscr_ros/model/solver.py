@@ -257,8 +257,10 @@ def _line_search(
     """Armijo backtracking, batched; returns the new states and which members moved."""
     e0 = E.total_energy(th, a, m)
     slope = np.sum(g * p, axis=1)
-    # a non-descent direction (round-off) is replaced by steepest descent
-    bad = slope >= 0.0
+    # an ascent direction is replaced by steepest descent; a slope at round-off level is
+    # kept (an escape along negative curvature from an exact saddle has slope ~ 0 and
+    # descends through the curvature term)
+    bad = slope > 1e-12 * (1.0 + np.abs(e0))
     if np.any(bad):
         p = p.copy()
         p[bad] = -g[bad]

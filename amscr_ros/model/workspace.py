@@ -9,8 +9,9 @@ snap. The usable workspace is +-max(|theta_max-|, |theta_max+|).
 Two engines give the same numbers: :func:`workspace` follows one robot with speculative
 batching (:func:`~amscr_ros.model.continuation.follow`); :func:`workspace_batch` runs
 many robots in lock-step (:func:`~amscr_ros.model.continuation.advance`) for design scans.
-Extremes between samples are refined with the parabola through the three samples around
-the largest one.
+Extremes between samples start from the parabola through the three samples around the
+largest one and are then solved exactly (Newton on d tip / d phi = 0, see
+:func:`refine_peaks`).
 """
 from __future__ import annotations
 
@@ -85,6 +86,53 @@ class Workspace:
         }
 
 
+def refine_peaks(
+    theta: Array, phi: Array, lo: Array, hi: Array, psi: Array, weights: Array, lam: Array, *,
+    max_iter: int = 10, tol: float = 1e-12,
+) -> tuple[Array, Array, NDArray[np.bool_]]:
+    """Exact extremes of the tip angle along branches: Newton on d tip / d phi = 0.
+
+    With t = d theta / d phi = H^-1 (mu cos c) and, differentiating g = 0 twice,
+    t' = -H^-1 (mu sin c (1 - t)^2), each member iterates phi <- phi - t_n / t'_n from its
+    parabola vertex, staying inside its sample bracket [lo, hi] (batched: (B,) phi,
+    (B, n) theta and psi). Returns phi*, the tip angle there, and which members converged.
+    """
+    from amscr_ros.model import energy as E
+    from amscr_ros.model.linalg import factor_and_solve
+    from amscr_ros.model.solver import newton_correct
+
+    theta = np.array(theta, dtype=np.float64, copy=True)
+    phi = np.array(phi, dtype=np.float64, copy=True)
+    bsz, n = theta.shape
+    wn = np.asarray(weights, dtype=np.float64) / n**2
+    mu = np.asarray(lam, dtype=np.float64)[:, None] * wn
+    kd = E.stiffness_diagonal(n)
+    ok = np.zeros(bsz, dtype=bool)
+    for _ in range(max_iter):
+        alpha = phi[:, None] - psi
+        corr = newton_correct(theta, alpha, mu)
+        theta = corr.theta
+        c = alpha - theta
+        co, si = np.cos(c), np.sin(c)
+        hd = kd + mu * co
+        both, _ = factor_and_solve(np.vstack([hd, hd]), np.vstack([mu * co, -mu * si]))
+        t = both[:bsz]
+        # t' = H^-1 (-mu sin c (1 - t)^2): solve with the same matrix
+        tp, _ = factor_and_solve(hd, -mu * si * (1.0 - t) ** 2)
+        step = -t[:, -1] / np.where(tp[:, -1] == 0.0, np.inf, tp[:, -1])
+        new = np.clip(phi + step, lo, hi)
+        theta = theta + (new - phi)[:, None] * t
+        moved = np.abs(new - phi)
+        phi = new
+        ok = corr.converged & (moved <= tol)
+        if np.all(ok):
+            break
+    alpha = phi[:, None] - psi
+    final = newton_correct(theta, alpha, mu)
+    inside = (phi > np.minimum(lo, hi)) & (phi < np.maximum(lo, hi))
+    return phi, final.theta[:, -1], ok & final.converged & inside
+
+
 def refine_extreme(x: Array, y: Array, *, maximum: bool) -> tuple[float, float]:
     """Extreme of sampled y(x): the sample, improved by a parabola through its neighbours.
 
@@ -143,6 +191,13 @@ def workspace(
         else:
             snap_phi = snap_tip = float("nan")
         x_ext, y_ext = refine_extreme(ph, tips, maximum=sign > 0)
+        k = int(np.argmax(tips if sign > 0 else -tips))
+        if 0 < k < res.reached - 1:
+            px, py, good = refine_peaks(res.theta[k][None, :], np.array([x_ext]), np.array([min(ph[k - 1], ph[k + 1])]),
+                                        np.array([max(ph[k - 1], ph[k + 1])]), robot.psi[None, :], robot.weights,
+                                        np.array([robot.lam]))
+            if good[0]:
+                x_ext, y_ext = float(px[0]), float(py[0])
         sides.append((x_ext, y_ext, snap_phi, snap_tip))
     (pp, tp, sp, stp), (pm, tm, sm, stm) = sides
     return Workspace(robot.lam, float(start[-1]), tp, tm, pp, pm, sp, stp, sm, stm)
@@ -199,14 +254,29 @@ def workspace_batch(
             snap_phi[ev.member] = ev.phi
             snap_tip[ev.member] = ev.tip_before
     order = np.lexsort((smp["t"], smp["member"]))
-    mem, ph, tip = smp["member"][order], smp["phi"][order], smp["tip"][order]
+    mem, ph, tip, ths = smp["member"][order], smp["phi"][order], smp["tip"][order], smp["theta"][order]
     bounds = np.searchsorted(mem, np.arange(nside * bsz + 1))
+    # interior extremes: parabola vertex first, then Newton on d tip / d phi = 0 (batched)
+    peak = {"m": [], "theta": [], "x": [], "lo": [], "hi": []}
     for m in range(nside * bsz):
         x = ph[bounds[m]:bounds[m + 1]]
         y = tip[bounds[m]:bounds[m + 1]]
+        maximum = sides[m // bsz] > 0
+        k = int(np.argmax(y if maximum else -y))
         if np.isfinite(snap_phi[m]):
             x, y = np.append(x, snap_phi[m]), np.append(y, snap_tip[m])
-        ext[m] = refine_extreme(x, y, maximum=sides[m // bsz] > 0)[1]
+        xv, ext[m] = refine_extreme(x, y, maximum=maximum)
+        if 0 < k < bounds[m + 1] - bounds[m] - 1 and (y[k] >= y.max() if maximum else y[k] <= y.min()):
+            peak["m"].append(m)
+            peak["theta"].append(ths[bounds[m] + k])
+            peak["x"].append(xv)
+            peak["lo"].append(min(x[k - 1], x[k + 1]))
+            peak["hi"].append(max(x[k - 1], x[k + 1]))
+    if peak["m"]:
+        idx = np.asarray(peak["m"])
+        _, ptip, good = refine_peaks(np.asarray(peak["theta"]), np.asarray(peak["x"]), np.asarray(peak["lo"]),
+                                     np.asarray(peak["hi"]), psi2[idx], weights, lam2[idx])
+        ext[idx[good]] = ptip[good]
     by_side = {s: slice(i * bsz, (i + 1) * bsz) for i, s in enumerate(sides)}
     nan = np.full(bsz, np.nan)
 

@@ -4,7 +4,7 @@
 
     name: conventional
     description: Uniformly magnetized robot of the reference study (CMSCR).
-    pattern: {name: uniform}            # or {name: linear, tip_deg: 102.1}, {name: custom, samples_deg: [...]}
+    pattern: {name: uniform}            # or {name: linear, tip_deg: 102.4}, {name: custom, samples_deg: [...]}
     n: 10
     discretization: paper
     params:                              # physical units; lengths in mm as the keys say
@@ -13,7 +13,7 @@
       thickness_mm: 1.0
       free_length_mm: 25.0
       clamped_length_mm: 5.0
-      magnetization_a_per_m: 45479.56286
+      magnetization_a_per_m: 45479.64768
       field_a_per_m: 30000.0
 """
 from __future__ import annotations

@@ -13,5 +13,5 @@ params:
   thickness_mm: 1.0
   free_length_mm: 25.0
   clamped_length_mm: 5.0
-  magnetization_a_per_m: 45479.56286
+  magnetization_a_per_m: 45479.64768
   field_a_per_m: 30000.0

@@ -58,16 +58,7 @@ def test_straight_saddle_at_phi_pi_relaxes_to_positive_buckled_state(
     _check_saddle_relaxation(discretization, n, factor, np.pi, tol, ref)
 
 
-NEGATIVE_PI_BUG = pytest.mark.xfail(strict=True, reason=(
-    "BUG: solver.minimize / _line_search: equilibrium(Robot(), -np.pi) stays at the straight "
-    "saddle (stable=False, converged=False, 'maximum number of iterations reached', tip -1.1e-10 "
-    "rad; +np.pi gives the buckled tip +2.114 rad). At phi = -pi the gradient at straight is "
-    "+mu * 1.2e-16, the negative-curvature escape 0.1 v has slope g.p ~ +1e-18 >= 0, and "
-    "_line_search then replaces it by steepest descent -g ~ 1e-17: no progress in 500 iterations"))
-
-
-@pytest.mark.parametrize("phi", [3 * np.pi, pytest.param(-np.pi, marks=NEGATIVE_PI_BUG),
-                                 pytest.param(-3 * np.pi, marks=NEGATIVE_PI_BUG), 21 * np.pi])
+@pytest.mark.parametrize("phi", [3 * np.pi, -np.pi, -3 * np.pi, 21 * np.pi])
 def test_straight_saddle_at_other_odd_multiples_of_pi(phi: float, tol, ref) -> None:
     """The field behind the robot, written as -pi, 3 pi, ...: the same saddle, the same answer."""
     _check_saddle_relaxation("paper", 10, 2.0, phi, tol, ref)

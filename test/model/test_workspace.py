@@ -87,12 +87,6 @@ def test_workspace_extremes_match_a_dense_sweep_at_fine_sampling(robot: Robot, t
     assert ws.phi_at_max_plus == pytest.approx(phi_top, abs=np.radians(0.01))
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG (precision): workspace.refine_extreme fits a parabola through 1 deg samples, error "
-    "O(h^3): workspace(Robot()).max_plus = 2.1467549799 rad (123.00000 deg) but the branch's true "
-    "maximum (0.001 deg sweep, or workspace(step_rad=radians(0.01))) is 2.1467516432 rad "
-    "(122.99981 deg): 3.3e-6 rad = 1.9e-4 deg too high, so the shipped calibration to 123 deg is "
-    "itself off by 1.9e-4 deg"))
 def test_workspace_extreme_at_the_default_step_is_accurate(robot: Robot, tol) -> None:
     ws = workspace(robot)
     top, _ = _dense_max_plus(robot, ws.snap_plus_phi)
