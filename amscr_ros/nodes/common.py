@@ -107,3 +107,57 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
             node.destroy_node()
         rclpy.try_shutdown()
     return status
+
+
+def camera_parameters(node: Node, *, robot_width_mm: float = 1.0, fps: float = 30.0) -> Any:
+    """Declare the read-only camera parameters (defaults of :data:`~amscr_ros.rig.camera.DEFAULT_CAMERA`).
+
+    Shared by rig_sim and the tracker so that both describe the camera with the same
+    names and defaults. Returns the validated :class:`CameraSpec` (CameraError if not).
+    """
+    from amscr_ros.rig.camera import DEFAULT_CAMERA, CameraSpec
+
+    d = DEFAULT_CAMERA
+    f, i = float_param, int_param
+    return CameraSpec(
+        width_px=i(node, "width_px", d.width_px, "image width, px", low=16, high=10000, read_only=True),
+        height_px=i(node, "height_px", d.height_px, "image height, px", low=16, high=10000, read_only=True),
+        fps=fps,
+        px_per_mm=f(node, "px_per_mm", d.px_per_mm, "scale in the robot plane, px/mm", low=1e-3, high=1000.0,
+                    read_only=True),
+        base_u_px=f(node, "base_u_px", d.base_u_px, "column of the clamp exit, px", low=0.0, high=10000.0,
+                    read_only=True),
+        base_v_px=f(node, "base_v_px", d.base_v_px, "row of the clamp exit, px", low=0.0, high=10000.0,
+                    read_only=True),
+        focal_px=f(node, "focal_px", d.focal_px, "pinhole focal length, px", low=1e-3, high=1e6, read_only=True),
+        robot_width_mm=f(node, "robot_width_mm", robot_width_mm, "in-plane width of the robot, mm",
+                         low=1e-3, high=10.0, read_only=True),
+        clamp_length_mm=f(node, "clamp_length_mm", d.clamp_length_mm, "clamped length drawn below the exit, mm",
+                          low=0.0, high=100.0, read_only=True),
+        clamp_block_width_mm=f(node, "clamp_block_width_mm", d.clamp_block_width_mm, "clamp block width, mm",
+                               low=1e-3, high=100.0, read_only=True),
+        clamp_block_length_mm=f(node, "clamp_block_length_mm", d.clamp_block_length_mm, "clamp block length, mm",
+                                low=1e-3, high=100.0, read_only=True),
+        background_grey=i(node, "background_grey", d.background_grey, "background grey level", low=0, high=255,
+                          read_only=True),
+        robot_grey=i(node, "robot_grey", d.robot_grey, "robot grey level", low=0, high=255, read_only=True),
+        clamp_grey=i(node, "clamp_grey", d.clamp_grey, "clamp block grey level", low=0, high=255, read_only=True),
+    )
+
+
+def publish(node: Node, publisher: Any, msg: Any) -> bool:
+    """Publish ``msg`` unless the node's context is shutting down; True if published.
+
+    A timer or subscription callback that is running when Ctrl-C / SIGTERM shuts the
+    context down would otherwise fail with "publisher's context is invalid" and turn a
+    clean stop into a traceback. Any failure while the context is still valid is raised.
+    """
+    if not node.context.ok():
+        return False
+    try:
+        publisher.publish(msg)
+    except Exception:
+        if node.context.ok():
+            raise
+        return False
+    return True

@@ -109,3 +109,88 @@ def tip_measurement(result: Any, header: Any) -> TipMeasurement:
     msg.tip_y_mm = float(result.tip_y_mm) if result.valid else nan
     msg.confidence = float(result.confidence) if result.valid else 0.0
     return msg
+
+
+# ------------------------------------------------------------------------ camera
+_IMAGE_CHANNELS = {"mono8": 1, "8UC1": 1, "bgr8": 3, "rgb8": 3, "8UC3": 3, "bgra8": 4, "rgba8": 4, "8UC4": 4}
+"""8-bit encodings the tracker can read, with their channel counts (sensor_msgs/image_encodings)."""
+
+
+def image_mono8(image: NDArray[np.uint8], stamp: Time, frame_id: str = "camera") -> Any:
+    """sensor_msgs/Image (mono8) from a (H, W) uint8 frame."""
+    import array
+
+    from sensor_msgs.msg import Image
+
+    img = np.ascontiguousarray(image, dtype=np.uint8)
+    if img.ndim != 2:
+        raise ValueError(f"image must be a (H, W) uint8 array for mono8, got shape {img.shape}")
+    msg = Image()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.height, msg.width = int(img.shape[0]), int(img.shape[1])
+    msg.encoding = "mono8"
+    msg.is_bigendian = 0
+    msg.step = int(img.shape[1])
+    msg.data = array.array("B", img.tobytes())
+    return msg
+
+
+def image_array(msg: Any) -> tuple[NDArray[np.uint8] | None, str]:
+    """The pixels of a sensor_msgs/Image as (H, W) or (H, W, C) uint8 (BGR order), or None and why.
+
+    Reads 8-bit mono, BGR(A) and RGB(A) (RGB is reordered to BGR, as OpenCV expects);
+    any other encoding, an empty frame or a buffer shorter than ``step * height`` gives
+    None and a one-line reason. Never raises for a bad message.
+    """
+    enc = str(msg.encoding)
+    channels = _IMAGE_CHANNELS.get(enc)
+    if channels is None:
+        return None, f"unsupported image encoding {enc!r}; supported: {', '.join(_IMAGE_CHANNELS)}"
+    h, w, step = int(msg.height), int(msg.width), int(msg.step)
+    if h == 0 or w == 0:
+        return None, f"empty image ({w} x {h} px)"
+    if step < w * channels:
+        return None, f"image step {step} B is less than width {w} x {channels} channel(s)"
+    buf = np.frombuffer(msg.data, dtype=np.uint8)
+    if buf.size < step * h:
+        return None, f"image data has {buf.size} B, expected step x height = {step * h} B"
+    rows = buf[: step * h].reshape(h, step)[:, : w * channels]
+    img = rows.reshape(h, w) if channels == 1 else rows.reshape(h, w, channels)
+    if enc in ("rgb8", "rgba8"):
+        img = img[..., [2, 1, 0]] if channels == 3 else img[..., [2, 1, 0, 3]]
+    return np.ascontiguousarray(img), ""
+
+
+def compressed_image_array(msg: Any) -> tuple[NDArray[np.uint8] | None, str]:
+    """Decode a sensor_msgs/CompressedImage (JPEG, PNG, ...) with OpenCV, or None and why."""
+    import cv2
+
+    buf = np.frombuffer(msg.data, dtype=np.uint8)
+    if buf.size == 0:
+        return None, f"empty compressed image (format {str(msg.format)!r})"
+    try:
+        img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+    except cv2.error as err:  # corrupt headers can raise instead of returning None
+        return None, f"compressed image (format {str(msg.format)!r}) failed to decode: {str(err).strip()}"
+    if img is None:
+        return None, f"compressed image (format {str(msg.format)!r}, {buf.size} B) failed to decode"
+    if img.dtype != np.uint8:
+        return None, f"compressed image decodes to {img.dtype}, expected 8-bit"
+    return img, ""
+
+
+def camera_info(info: dict[str, Any], stamp: Time, frame_id: str = "camera") -> Any:
+    """sensor_msgs/CameraInfo from :func:`amscr_ros.rig.camera.camera_info`'s dict."""
+    from sensor_msgs.msg import CameraInfo
+
+    msg = CameraInfo()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.width, msg.height = int(info["width"]), int(info["height"])
+    msg.distortion_model = str(info["distortion_model"])
+    msg.d = [float(v) for v in np.asarray(info["d"], dtype=np.float64).ravel()]
+    msg.k = [float(v) for v in np.asarray(info["k"], dtype=np.float64).ravel()]
+    msg.r = [float(v) for v in np.asarray(info["r"], dtype=np.float64).ravel()]
+    msg.p = [float(v) for v in np.asarray(info["p"], dtype=np.float64).ravel()]
+    return msg
