@@ -110,3 +110,47 @@ def shape_points(theta: NDArray[np.float64], length_m: float, discretization: st
     pts[..., 1:, 0] = np.cumsum(dx, axis=-1)
     pts[..., 1:, 1] = np.cumsum(dy, axis=-1)
     return pts
+
+
+def smooth_shape_points(
+    theta: NDArray[np.float64], length_m: float, discretization: str = "paper", *, samples: int = 201
+) -> NDArray[np.float64]:
+    """A smooth centreline for drawing: the angle interpolated linearly along s.
+
+    The discrete angles are knots of a continuous tangent-angle profile theta(s): for
+    ``paper`` (0, 0), (s_i, theta_i) at the segment midpoints and (1, theta_n); for
+    ``trapezoid`` (0, 0) and (i/n, theta_i). Integrating the tangent along it gives a
+    curve with no corners whose tip tangent is exactly theta_n, which is what a camera
+    sees of a real rod (the polyline of :func:`shape_points` has corners every L/n).
+
+    Returns
+    -------
+    (..., samples, 2) array
+        Points (m) from the clamp (0, 0) to the tip.
+    """
+    theta = np.asarray(theta, dtype=np.float64)
+    n = theta.shape[-1]
+    disc = get_discretization(discretization)
+    nodes = disc.nodes(n)
+    if discretization == "paper":
+        knots_s = np.concatenate([[0.0], nodes, [1.0]])
+        knots = np.concatenate([np.zeros(theta.shape[:-1] + (1,)), theta, theta[..., -1:]], axis=-1)
+    else:
+        knots_s = np.concatenate([[0.0], nodes])
+        knots = np.concatenate([np.zeros(theta.shape[:-1] + (1,)), theta], axis=-1)
+    s = np.linspace(0.0, 1.0, samples)
+    flat = knots.reshape(-1, knots.shape[-1])
+    ang = np.stack([np.interp(s, knots_s, row) for row in flat]).reshape(theta.shape[:-1] + (samples,))
+    # exact integral of the tangent over each sub-interval with linearly varying angle
+    a0, a1 = ang[..., :-1], ang[..., 1:]
+    ds = length_m / (samples - 1)
+    da = a1 - a0
+    small = np.abs(da) < 1e-6
+    safe = np.where(small, 1.0, da)
+    # int (-sin a, cos a) over a linear ramp from a0 to a1, times ds
+    dx = np.where(small, -np.sin(0.5 * (a0 + a1)), (np.cos(a1) - np.cos(a0)) / safe) * ds
+    dy = np.where(small, np.cos(0.5 * (a0 + a1)), (np.sin(a1) - np.sin(a0)) / safe) * ds
+    pts = np.zeros(theta.shape[:-1] + (samples, 2))
+    pts[..., 1:, 0] = np.cumsum(dx, axis=-1)
+    pts[..., 1:, 1] = np.cumsum(dy, axis=-1)
+    return pts

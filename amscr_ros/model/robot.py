@@ -12,7 +12,7 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import NDArray
 
-from amscr_ros.model.discretization import get_discretization, shape_points
+from amscr_ros.model.discretization import get_discretization, shape_points, smooth_shape_points
 from amscr_ros.model.errors import ModelInputError, validate_choice, validate_int, validate_scalar
 from amscr_ros.model.patterns import Pattern
 
@@ -177,6 +177,10 @@ class Robot:
     def shape(self, theta: NDArray[np.float64]) -> NDArray[np.float64]:
         """(..., n + 1, 2) centreline points (m) of the angles ``theta`` (..., n)."""
         return shape_points(theta, self.params.free_length_m, self.discretization)
+
+    def smooth_shape(self, theta: NDArray[np.float64], *, samples: int = 201) -> NDArray[np.float64]:
+        """(..., samples, 2) corner-free centreline (m) for drawing, tip tangent theta_n."""
+        return smooth_shape_points(theta, self.params.free_length_m, self.discretization, samples=samples)
 
     def with_(self, **changes: object) -> Robot:
         """A copy with some fields changed (``dataclasses.replace``)."""
