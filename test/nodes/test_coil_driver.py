@@ -1,0 +1,204 @@
+"""coil_driver node: currents K^-1 H, the 20 A limit under any input, saturation, e-stop, watchdog, diagnostics."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+from rclpy.parameter import Parameter, parameter_dict_from_yaml_file  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
+from amscr_msgs.msg import CoilCurrents, FieldRequest, FieldState  # noqa: E402
+from amscr_ros.bags import topics  # noqa: E402
+from amscr_ros.config_paths import config_path  # noqa: E402
+from amscr_ros.nodes import common, convert  # noqa: E402
+from amscr_ros.nodes.coil_driver import CoilDriverNode  # noqa: E402
+from amscr_ros.rig.coils import in_plane_field, load_rig_config  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+LIMIT_A = 20.0
+SETTLED_A = 1e-6  # currents after the ramp (tau 2 ms, ideal backend), A
+FIELD = 30_000.0
+K_INV = load_rig_config().calibration.inverse
+
+
+def params(**values: object) -> list[Parameter]:
+    return [Parameter(name, value=value) for name, value in values.items()]
+
+
+def start_driver(graph, **overrides: object) -> CoilDriverNode:
+    values = {"ramp_tau_s": 0.002, "command_timeout_s": 10.0, **overrides}
+    node = graph.add(CoilDriverNode(context=graph.context, parameter_overrides=params(**values)))
+    probe = graph.probe
+    probe.listen(CoilCurrents, topics.COIL_CURRENTS, common.RELIABLE_QOS)
+    probe.listen(FieldState, topics.FIELD_APPLIED, common.RELIABLE_QOS)
+    probe.listen(DiagnosticArray, topics.DIAGNOSTICS, common.RELIABLE_QOS)
+    graph.request_pub = probe.node.create_publisher(FieldRequest, topics.FIELD_REQUEST, common.RELIABLE_QOS)
+    graph.start()
+    graph.wait_matched(graph.request_pub)
+    graph.wait_for(lambda: probe.last(topics.COIL_CURRENTS), what="first CoilCurrents")
+    return node
+
+
+def request(graph, magnitude: float, direction_rad: float) -> None:
+    stamp = graph.probe.node.get_clock().now().to_msg()
+    graph.request_pub.publish(convert.field_request(magnitude, direction_rad, stamp))
+
+
+def wait_currents(graph, expected: np.ndarray, tol: float = SETTLED_A, what: str = "currents") -> CoilCurrents:
+    def settled():
+        msg = graph.probe.last(topics.COIL_CURRENTS)
+        ok = msg is not None and np.allclose(msg.measured_a, expected, atol=tol, rtol=0.0)
+        return msg if ok else None
+
+    return graph.wait_for(settled, what=f"{what} {np.round(expected, 4).tolist()} A")
+
+
+def trigger(graph, node: CoilDriverNode, name: str) -> Trigger.Response:
+    client = graph.probe.node.create_client(Trigger, f"/{node.get_name()}/{name}")
+    return graph.call(client, Trigger.Request())
+
+
+def test_currents_equal_k_inverse_h(graph) -> None:
+    node = start_driver(graph)
+    assert node.driver.state.value == "enabled"  # auto_enable
+    for deg in (0.0, 60.0, -135.0, 400.0):
+        phi = math.radians(deg)
+        expected = K_INV @ in_plane_field(FIELD, phi)
+        request(graph, FIELD, phi)
+        msg = wait_currents(graph, expected)
+        np.testing.assert_allclose(msg.commanded_a, expected, atol=SETTLED_A)
+        np.testing.assert_allclose(msg.requested_a, expected, atol=1e-12)
+        assert msg.state == CoilCurrents.STATE_ENABLED and not msg.saturated and msg.saturation_scale == 1.0
+        # unwrapped near the request: 400 deg stays 400 deg (a wrapped 40 deg would never match)
+        applied = graph.wait_for(
+            lambda: (m := graph.probe.last(topics.FIELD_APPLIED)) and abs(m.direction_rad - phi) < 1e-6 and m,
+            what=f"applied field at {deg} deg")
+        assert applied.magnitude_a_per_m == pytest.approx(FIELD, abs=1e-2)
+        np.testing.assert_allclose([applied.field_a_per_m.x, applied.field_a_per_m.y, applied.field_a_per_m.z],
+                                   in_plane_field(FIELD, phi), atol=1e-2)
+
+
+def test_no_input_commands_more_than_the_limit(graph) -> None:
+    node = start_driver(graph)
+    good = K_INV @ in_plane_field(FIELD, math.radians(45.0))
+    request(graph, FIELD, math.radians(45.0))
+    wait_currents(graph, good)
+    bad = [(math.nan, 0.0), (math.inf, 0.0), (-math.inf, 0.0), (1e12, 0.3), (-FIELD, 0.0), (-1e-9, 0.0),
+           (60_000.0, 0.0), (FIELD, math.nan), (FIELD, math.inf), (1e308, -math.inf), (math.nan, math.nan)]
+    for i, (mag, phi) in enumerate(bad):  # one at a time: a burst could overflow the queue (depth 10)
+        request(graph, mag, phi)
+        graph.wait_for(lambda: node._rejected == i + 1, what=f"rejection of ({mag}, {phi})")
+    request(graph, 50_000.0, 0.0)  # the largest valid request: exactly 20 A on one coil
+    wait_currents(graph, K_INV @ in_plane_field(50_000.0, 0.0))
+    msgs = graph.probe.got(topics.COIL_CURRENTS)
+    commanded = np.array([m.commanded_a for m in msgs])
+    measured = np.array([m.measured_a for m in msgs])
+    assert np.all(np.isfinite(commanded)) and np.all(np.isfinite(measured))
+    assert np.max(np.abs(commanded)) <= LIMIT_A and np.max(np.abs(measured)) <= LIMIT_A
+    # between the good request and the last one nothing else was ever targeted
+    targets = {tuple(np.round(m.requested_a, 9)) for m in msgs}
+    allowed = {tuple(np.round(v, 9)) for v in (np.zeros(3), good, K_INV @ in_plane_field(50_000.0, 0.0))}
+    assert targets <= allowed
+
+
+def test_saturated_request_is_scaled_as_a_vector(graph, tmp_path: Path) -> None:
+    rig = tmp_path / "rig.yaml"
+    rig.write_text("max_field_a_per_m: 80000.0\n")
+    start_driver(graph, rig_config=str(rig))
+    phi = math.radians(30.0)
+    need = K_INV @ in_plane_field(80_000.0, phi)  # (-16, 27.7, 0) A
+    scale = LIMIT_A / np.max(np.abs(need))
+    request(graph, 80_000.0, phi)
+    msg = wait_currents(graph, need * scale)
+    assert msg.saturated and msg.saturation_scale == pytest.approx(scale, rel=1e-12)
+    assert np.max(np.abs(msg.commanded_a)) == pytest.approx(LIMIT_A, abs=SETTLED_A)
+    assert np.max(np.abs(msg.commanded_a)) <= LIMIT_A
+    hx, hy = 2500.0 * np.asarray(msg.commanded_a[:2])
+    assert math.atan2(-hx, hy) == pytest.approx(phi, abs=1e-6)  # direction kept
+    applied = graph.probe.last(topics.FIELD_APPLIED)
+    assert applied.direction_rad == pytest.approx(phi, abs=1e-6)
+    assert applied.magnitude_a_per_m == pytest.approx(80_000.0 * scale, rel=1e-6)
+    diag = graph.wait_for(lambda: (d := graph.probe.last(topics.DIAGNOSTICS)) and d.status[0].level
+                          == DiagnosticStatus.WARN and d, what="WARN diagnostics")
+    assert "saturated" in diag.status[0].message
+
+
+def test_emergency_stop_latches_until_reset_and_enable(graph) -> None:
+    node = start_driver(graph)
+    on = K_INV @ in_plane_field(FIELD, 0.5)
+    request(graph, FIELD, 0.5)
+    wait_currents(graph, on)
+    resp = trigger(graph, node, "emergency_stop")
+    assert resp.success and "emergency stop" in resp.message
+    assert np.all(node.driver.commanded_a == 0.0)  # zero at once, before the next step
+    graph.probe.clear(topics.COIL_CURRENTS)
+    graph.wait_for(lambda: len(graph.probe.got(topics.COIL_CURRENTS)) >= 5, what="CoilCurrents after e-stop")
+    request(graph, FIELD, 1.0)  # ignored while latched
+    resp = trigger(graph, node, "enable")
+    assert not resp.success and "reset" in resp.message
+    graph.wait_for(lambda: len(graph.probe.got(topics.COIL_CURRENTS)) >= 20, what="more CoilCurrents")
+    msgs = graph.probe.got(topics.COIL_CURRENTS)
+    assert all(m.state == CoilCurrents.STATE_ESTOP for m in msgs)
+    assert max(np.max(np.abs(m.commanded_a)) for m in msgs) == 0.0
+    diag = graph.wait_for(lambda: (d := graph.probe.last(topics.DIAGNOSTICS)) and d.status[0].level
+                          == DiagnosticStatus.ERROR and d, what="ERROR diagnostics")
+    assert "emergency stop" in diag.status[0].message
+    assert trigger(graph, node, "reset").success
+    assert node.driver.state.value == "disabled"
+    request(graph, FIELD, 1.0)
+    assert trigger(graph, node, "enable").success
+    request(graph, FIELD, 1.0)
+    wait_currents(graph, K_INV @ in_plane_field(FIELD, 1.0))
+    assert trigger(graph, node, "disable").success
+    wait_currents(graph, np.zeros(3), tol=0.0, what="zero after disable")
+
+
+def test_watchdog_ramps_to_zero_when_requests_stop(graph) -> None:
+    start_driver(graph, command_timeout_s=0.25, ramp_tau_s=0.01)
+    request(graph, FIELD, -1.0)
+    wait_currents(graph, K_INV @ in_plane_field(FIELD, -1.0), tol=0.1)  # ~45 ms after the request
+    msg = graph.wait_for(lambda: (m := graph.probe.last(topics.COIL_CURRENTS)) and m.watchdog_tripped and m,
+                         what="watchdog")
+    assert msg.state == CoilCurrents.STATE_ENABLED
+    wait_currents(graph, np.zeros(3), tol=1e-4, what="ramp to zero")
+    # a ramp, not a jump: intermediate values were published
+    mags = [np.max(np.abs(m.commanded_a)) for m in graph.probe.got(topics.COIL_CURRENTS) if m.watchdog_tripped]
+    assert any(1e-3 < v < 10.0 for v in mags)
+
+
+def test_diagnostics_and_parameters(graph) -> None:
+    node = start_driver(graph)
+    diag = graph.wait_for(lambda: graph.probe.last(topics.DIAGNOSTICS), timeout=3.0, what="diagnostics")
+    st = diag.status[0]
+    assert st.name == "coil_driver: coils" and st.level == DiagnosticStatus.OK and st.hardware_id == "simulated"
+    keys = {kv.key: kv.value for kv in st.values}
+    for key in ("state", "saturated", "watchdog_tripped", "temperature", "fault", "power"):
+        assert key in keys
+    assert keys["state"] == "enabled"
+    # run-time parameters are applied; structural ones are read-only; ranges are enforced
+    assert node.set_parameters(params(rate_hz=100.0, ramp_tau_s=0.02))[0].successful
+    assert node._step_timer.timer_period_ns == 10_000_000 and node.driver.config.ramp_tau_s == 0.02
+    assert not node.set_parameters(params(current_limit_a=30.0))[0].successful
+    assert not node.set_parameters(params(scene="noisy_coils"))[0].successful
+    assert not node.set_parameters(params(rate_hz=-5.0))[0].successful
+    node.close()
+    assert np.all(node.driver.commanded_a == 0.0) and node.driver.backend.closed
+    node.close()  # twice is fine
+
+
+def test_config_file_declares_only_known_parameters(graph) -> None:
+    path = config_path("nodes", "coil_driver.yaml")
+    values = parameter_dict_from_yaml_file(str(path), target_nodes=["coil_driver"])
+    overrides = [Parameter.from_parameter_msg(msg) for msg in values.values()]
+    node = graph.add(CoilDriverNode(context=graph.context, parameter_overrides=overrides))
+    unknown = [name for name in values if not node.has_parameter(name)]
+    assert not unknown
+    assert node.get_parameter("current_limit_a").value == LIMIT_A
+    assert node.describe_parameter("backend").read_only
