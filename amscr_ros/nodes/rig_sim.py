@@ -18,7 +18,8 @@ Data path
   per currents message, so that the robot keeps relaxing (scene effect ``relaxation``)
   while the currents stand still or stop, and so that the plant's cost does not follow
   the driver's rate. Before the first currents message the field is zero (straight robot).
-- a camera timer at ``fps`` (default 30) renders the latest posture, applies the scene's
+- a camera timer at ``fps`` (default 30) renders the latest posture (its corner-free
+  centreline, :meth:`amscr_ros.model.Robot.smooth_shape`), applies the scene's
   camera effects and publishes ``/camera/image_raw`` (sensor_msgs/Image mono8, sensor-data
   QoS, frame ``camera``, stamp = the render time) and ``/camera/camera_info`` (same stamp;
   D = the ``lens_distortion`` coefficients, else zeros). A dropped frame (``dropped_frames``)
@@ -150,7 +151,9 @@ class RigSimNode(Node):
         if self._closed:
             return
         now = self.get_clock().now()
-        shape = self.plant.state.shape_xy_m
+        # what a camera sees of the rod: the corner-free centreline (tip tangent theta_n),
+        # not the polyline of n straight segments that /rig/true_posture carries
+        shape = self.plant.rod.smooth_shape(self.plant.state.theta)
         try:
             frame = render_robot(shape, self.camera)
             frame = apply_camera_effects(frame, self._camera_effects, self._camera_rng,

@@ -124,6 +124,10 @@ class PlantRod:
         """(..., n + 1, 2) centreline points (m) of the angles ``theta`` (..., n)."""
         return self.robot.shape(theta)
 
+    def smooth_shape(self, theta: FloatArray, *, samples: int = 201) -> FloatArray:
+        """(..., samples, 2) corner-free centreline (m) for drawing; its tip tangent is ``theta[-1]``."""
+        return self.robot.smooth_shape(theta, samples=samples)
+
 
 class PlantBuilder:
     """What the robot effects edit while a :class:`RobotPlant` is built."""
