@@ -50,12 +50,6 @@ EFFECT_MODULES: tuple[str, ...] = (
 )
 """Modules that register effects; imported by :func:`load_scene`."""
 
-# TODO(rig): remove once amscr_ros.rig.camera_effects and amscr_ros.rig.plant exist; after
-# that every module in EFFECT_MODULES must import (a missing one is then a real error).
-_OPTIONAL_EFFECT_MODULES: frozenset[str] = frozenset(
-    {"amscr_ros.rig.camera_effects", "amscr_ros.rig.plant"}
-)
-
 SCENE_KEYS: tuple[str, ...] = ("name", "description", "seed", "effects")
 """Top-level keys of a scene file."""
 
@@ -146,14 +140,7 @@ def effect_parameters(group: str, name: str) -> dict[str, object]:
 def import_effect_modules() -> None:
     """Import every module of :data:`EFFECT_MODULES` so that the registry is complete."""
     for module in EFFECT_MODULES:
-        try:
-            importlib.import_module(module)
-        except ModuleNotFoundError as err:
-            # Only a module that does not exist yet is skipped (see the TODO above); an
-            # import error inside an existing module propagates.
-            if module in _OPTIONAL_EFFECT_MODULES and err.name == module:
-                continue
-            raise
+        importlib.import_module(module)
 
 
 def check_parameter(effect: object, param: str, ok: bool, allowed: str) -> None:
