@@ -97,6 +97,54 @@ def posture_shape(msg: Posture) -> Array:
     return np.column_stack([np.asarray(msg.shape_x_m, dtype=np.float64), np.asarray(msg.shape_y_m, dtype=np.float64)])
 
 
+def line_strip_marker(
+    points_xy_m: Array,
+    *,
+    stamp: Time,
+    frame_id: str = "rig",
+    ns: str = "",
+    marker_id: int = 0,
+    width_m: float = 1e-3,
+    rgba: tuple[float, float, float, float] = (0.1, 0.8, 0.2, 1.0),
+    out: Any = None,
+) -> Any:
+    """visualization_msgs/Marker LINE_STRIP through the (k, 2) points (m) in the plane z = 0.
+
+    ``width_m`` is the line width (``scale.x``, m); ``rgba`` the colour, each 0..1. The
+    marker never expires (``lifetime`` 0); publishing it again with the same ``ns`` and
+    ``marker_id`` replaces it.
+
+    ``out``: a marker made by this function with as many points, updated in place and
+    returned (stamp, colour, point coordinates; the rest is kept). About 10x cheaper than
+    a new message (for a publisher at a high rate: rclpy serializes at ``publish``, so
+    the object may be reused at once).
+    """
+    from geometry_msgs.msg import Point
+    from visualization_msgs.msg import Marker
+
+    pts = np.asarray(points_xy_m, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 2:
+        raise ValueError(f"points_xy_m must be a (k, 2) array of metres, got shape {pts.shape}")
+    if out is not None and len(out.points) == pts.shape[0]:
+        out.header.stamp = stamp
+        out.color.r, out.color.g, out.color.b, out.color.a = (float(v) for v in rgba)
+        for point, (x, y) in zip(out.points, pts.tolist()):
+            point.x, point.y = x, y
+        return out
+    msg = Marker()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.ns = ns
+    msg.id = int(marker_id)
+    msg.type = Marker.LINE_STRIP
+    msg.action = Marker.ADD
+    msg.pose.orientation.w = 1.0
+    msg.scale.x = float(width_m)
+    msg.color.r, msg.color.g, msg.color.b, msg.color.a = (float(v) for v in rgba)
+    msg.points = [Point(x=x, y=y, z=0.0) for x, y in pts.tolist()]
+    return msg
+
+
 def tip_measurement(result: Any, header: Any) -> TipMeasurement:
     """TipMeasurement from a :class:`amscr_ros.vision.tip.TipResult` and the image header."""
     msg = TipMeasurement()

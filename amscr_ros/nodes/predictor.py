@@ -1,0 +1,232 @@
+"""Node ``predictor``: the equilibrium posture the energy model predicts for the current field.
+
+A thin adapter around :class:`amscr_ros.model.branches.BranchPredictor`: every field
+message moves the predictor's field (``update(direction, magnitude)``); it follows the
+branch the robot is on (history matters: the same field gives different postures before
+and after a snap), with a table lookup on the cached principal-branch table while it can
+and live continuation around the folds and at other magnitudes.
+
+Topics
+------
+- subscribes ``field_topic``: ``/field/applied`` (amscr_msgs/FieldState, the field the
+  coils produce; default) or ``/field/request`` (amscr_msgs/FieldRequest), reliable. A
+  message with a non-finite or negative magnitude or direction is dropped with a
+  (throttled) warning and leaves the state unchanged.
+- publishes ``/predictor/posture`` (amscr_msgs/Posture): segment angles, tip angle, the
+  centreline in m, branch index, stable (always true: the predictor follows stable
+  branches), stability margin (smallest Hessian eigenvalue; only computed when
+  ``publish_margin`` is true, NaN otherwise), the field it belongs to, and ``snapped``
+  when the robot snapped on the way from the previous field. The header is the field
+  message's (its stamp, frame ``rig``), so a posture is aligned with its field exactly.
+- publishes ``/predictor/marker`` (visualization_msgs/Marker): the centreline as a
+  LINE_STRIP in frame ``rig``, m, 1 mm wide; green, orange on a posture that snapped.
+
+Each snap is logged at INFO (field direction, tip angle before and after). Nothing else
+is logged per message; the compute time per message is summarized at shutdown.
+
+Parameters
+----------
+robot (read-only, "conventional"): a name in config/robots or a YAML path.
+table_magnitude_a_per_m (read-only, default the robot's working field): the magnitude of
+the branch table; fields at exactly this magnitude are table lookups, others continuation.
+field_topic (read-only, ``/field/applied``; ``/field/request`` also allowed).
+publish_margin (false; may change at run time): compute the stability margin (one
+eigen-solve per message).
+"""
+from __future__ import annotations
+
+import math
+import threading
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+from rclpy.node import Node
+from visualization_msgs.msg import Marker
+
+from amscr_msgs.msg import FieldRequest, FieldState, Posture
+from amscr_ros.bags import topics
+from amscr_ros.errors import InputError
+from amscr_ros.model import branches
+from amscr_ros.model.errors import ModelInputError
+from amscr_ros.nodes import common, convert
+from amscr_ros.rig.robot_config import load_robot
+
+NODE_NAME = "predictor"
+FRAME_ID = "rig"
+
+FIELD_TOPICS: dict[str, type] = {topics.FIELD_APPLIED: FieldState, topics.FIELD_REQUEST: FieldRequest}
+"""Topics the predictor may follow, with their message types."""
+
+MARKER_WIDTH_M = 1e-3
+MARKER_RGBA = (0.1, 0.8, 0.2, 1.0)
+MARKER_SNAPPED_RGBA = (1.0, 0.5, 0.0, 1.0)
+_TIMING_WINDOW = 4096
+
+
+class PredictorConfigError(InputError):
+    """A predictor parameter is invalid; the message names it."""
+
+
+class PredictorNode(Node):
+    """The ``predictor`` node (see the module docstring).
+
+    Parameters
+    ----------
+    node_name : str
+        Node name (default ``predictor``).
+    **kwargs
+        Passed to :class:`rclpy.node.Node` (e.g. ``parameter_overrides``, ``context``).
+    """
+
+    def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        log = self.get_logger()
+        robot_name = common.str_param(self, "robot", "conventional", "robot: a name in config/robots or a YAML path")
+        self.robot = load_robot(robot_name)
+        magnitude = common.float_param(
+            self, "table_magnitude_a_per_m", self.robot.params.field_a_per_m,
+            "field magnitude of the branch table, A/m (default: the robot's working field)",
+            low=0.0, high=1e6, read_only=True,
+        )
+        if not (math.isfinite(magnitude) and magnitude > 0.0):
+            raise PredictorConfigError(f"parameter table_magnitude_a_per_m must be > 0 A/m, got {magnitude!r}")
+        field_topic = common.str_param(
+            self, "field_topic", topics.FIELD_APPLIED,
+            f"field to follow: {topics.FIELD_APPLIED} (FieldState) or {topics.FIELD_REQUEST} (FieldRequest)",
+        )
+        if field_topic not in FIELD_TOPICS:
+            raise PredictorConfigError(
+                f"parameter field_topic must be one of {', '.join(FIELD_TOPICS)}, got {field_topic!r}"
+            )
+        self._publish_margin = common.bool_param(
+            self, "publish_margin", False, "compute the stability margin of each posture (one eigen-solve)",
+        )
+        self.add_on_set_parameters_callback(common.reject_parameters({"publish_margin": _boolean}))
+        self.add_post_set_parameters_callback(self._on_parameters_set)
+
+        path = table_cache_path(self.robot, magnitude)
+        before = path.stat().st_mtime_ns if path.is_file() else None
+        t0 = time.perf_counter()
+        table = branches.load_or_build_table(self.robot, magnitude)
+        elapsed = time.perf_counter() - t0
+        if table.key != path.stem:  # load_or_build_table changed its cache layout
+            source = "ready"
+        elif before is not None and path.is_file() and path.stat().st_mtime_ns == before:
+            source = f"loaded from the cache {path}"
+        elif path.is_file():
+            source = f"computed and cached as {path}"
+        else:
+            source = f"computed (not cached: {path.parent} is not writable)"
+        self.table = table
+        self.predictor = branches.BranchPredictor(self.robot, table=table)
+        folds = ("periodic, no folds" if table.periodic else
+                 f"folds at {math.degrees(table.fold_minus_rad):.2f} / {math.degrees(table.fold_plus_rad):.2f} deg")
+        log.info(f"branch table of {self.robot.name} at {magnitude:g} A/m {source} in {elapsed * 1e3:.1f} ms "
+                 f"({table.phi_rad.size} points, {folds})")
+
+        self._lock = threading.Lock()  # the predictor is stateful: one update at a time
+        self._closed = False
+        self._count = 0
+        self._snaps = 0
+        self._rejected = 0
+        self._compute_ns = np.zeros(_TIMING_WINDOW, dtype=np.int64)
+        self._marker: Marker | None = None
+
+        self._pub_posture = self.create_publisher(Posture, topics.PREDICTED_POSTURE,
+                                                  common.qos_for(topics.PREDICTED_POSTURE))
+        self._pub_marker = self.create_publisher(Marker, topics.PREDICTOR_MARKER,
+                                                 common.qos_for(topics.PREDICTOR_MARKER))
+        self.create_subscription(FIELD_TOPICS[field_topic], field_topic, self._on_field, common.qos_for(field_topic))
+        log.info(f"predicting {self.robot.describe()} from {field_topic}")
+
+    # -- callbacks --------------------------------------------------------------------
+    def _on_field(self, msg: Any) -> None:
+        magnitude, direction = float(msg.magnitude_a_per_m), float(msg.direction_rad)
+        with self._lock:
+            if self._closed:
+                return
+            t0 = time.perf_counter_ns()
+            try:
+                pred = self.predictor.update(direction, magnitude)
+            except ModelInputError as err:
+                self._rejected += 1
+                self.get_logger().warning(f"field ignored: {err}", throttle_duration_sec=1.0)
+                return
+            margin = self.predictor.margin() if self._publish_margin else math.nan
+            self._compute_ns[self._count % _TIMING_WINDOW] = time.perf_counter_ns() - t0
+            self._count += 1
+            snapped = False
+            for snap in pred.snaps:
+                if snap.kind == "snap":
+                    snapped = True
+                    self._snaps += 1
+                    self.get_logger().info(
+                        f"snap at phi = {math.degrees(snap.phi_rad):.2f} deg: tip "
+                        f"{math.degrees(snap.tip_before_rad):.2f} -> {math.degrees(snap.tip_after_rad):.2f} deg "
+                        f"(branch {pred.branch})"
+                    )
+        stamp = msg.header.stamp
+        if stamp.sec == 0 and stamp.nanosec == 0:
+            stamp = self.get_clock().now().to_msg()
+        shape = self.robot.shape(pred.theta)
+        posture = convert.posture(
+            pred.theta, shape, stamp=stamp, branch=pred.branch, stable=pred.stable, margin=margin,
+            magnitude_a_per_m=magnitude, direction_rad=direction, snapped=snapped, frame_id=FRAME_ID,
+        )
+        common.publish(self, self._pub_posture, posture)
+        # one Marker reused (publish serializes it at once; the subscription's callback
+        # group is mutually exclusive, so this never runs twice at a time)
+        self._marker = convert.line_strip_marker(
+            shape, stamp=stamp, frame_id=FRAME_ID, ns=NODE_NAME, width_m=MARKER_WIDTH_M,
+            rgba=MARKER_SNAPPED_RGBA if snapped else MARKER_RGBA, out=self._marker,
+        )
+        common.publish(self, self._pub_marker, self._marker)
+
+    def _on_parameters_set(self, params: Sequence[Any]) -> None:
+        for p in params:
+            if p.name == "publish_margin":
+                self._publish_margin = bool(p.value)
+
+    # -- statistics and shutdown ------------------------------------------------------
+    def compute_times_us(self) -> np.ndarray:
+        """Compute time (update + margin) of the last <= 4096 field messages, us."""
+        with self._lock:
+            k = min(self._count, _TIMING_WINDOW)
+            return self._compute_ns[:k].astype(np.float64) * 1e-3
+
+    def close(self) -> None:
+        """Stop handling fields and log a summary. Safe to call twice."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+        times = self.compute_times_us()
+        timing = (f", compute median {np.median(times):.0f} us, max {np.max(times):.0f} us"
+                  if times.size else "")
+        self.get_logger().info(
+            f"predictor shut down: {self._count} fields, {self._snaps} snaps, {self._rejected} rejected{timing}"
+        )
+
+
+def table_cache_path(robot: Any, magnitude_a_per_m: float) -> Path:
+    """The file :func:`~amscr_ros.model.branches.load_or_build_table` caches this table in."""
+    lam = float(robot.params.lam_per_field * magnitude_a_per_m)
+    key = branches.table_key(robot, lam, branches.DEFAULT_TABLE_STEP_RAD)
+    return branches.cache_dir() / "branch_tables" / f"{key}.npz"
+
+
+def _boolean(value: Any) -> str | None:
+    return None if isinstance(value, bool) else "must be a boolean"
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of ``ros2 run amscr_ros predictor``."""
+    return common.run_node(PredictorNode, args)
+
+
+__all__ = ["FIELD_TOPICS", "PredictorConfigError", "PredictorNode", "main"]
+
+if __name__ == "__main__":
+    raise SystemExit(main())
