@@ -1,0 +1,216 @@
+"""recorder node: raw CDR straight into a rosbag2 MCAP bag, start/stop services, finished on shutdown and SIGTERM."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+
+from rclpy.parameter import Parameter, parameter_dict_from_yaml_file  # noqa: E402
+from sensor_msgs.msg import Image  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+from visualization_msgs.msg import Marker  # noqa: E402
+
+from amscr_msgs.msg import ExperimentEvent, FieldRequest  # noqa: E402
+from amscr_ros.bags import topics  # noqa: E402
+from amscr_ros.config_paths import config_path  # noqa: E402
+from amscr_ros.bags.reader import open_bag  # noqa: E402
+from amscr_ros.nodes import common, convert  # noqa: E402
+from amscr_ros.nodes.recorder import RecorderConfigError, RecorderNode  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+REPO = Path(__file__).resolve().parents[2]
+RECORDED = (topics.FIELD_REQUEST, topics.CAMERA_IMAGE, topics.EXPERIMENT_EVENTS, topics.PREDICTOR_MARKER)
+COUNTS = {topics.FIELD_REQUEST: 20, topics.CAMERA_IMAGE: 5, topics.EXPERIMENT_EVENTS: 3, topics.PREDICTOR_MARKER: 4}
+
+
+def recorder(graph, tmp_path: Path, **overrides: object) -> RecorderNode:
+    values = {"topics": list(RECORDED), "output_dir": str(tmp_path), "bag_name": "run", "autostart": False,
+              **overrides}
+    return graph.add(RecorderNode(context=graph.context,
+                                  parameter_overrides=[Parameter(k, value=v) for k, v in values.items()]))
+
+
+def frame(k: int) -> np.ndarray:
+    return ((np.arange(48 * 64).reshape(48, 64) + 7 * k) % 256).astype(np.uint8)
+
+
+def mono8(pixels: np.ndarray, stamp) -> Image:
+    msg = Image(height=pixels.shape[0], width=pixels.shape[1], encoding="mono8", step=pixels.shape[1])
+    msg.header.stamp, msg.header.frame_id = stamp, "camera"
+    msg.data = pixels.tobytes()
+    return msg
+
+
+class Publishers:
+    """One publisher per recorded topic on the probe node, with the topic's QoS."""
+
+    TYPES = {topics.FIELD_REQUEST: FieldRequest, topics.CAMERA_IMAGE: Image,
+             topics.EXPERIMENT_EVENTS: ExperimentEvent, topics.PREDICTOR_MARKER: Marker}
+
+    def __init__(self, graph, names=RECORDED) -> None:
+        self.graph = graph
+        node = graph.probe.node
+        self.pubs = {t: node.create_publisher(self.TYPES[t], t, common.qos_for(t)) for t in names}
+
+    def wait_matched(self) -> None:
+        for pub in self.pubs.values():
+            self.graph.wait_matched(pub)
+
+    def publish(self, topic: str, k: int) -> None:
+        stamp = self.graph.probe.node.get_clock().now().to_msg()
+        if topic == topics.FIELD_REQUEST:
+            msg = convert.field_request(30_000.0, 0.01 * k, stamp)
+        elif topic == topics.CAMERA_IMAGE:
+            msg = mono8(frame(k), stamp)
+        elif topic == topics.EXPERIMENT_EVENTS:
+            msg = ExperimentEvent(kind=ExperimentEvent.KIND_PHASE, experiment="test", phase=f"phase {k}")
+        else:
+            msg = convert.line_strip_marker(np.array([[0.0, 0.0], [0.0, 0.001 * (k + 1)]]), stamp=stamp)
+        self.pubs[topic].publish(msg)
+
+    def publish_all(self, node: RecorderNode, counts: dict[str, int]) -> None:
+        """Publish ``counts`` messages per topic, each acknowledged by the recorder before the next."""
+        for topic, n in counts.items():
+            for k in range(n):
+                before = node.counts()[topic]
+                self.publish(topic, k)
+                self.graph.wait_for(lambda: node.counts()[topic] > before, what=f"{topic} message {k} recorded")
+
+
+def trigger(graph, name: str) -> Trigger.Response:
+    client = graph.probe.node.create_client(Trigger, f"/recorder/{name}")
+    return graph.call(client, Trigger.Request())
+
+
+def test_start_record_stop_and_read_back_with_three_readers(graph, tmp_path: Path) -> None:
+    node = recorder(graph, tmp_path, compression="zstd")
+    pubs = Publishers(graph)
+    graph.start()
+    pubs.wait_matched()
+    assert not node.recording
+    pubs.publish(topics.FIELD_REQUEST, 99)  # before start: dropped
+    assert not trigger(graph, "stop").success  # nothing to stop
+
+    started = trigger(graph, "start")
+    assert started.success and str(tmp_path / "run") in started.message
+    assert not trigger(graph, "start").success  # already recording
+    pubs.publish_all(node, COUNTS)
+    stopped = trigger(graph, "stop")
+    assert stopped.success, stopped.message
+    assert f"{sum(COUNTS.values())} messages" in stopped.message
+    assert node.counts() == COUNTS
+
+    path = tmp_path / "run"
+    assert (path / "metadata.yaml").is_file() and (path / "run.mcap").is_file()
+    bag = open_bag(path)
+    assert not bag.partial
+    assert {name: t.count for name, t in bag.topics.items()} == COUNTS
+    assert bag.topics[topics.CAMERA_IMAGE].reliability == "best_effort"
+    assert bag.topics[topics.FIELD_REQUEST].reliability == "reliable"
+    images = [m.msg for m in bag.messages(topics.CAMERA_IMAGE)]
+    assert (images[2].height, images[2].width, images[2].encoding) == (48, 64, "mono8")
+    np.testing.assert_array_equal(np.asarray(images[2].data, dtype=np.uint8).reshape(48, 64), frame(2))
+    fields = [m.msg.direction_rad for m in bag.messages(topics.FIELD_REQUEST)]
+    assert fields == pytest.approx([0.01 * k for k in range(COUNTS[topics.FIELD_REQUEST])], abs=1e-15)
+
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([path]) as reader:
+        assert {c.topic: c.msgcount for c in reader.connections} == COUNTS
+        for conn, _, raw in reader.messages():
+            reader.deserialize(raw, conn.msgtype)  # every message decodes with the embedded schemas
+
+    from mcap.reader import make_reader
+
+    with (path / "run.mcap").open("rb") as stream:
+        reader = make_reader(stream)
+        assert reader.get_header().profile == "ros2"
+        summary = reader.get_summary()
+        by_channel = {summary.channels[cid].topic: n for cid, n in summary.statistics.channel_message_counts.items()}
+        assert by_channel == COUNTS
+        assert all(s.encoding == "ros2msg" and s.data for s in summary.schemas.values())
+        assert {summary.channels[cid].message_encoding for cid in summary.channels} == {"cdr"}
+
+    # a second recording gets its own folder (never overwrites)
+    assert trigger(graph, "start").success
+    assert node.bag_path == tmp_path / "run_2"
+    assert trigger(graph, "stop").success
+    assert open_bag(tmp_path / "run_2").message_count == 0
+
+
+def test_autostart_flush_and_close_finish_the_bag(graph, tmp_path: Path) -> None:
+    node = recorder(graph, tmp_path, autostart=True, bag_name="", flush_period_s=0.05,
+                    topics=[topics.FIELD_REQUEST, topics.CAMERA_IMAGE])
+    assert not node.recording  # opens its bag once spinning
+    pubs = Publishers(graph, names=(topics.FIELD_REQUEST, topics.CAMERA_IMAGE))
+    graph.start()
+    graph.wait_for(lambda: node.recording, what="autostart")
+    assert node.bag_path.name.startswith("amscr_") and node.bag_path.parent == tmp_path
+    pubs.wait_matched()
+    pubs.publish_all(node, {topics.FIELD_REQUEST: 6, topics.CAMERA_IMAGE: 2})
+    path = node.bag_path
+    # flushed while recording: the unfinished bag is readable up to the last flush
+    graph.wait_for(lambda: open_bag(path, allow_partial=True).message_count == 8, what="flushed chunks on disk")
+    assert not (path / "metadata.yaml").exists()
+
+    assert not node.set_parameters([Parameter("compression", value="lz4")])[0].successful
+    assert not node.set_parameters([Parameter("flush_period_s", value=-1.0)])[0].successful
+    assert not node.set_parameters([Parameter("topics", value=[topics.TRACKER_TIP])])[0].successful  # read-only
+    assert node.set_parameters([Parameter("flush_period_s", value=0.5)])[0].successful
+
+    node.close()  # what run_node does at shutdown
+    node.close()
+    assert not node.recording and (path / "metadata.yaml").is_file()
+    bag = open_bag(path)
+    assert (bag.count(topics.FIELD_REQUEST), bag.count(topics.CAMERA_IMAGE)) == (6, 2)
+
+
+def test_unknown_topic_names_the_parameter(ros_context) -> None:
+    with pytest.raises(RecorderConfigError, match="unknown topic '/nope'"):
+        RecorderNode(context=ros_context, parameter_overrides=[Parameter("topics", value=["/nope"])])
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+def test_signal_finishes_the_bag(tmp_path: Path, sig: int) -> None:
+    """``recorder`` as its own process (main / run_node) ends cleanly on SIGTERM and Ctrl-C, bag finished."""
+    bag = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "amscr_ros.nodes.recorder", "--ros-args",
+           "-p", f"output_dir:={tmp_path}", "-p", "bag_name:=killed", "-p", f"topics:=[{topics.FIELD_REQUEST}]"]
+    proc = subprocess.Popen(cmd, cwd=REPO, env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+    try:
+        deadline = time.monotonic() + 8.0
+        while not (bag / "killed.mcap").exists():
+            assert proc.poll() is None, proc.communicate()[0]
+            assert time.monotonic() < deadline, "recorder did not open its bag"
+            time.sleep(0.02)
+        proc.send_signal(sig)
+        out, _ = proc.communicate(timeout=5.0)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, out
+    assert (bag / "metadata.yaml").is_file(), out
+    assert "finished: 0 messages" in out
+    assert open_bag(bag).topics[topics.FIELD_REQUEST].count == 0
+
+
+def test_config_file_declares_only_known_parameters(graph) -> None:
+    values = parameter_dict_from_yaml_file(str(config_path("nodes", "recorder.yaml")), target_nodes=["recorder"])
+    values.pop("autostart")  # no bag in bags/ from a test
+    node = graph.add(RecorderNode(context=graph.context, parameter_overrides=[
+        Parameter.from_parameter_msg(m) for m in values.values()] + [Parameter("autostart", value=False)]))
+    assert [name for name in values if not node.has_parameter(name)] == []
+    assert "recorder/set_parameters" in {srv.srv_name for srv in node.services}  # ros2 param works
+    assert [s.name for s in node.specs] == [s.name for s in topics.DEFAULT_TOPICS]
+    assert node.describe_parameter("topics").read_only and node.describe_parameter("autostart").read_only
