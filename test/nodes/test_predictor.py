@@ -152,6 +152,7 @@ def test_config_file_declares_only_known_parameters(graph) -> None:
     node = graph.add(PredictorNode(context=graph.context,
                                    parameter_overrides=[Parameter.from_parameter_msg(m) for m in values.values()]))
     assert [name for name in values if not node.has_parameter(name)] == []
+    assert "predictor/set_parameters" in {srv.srv_name for srv in node.services}  # ros2 param works
     assert node.get_parameter("table_magnitude_a_per_m").value == node.robot.params.field_a_per_m
     assert all(node.describe_parameter(n).read_only for n in ("robot", "table_magnitude_a_per_m", "field_topic"))
     assert not node.describe_parameter("publish_margin").read_only
