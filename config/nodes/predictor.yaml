@@ -5,5 +5,6 @@ predictor:
     publish_margin: false              # stability margin in each Posture (one eigen-solve per field); may change at run time
     # read-only (set at start only)
     robot: conventional                # a name in config/robots or a YAML path
-    table_magnitude_a_per_m: 30000.0   # branch table magnitude, A/m (the robot's working field); other magnitudes: live continuation
+    # table_magnitude_a_per_m: 30000.0 # branch table magnitude, A/m; default: the robot's working field. Other
+    #                                  # magnitudes are followed by live continuation (slower)
     field_topic: /field/applied        # /field/applied (FieldState, what the coils make) or /field/request (FieldRequest)
