@@ -79,9 +79,9 @@ class SweepSummary:
 class _Call:
     """One service call in flight: wait for the service, call it, wait for the answer."""
 
-    def __init__(self, node: Node, name: str, deadline_ns: int, on_result: Callable[[Any], None]) -> None:
-        self.client = node.create_client(Trigger, name)
-        self.name = name
+    def __init__(self, client: Any, deadline_ns: int, on_result: Callable[[Any], None]) -> None:
+        self.client = client
+        self.name = client.srv_name
         self.deadline_ns = deadline_ns
         self.on_result = on_result
         self.future: Any = None
@@ -169,6 +169,10 @@ class SweepNode(Node):
                                                   common.qos_for(topics.FIELD_REQUEST))
         self._pub_event = self.create_publisher(ExperimentEvent, topics.EXPERIMENT_EVENTS,
                                                 common.qos_for(topics.EXPERIMENT_EVENTS))
+        # clients now, so that the services are discovered during the start delay
+        wanted = [RECORDER_START, RECORDER_STOP] if self._record else []
+        wanted += [DRIVER_ENABLE] if self._enable_driver else []
+        self._clients_by_name = {name: self.create_client(Trigger, name) for name in wanted}
         self._timer = self.create_timer(1.0 / self._rate_hz, self._on_tick)
         self.get_logger().info(
             f"sweep {self.experiment.name!r}: {len(self.segments)} phases, {self.experiment.duration_s:.2f} s, "
@@ -203,7 +207,7 @@ class SweepNode(Node):
                 if now >= self._t_end_ns + self._stop_delay_s * 1e9:
                     self._state = "stopping"
                     if self._recording:
-                        self._calls = [_Call(self, RECORDER_STOP, now + self._timeout_ns(),
+                        self._calls = [_Call(self._clients_by_name[RECORDER_STOP], now + self._timeout_ns(),
                                              self._on_recorder_stopped)]
                 elif now > self._t_end_ns:
                     self._request(*self._last_field)  # hold the final field (the driver's watchdog)
@@ -222,9 +226,9 @@ class SweepNode(Node):
         self._state = "prepare"
         deadline = now + self._timeout_ns()
         if self._record:
-            self._calls.append(_Call(self, RECORDER_START, deadline, self._on_recorder_started))
+            self._calls.append(_Call(self._clients_by_name[RECORDER_START], deadline, self._on_recorder_started))
         if self._enable_driver:
-            self._calls.append(_Call(self, DRIVER_ENABLE, deadline, self._on_driver_enabled))
+            self._calls.append(_Call(self._clients_by_name[DRIVER_ENABLE], deadline, self._on_driver_enabled))
 
     def _on_recorder_started(self, response: Any) -> None:
         if response is None:
@@ -324,7 +328,7 @@ class SweepNode(Node):
             self._t_end_ns = self._now_ns()
             future = None
             if self._recording and self.context.ok():
-                client = self.create_client(Trigger, RECORDER_STOP)
+                client = self._clients_by_name[RECORDER_STOP]
                 if client.service_is_ready():
                     future = client.call_async(Trigger.Request())
             self._finish(completed=False)
