@@ -37,6 +37,7 @@ DEFAULT_TABLE_STEP_RAD = float(np.radians(0.1))
 FOLD_MARGIN_RAD = float(np.radians(2.0))
 """Table lookups stay this far from the folds; closer, the live continuation takes over."""
 ATTACH_TOL_RAD = 1e-7
+MAGNITUDE_MATCH_REL = 1e-9
 
 
 def cache_dir() -> Path:
@@ -232,8 +233,16 @@ class BranchPredictor:
                 return
 
     def update(self, phi_rad: float, magnitude_a_per_m: float) -> Prediction:
-        """Predicted posture after moving the field to (phi, |H|)."""
+        """Predicted posture after moving the field to (phi, |H|).
+
+        A magnitude within ``MAGNITUDE_MATCH_REL`` of the table's counts as the table's
+        (a measured field settles on its request exponentially, never exactly); the
+        posture error this admits is of that relative order, far below the solver's.
+        """
         lam = float(_field_lambda(self.robot, magnitude_a_per_m))
+        if self._table_lam is not None and abs(lam - self._table_lam) <= MAGNITUDE_MATCH_REL * self._table_lam:
+            lam = self._table_lam
+            magnitude_a_per_m = lam / self.robot.params.lam_per_field
         tbl = self.table
         if tbl is not None and self._turns is not None and lam == self._table_lam == self.follower.lam:
             lo, hi = tbl.window()
@@ -246,6 +255,8 @@ class BranchPredictor:
                 self._x = x
                 return Prediction(theta, float(theta[-1]), f.branch, True, float("nan"), (), "table")
         snaps = self.follower.update(float(phi_rad), float(magnitude_a_per_m))
+        if self._table_lam is not None and abs(self.follower.lam - self._table_lam) <= MAGNITUDE_MATCH_REL * self._table_lam:
+            self.follower.lam = self._table_lam
         self._attach()
         f = self.follower
         return Prediction(f.theta.copy(), f.tip_rad, f.branch, True, float("nan"), snaps, "continuation")
