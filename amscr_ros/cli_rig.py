@@ -62,7 +62,7 @@ def replay_bag(bag: Path, *, out: Path | None, robot_name: str | None, recompute
     predict = _predict_callable(load_robot(robot_name or "conventional")) if recompute else None
     comp = replay.compare(run, predict=predict)
     table = replay.format_table(comp)
-    folder = out or Path(bag)
+    folder = out or Path("out") / "replay" / Path(bag).name
     folder.mkdir(parents=True, exist_ok=True)
     png = replay.plot_hysteresis(run, comp, folder / "replay_hysteresis.png",
                                  title=f"{Path(bag).name}" + (f" vs {robot_name}" if robot_name else ""))
@@ -78,9 +78,10 @@ def replay_bag(bag: Path, *, out: Path | None, robot_name: str | None, recompute
         "table_deg": {k: np.asarray(v).tolist() for k, v in comp.table_deg.items()},
         "errors_deg": {k: np.asarray(v).tolist() for k, v in comp.errors_deg.items()},
         "sweep": {k: {"rms_deg": v.rms_deg, "max_deg": v.max_deg, "n": v.n} for k, v in comp.sweep.items()},
-        "snaps": [{"phi_deg": float(np.degrees(s.phi_rad)) if hasattr(s, "phi_rad") else None,
-                   **({"tip_before_deg": float(np.degrees(s.tip_before_rad)),
-                       "tip_after_deg": float(np.degrees(s.tip_after_rad))} if hasattr(s, "tip_before_rad") else {})}
+        "sweep_all": {k: {"rms_deg": v.rms_deg, "max_deg": v.max_deg, "n": v.n} for k, v in comp.sweep_all.items()},
+        "transition_samples": comp.transition_samples,
+        "snaps": [{"phi_before_deg": float(np.degrees(s.phi_before_rad)), "phi_after_deg": float(np.degrees(s.phi_after_rad)),
+                   "tip_before_deg": float(np.degrees(s.tip_before_rad)), "tip_after_deg": float(np.degrees(s.tip_after_rad))}
                   for s in comp.snaps],
         "notes": list(comp.notes),
         "plot": str(png),
@@ -230,14 +231,14 @@ def register(add: Callable[..., argparse.ArgumentParser], commands: dict[str, An
     p.add_argument("--experiment", default="reference_sweep", help="config/experiments/NAME.yaml or a path")
     p.add_argument("--bag-dir", default="bags", help="folder of the recorded bags")
     p.add_argument("--name", help="bag name (default: experiment_robot_timestamp)")
-    p.add_argument("--out", help="folder of the comparison plot (default: the bag folder)")
+    p.add_argument("--out", help="folder of the comparison plot (default: out/replay/BAGNAME)")
     p.add_argument("--timeout-s", type=float, help="give up after this long (default: plan + 60 s)")
     p.add_argument("--no-replay", action="store_true", help="record only")
     commands["rig"] = cmd_rig
 
     p = add("replay", "compare a recorded bag with the model (no ROS needed)", robot=False)
     p.add_argument("bag", help="bag folder (rosbag2 layout) or .mcap file")
-    p.add_argument("--out", help="folder of the plot (default: the bag folder)")
+    p.add_argument("--out", help="folder of the plot (default: out/replay/BAGNAME)")
     p.add_argument("--robot", help="robot of the recomputed predictions (with --recompute)")
     p.add_argument("--recompute", action="store_true",
                    help="recompute predictions from the recorded field instead of using the recorded ones")

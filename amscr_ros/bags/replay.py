@@ -355,7 +355,10 @@ class Comparison:
     errors_deg : Mapping[str, ndarray (5,)]
         Per-posture differences of :data:`PAIRS` whose rows are present.
     sweep : Mapping[str, ErrorStats]
-        RMS and maximum absolute error over every sample, per pair.
+        RMS and maximum absolute error over the sweep, per pair, leaving out the samples
+        within ``transition_window_s`` of a snap (``transition_samples`` of them).
+    sweep_all : Mapping[str, ErrorStats]
+        The same over every sample.
     snaps : tuple of Snap
         Snaps in the measured series (of the reference series when nothing was measured).
     predicted : ndarray (m,)
@@ -380,6 +383,9 @@ class Comparison:
     snap_threshold_deg: float
     n_samples: int = 0
     notes: tuple[str, ...] = field(default_factory=tuple)
+    sweep_all: Mapping[str, ErrorStats] = field(default_factory=dict)
+    transition_samples: int = 0
+    transition_window_s: float = 0.0
 
 
 Predictor = Callable[[FloatArray, FloatArray], Any]
@@ -420,7 +426,8 @@ def _rms_max(a: FloatArray, b: FloatArray) -> ErrorStats:
 
 def compare(run: Run, *, predict: Predictor | None = None,
             predict_on: Literal["field", "samples"] = "field",
-            snap_threshold_deg: float = 20.0, full_field_fraction: float = 0.99) -> Comparison:
+            snap_threshold_deg: float = 20.0, full_field_fraction: float = 0.99,
+            transition_window_s: float = 0.1) -> Comparison:
     """Compare predictions with measurements (and the truth) of a run.
 
     Parameters
@@ -439,6 +446,11 @@ def compare(run: Run, *, predict: Predictor | None = None,
     full_field_fraction : float
         In (0, 1]: the sweep starts (theta_3) at the first sample whose field magnitude
         reaches this fraction of the maximum.
+    transition_window_s : float
+        Samples this close (s) to a snap of any compared series are left out of the RMS
+        and maximum over the sweep (``sweep``; ``sweep_all`` keeps every sample): during
+        a snap the series change branch a frame or a control period apart, and a
+        pointwise difference of ~200 deg there measures timing, not the model.
 
     Raises
     ------
@@ -494,12 +506,23 @@ def compare(run: Run, *, predict: Predictor | None = None,
 
     rows = [ROW_PREDICTION] + ([ROW_TRUTH] if run.has_truth else []) + [ROW_MEASUREMENT]
     table = {name: _frozen(at(series[name])) for name in rows}
+    if not (transition_window_s >= 0 and math.isfinite(transition_window_s)):
+        raise InputError(f"transition_window_s must be finite and >= 0, got {transition_window_s!r}")
+    t_all = np.asarray(run.t_ns, dtype=np.int64)
+    steady = np.ones(t_all.size, dtype=bool)
+    window_ns = int(transition_window_s * 1e9)
+    for values in series.values():
+        if np.isfinite(values).sum() >= 2:
+            for sn in detect_snaps(run.t_ns, phi, values, threshold_rad=threshold):
+                steady &= np.abs(t_all - sn.t_ns) > window_ns
     errors = {}
     sweep = {}
+    sweep_all = {}
     for name, a, b in PAIRS:
         if a in table and b in table:
             errors[name] = _frozen(table[a] - table[b])
-            sweep[name] = _rms_max(series[a], series[b])
+            sweep[name] = _rms_max(series[a][steady], series[b][steady])
+            sweep_all[name] = _rms_max(series[a], series[b])
     t_post = np.full(5, -1, dtype=np.int64)
     t_post[have] = np.asarray(run.t_ns)[idx[have]]
     phi_post = np.full(5, np.nan)
@@ -510,7 +533,9 @@ def compare(run: Run, *, predict: Predictor | None = None,
         posture_phi_deg=_frozen(phi_post), table_deg=MappingProxyType(table),
         errors_deg=MappingProxyType(errors), sweep=MappingProxyType(sweep), snaps=snaps,
         predicted=_frozen(predicted), prediction_source=source, extreme_reference=reference,
-        snap_threshold_deg=float(snap_threshold_deg), n_samples=run.n, notes=tuple(notes))
+        snap_threshold_deg=float(snap_threshold_deg), n_samples=run.n, notes=tuple(notes),
+        sweep_all=MappingProxyType(sweep_all), transition_samples=int(np.sum(~steady)),
+        transition_window_s=float(transition_window_s))
 
 
 # --------------------------------------------------------------------------- output
@@ -536,11 +561,15 @@ def format_table(comparison: Comparison) -> str:
             lines.append(f"{'error ' + name:<{label}}" + _cells(values, width))
     lines.append("")
     lines.append(f"over the sweep ({c.n_samples} samples; prediction {c.prediction_source}; "
-                 f"extremes from the {c.extreme_reference}):")
+                 f"extremes from the {c.extreme_reference}; {c.transition_samples} samples within "
+                 f"{c.transition_window_s:g} s of a snap left out, all samples in brackets):")
     for name, stats in c.sweep.items():
         rms = "n/a" if not math.isfinite(stats.rms_deg) else f"{stats.rms_deg:.1f}"
         peak = "n/a" if not math.isfinite(stats.max_deg) else f"{stats.max_deg:.1f}"
-        lines.append(f"  {name:<28} RMS {rms:>6} deg   max {peak:>6} deg   (n = {stats.n})")
+        full = c.sweep_all.get(name)
+        extra = "" if full is None or not math.isfinite(full.rms_deg) else (
+            f"   [RMS {full.rms_deg:.1f}, max {full.max_deg:.1f}]")
+        lines.append(f"  {name:<28} RMS {rms:>6} deg   max {peak:>6} deg   (n = {stats.n}){extra}")
     lines.append(f"snaps (jumps > {c.snap_threshold_deg:.1f} deg): {len(c.snaps)}")
     for snap in c.snaps:
         lines.append(f"  phi {math.degrees(snap.phi_before_rad):7.1f} -> "

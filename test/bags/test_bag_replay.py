@@ -75,7 +75,8 @@ def test_table_with_recorded_predictions(synthetic_run_bag: Path, tol: Any) -> N
     for name, _, _ in PAIRS:
         assert math.isclose(c.sweep[name].rms_deg, expected[name], abs_tol=tol.rms_deg)
         assert math.isclose(c.sweep[name].max_deg, expected[name], abs_tol=tol.rms_deg)
-        assert c.sweep[name].n == c.n_samples
+        assert c.sweep_all[name].n == c.n_samples
+        assert c.sweep[name].n == c.n_samples - c.transition_samples
     # theta_3 is the first sample at full field, after the 10 ramp steps
     assert c.posture_index[2] == 10
     snaps = [(round(math.degrees(s.phi_before_rad)), round(math.degrees(s.phi_after_rad)),
@@ -140,3 +141,24 @@ def test_bag_without_any_series(tmp_path: Path) -> None:
     BagWriter(tmp_path / "empty", topics=T.DEFAULT_TOPICS).finish()
     with pytest.raises(BagReadError, match="no tip measurement, posture or field"):
         load_run(tmp_path / "empty")
+
+
+def test_samples_next_to_a_snap_are_left_out_of_the_sweep_error(synthetic_run_bag: Path) -> None:
+    """A prediction that snaps one sample late differs by ~200 deg there: timing, not the model."""
+    run = load_run(synthetic_run_bag)
+    base = compare(run)
+    assert base.snaps, "the synthetic run has snaps"
+    late = np.array(run.measured)
+    k = base.snaps[0].index
+    late[k] = late[k - 1]  # the measurement changes branch one sample later
+
+    def predict(m: np.ndarray, d: np.ndarray) -> np.ndarray:
+        return late
+
+    c = compare(run, predict=predict, predict_on="samples", transition_window_s=0.0)
+    wide = compare(run, predict=predict, predict_on="samples", transition_window_s=1e6)
+    assert c.sweep_all["prediction - measurement"].max_deg > 50.0
+    assert wide.sweep["prediction - measurement"].n == 0
+    assert c.transition_samples < wide.transition_samples
+    with pytest.raises(ValueError, match="transition_window_s"):
+        compare(run, transition_window_s=-1.0)
