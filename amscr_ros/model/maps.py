@@ -26,7 +26,7 @@ from amscr_ros.model import energy as E
 from amscr_ros.model.errors import ModelInputError, validate_finite
 from amscr_ros.model.linalg import factor_and_solve
 from amscr_ros.model.robot import Robot
-from amscr_ros.model.solver import minimize
+from amscr_ros.model.solver import minimize, newton_columns
 
 Array = NDArray[np.float64]
 
@@ -157,64 +157,33 @@ def _newton_row(
 ) -> tuple[Array, NDArray[np.bool_], Array, Array, Array]:
     """Newton on the inner problem (tip held) for one row of the map.
 
-    Works on the transposed (n, P) layout so that each of the tridiagonal sweeps reads
-    one contiguous row of P values, and returns what the map needs from the same
-    factorization: states (P, n), converged at a positive-definite inner Hessian (P,),
-    elastic and magnetic energies (P,), and the tip tangent d theta / d theta_n (P, n).
-    The energies use the phase before the last (sub-``xtol``) step: their error is
-    second order in that step.
+    The column-wise kernel :func:`~amscr_ros.model.solver.newton_columns` with the tip
+    held; from the same factorization come what the map needs: states (P, n), converged
+    at a positive-definite inner Hessian (P,), elastic and magnetic energies (P,), and
+    the tip tangent d theta / d theta_n = H_ff^-1 e_{n-1} (P, n) by back substitution on
+    the LDL^T pivots. The energies use the phase before the last (sub-``xtol``) step:
+    their error is second order in that step.
     """
     bsz, n = theta.shape
     if n == 1:
         el = 0.5 * theta[:, 0] ** 2
         mg = -mu[0] * np.cos(alpha[:, 0] - theta[:, 0])
         return theta.copy(), np.ones(bsz, dtype=bool), el, mg, np.ones_like(theta)
-    tt = np.ascontiguousarray(theta.T)
-    at = np.ascontiguousarray(alpha.T)
-    mu_c = np.asarray(mu, dtype=np.float64)[:, None]
     k = n - 1
-    kdiag = E.stiffness_diagonal(n)[:k, None]
-    ok = np.zeros(bsz, dtype=bool)
-    for _ in range(max_iter):
-        c = at - tt
-        sn = np.sin(c)
-        co = np.cos(c)
-        g = 2.0 * tt[:k]
-        g[1:] -= tt[: k - 1]
-        g -= tt[1:]
-        g -= mu_c[:k] * sn[:k]
-        h = kdiag + mu_c[:k] * co[:k]
-        # LDL^T of tridiag(-1, h, -1) and the solve of H p = -g, row by row
-        d = np.empty_like(h)
-        y = np.empty_like(h)
-        d[0] = h[0]
-        y[0] = -g[0]
-        for i in range(1, k):
-            r = 1.0 / d[i - 1]
-            d[i] = h[i] - r
-            y[i] = y[i - 1] * r - g[i]
-        pd = np.all(d > 0.0, axis=0)
-        p = np.empty_like(h)
-        p[k - 1] = y[k - 1] / d[k - 1]
-        for i in range(k - 2, -1, -1):
-            p[i] = (y[i] + p[i + 1]) / d[i]
-        step = np.max(np.abs(p), axis=0)
-        p *= np.minimum(1.0, 0.5 / np.maximum(step, 1e-300))
-        tt[:k] += p
-        ok = pd & (step <= xtol)
-        if np.all(ok | ~pd):
-            break
+    mu_c = np.asarray(mu, dtype=np.float64)[:, None]
+    cols = newton_columns(theta.T, alpha.T, mu_c, n_free=k, xtol=xtol, max_iter=max_iter)
+    tt, d, co = cols.theta, cols.pivots, cols.cos
     diff = np.diff(tt, axis=0, prepend=0.0)
     el = 0.5 * np.einsum("ij,ij->j", diff, diff)
     mg = -np.einsum("ij,ij->j", np.broadcast_to(mu_c, co.shape), co)
+    pd = np.all(d > 0.0, axis=0)
     tan = np.empty_like(tt)
     tan[k] = 1.0
-    tan[k - 1] = 1.0 / d[k - 1]
+    tan[k - 1] = 1.0 / np.where(d[k - 1] == 0.0, np.inf, d[k - 1])
     for i in range(k - 2, -1, -1):
         tan[i] = tan[i + 1] / d[i]
     tan[:k] = np.where(pd, tan[:k], 0.0)
-    ok &= np.all(np.isfinite(tt), axis=0)
-    return np.ascontiguousarray(tt.T), ok, el, mg, np.ascontiguousarray(tan.T)
+    return np.ascontiguousarray(tt.T), cols.converged, el, mg, np.ascontiguousarray(tan.T)
 
 
 def _tip_tangent(theta: Array, alpha: Array, mu: Array) -> Array:

@@ -326,11 +326,14 @@ def newton_columns(
     holds the last angle (the tip) fixed. A column whose Hessian stops being positive
     definite is reported not converged.
     """
-    tt_all = np.array(theta_t, dtype=np.float64, copy=True)
+    # C order: each of the n rows is one contiguous run of B values (transposed inputs
+    # arrive as views in Fortran order, whose rows would be strided)
+    tt_all = np.array(theta_t, dtype=np.float64, order="C", copy=True)
     n, bsz = tt_all.shape
     k = n if n_free is None else int(n_free)
-    at_all = np.broadcast_to(np.asarray(alpha_t, dtype=np.float64), (n, bsz))
-    mu_all = np.broadcast_to(np.asarray(mu_t, dtype=np.float64), (n, bsz))
+    at_all = np.ascontiguousarray(np.broadcast_to(np.asarray(alpha_t, dtype=np.float64), (n, bsz)))
+    mu_in = np.asarray(mu_t, dtype=np.float64)
+    mu_all = mu_in if mu_in.shape == (n, 1) else np.ascontiguousarray(np.broadcast_to(mu_in, (n, bsz)))
     kdiag = E.stiffness_diagonal(n)[:k, None]
     converged = np.zeros(bsz, dtype=bool)
     d_all = np.zeros((k, bsz))
@@ -338,7 +341,6 @@ def newton_columns(
     sn_all = np.zeros((n, bsz))
     idx = np.arange(bsz)
     tt, at, mu = tt_all, at_all, mu_all
-    last_step = np.full(bsz, np.inf)
     for it in range(max_iter):
         c = at - tt
         sn = np.sin(c)
@@ -372,10 +374,13 @@ def newton_columns(
         done = pd & (step <= xtol)
         # give up on columns that lost definiteness or stopped converging (the caller
         # halves its step); keep the rest
-        stalled = ~pd | ((it >= 2) & (step > 0.5 * last_step[idx]))
-        last_step[idx] = step
+        stalled = ~pd if it < 2 else ~pd | (step > 0.5 * last_step)
+        last_step = step
         finished = done | stalled
-        if np.any(finished):
+        if np.all(finished):
+            break
+        # compact only when it pays: copying the live columns costs about one iteration
+        if finished.mean() >= 0.5:
             sel = idx[finished]
             tt_all[:, sel] = tt[:, finished]
             d_all[:, sel] = d[:, finished]
@@ -383,13 +388,16 @@ def newton_columns(
             sn_all[:, sel] = sn[:, finished]
             converged[sel] = done[finished]
             keep = ~finished
-            if not np.any(keep):
-                idx = idx[:0]
-                break
             idx = idx[keep]
-            tt, at, mu = tt[:, keep], at[:, keep], mu[:, keep]
+            last_step = last_step[keep]
+            tt, at = tt[:, keep], at[:, keep]
+            mu = mu if mu.shape[1] == 1 else mu[:, keep]
     if idx.size:
         tt_all[:, idx] = tt
+        d_all[:, idx] = d
+        co_all[:, idx] = co
+        sn_all[:, idx] = sn
+        converged[idx] = done
     tt = tt_all
     d, co, sn = d_all, co_all, sn_all
     converged &= np.all(np.isfinite(tt), axis=0)
