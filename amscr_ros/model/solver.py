@@ -391,6 +391,8 @@ def newton_columns(
             idx = idx[keep]
             last_step = last_step[keep]
             tt, at = tt[:, keep], at[:, keep]
+            # what the loop leaves for the final write-back must match the live columns
+            d, co, sn, done = d[:, keep], co[:, keep], sn[:, keep], done[keep]
             mu = mu if mu.shape[1] == 1 else mu[:, keep]
     if idx.size:
         tt_all[:, idx] = tt
