@@ -1,0 +1,109 @@
+"""nodes/bench (``amscr bench --only nodes``): the pure helpers, and the rows of a quick run (slow).
+
+No test asserts a time: the numbers depend on the machine and its load.
+"""
+from __future__ import annotations
+
+import math
+import os
+import threading
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+
+from amscr_ros.nodes import bench  # noqa: E402
+from amscr_ros.rig.coils import in_plane_field, limit_currents, load_rig_config  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+KEYS = {"what", "value", "target", "met"}
+
+
+def test_latency_summary_in_ms_and_empty() -> None:
+    s = bench.latency_summary([1e6 * k for k in range(1, 101)])  # 1 .. 100 ms in ns
+    assert s["n"] == 100
+    assert s["median_ms"] == pytest.approx(50.5)
+    assert s["p95_ms"] == pytest.approx(np.percentile(np.arange(1, 101), 95))
+    assert s["max_ms"] == pytest.approx(100.0)
+    assert bench.latency_summary([2e6, math.nan, None])["n"] == 1  # type: ignore[list-item]
+    empty = bench.latency_summary([])
+    assert empty["n"] == 0 and math.isnan(empty["median_ms"]) and math.isnan(empty["p95_ms"])
+
+
+def test_assign_latencies_first_output_reflecting_the_command_or_a_later_one() -> None:
+    send = [0, 10, 20, 30, 40]
+    # output at 15 reflects command 1 (so 0 too), at 25 still 1, at 47 command 3 (2 superseded), 4 never
+    receipts = [(5, -1), (15, 1), (25, 1), (47, 3)]
+    assert bench.assign_latencies(send, receipts) == [15, 5, 27, 17, None]
+    assert bench.assign_latencies(send, []) == [None] * 5
+    assert bench.assign_latencies([], [(1, 0)]) == []
+
+
+def test_decode_direction_index_inverts_the_drivers_currents() -> None:
+    rig = load_rig_config(None)
+    k_matrix = rig.calibration.matrix
+    modulus = 4096
+    step = 2.0 * math.pi / modulus
+    for k in (1, 2, 100, 2047, 3100, 4095):
+        requested = limit_currents(rig.calibration.currents(in_plane_field(30_000.0, k * step)),
+                                   rig.current_limit_a).currents_a
+        assert bench.decode_direction_index(requested, k_matrix, step, modulus) == k
+    # saturated: scaled as a whole vector, direction (and so the index) kept
+    big = limit_currents(rig.calibration.currents(in_plane_field(80_000.0, 7 * step)), 1.0)
+    assert big.saturated and bench.decode_direction_index(big.currents_a, k_matrix, step, modulus) == 7
+    assert bench.decode_direction_index([0.0, 0.0, 0.0], k_matrix, step, modulus) is None  # no request yet
+
+
+def test_bench_domain_id_env_pid_and_not_the_shells_domain() -> None:
+    assert bench.bench_domain_id(pid=0, environ={}) == 1
+    assert bench.bench_domain_id(pid=205, environ={}) == 1 + 205 % 101
+    assert bench.bench_domain_id(pid=0, environ={"ROS_DOMAIN_ID": "1"}) == 2
+    assert bench.bench_domain_id(pid=100, environ={"ROS_DOMAIN_ID": "101"}) == 1
+    assert bench.bench_domain_id(pid=0, environ={bench.DOMAIN_ENV: "42"}) == 42
+    with pytest.raises(ValueError, match=bench.DOMAIN_ENV):
+        bench.bench_domain_id(environ={bench.DOMAIN_ENV: "300"})
+
+
+def test_row_met_values() -> None:
+    assert bench.row("a", "1 ms", "<= 2 ms", True) == {"what": "a", "value": "1 ms", "target": "<= 2 ms", "met": "yes"}
+    assert bench.row("a", "3 ms", "<= 2 ms", False)["met"] == "no"
+    assert bench.row("a", "3 ms")["met"] == "n/a" and bench.row("a", "3 ms")["target"] == "-"
+
+
+def test_paced_calls_in_order_and_stops() -> None:
+    seen: list[int] = []
+    times = bench.paced(2000.0, 20, seen.append)
+    assert seen == list(range(20)) and len(times) == 20
+    assert all(b >= a for a, b in zip(times, times[1:]))
+    stop = threading.Event()
+    stop.set()
+    assert bench.paced(1000.0, 5, seen.append, stop) == []
+
+
+def test_param_text_and_cpu_seconds() -> None:
+    assert bench._param_text(1000.0) == "1000.0"  # a double, not an integer parameter
+    assert bench._param_text(True) == "true"
+    assert bench._param_text(["/a", "/b"]) == "[/a,/b]"
+    own = bench.cpu_seconds(os.getpid())
+    assert math.isnan(own) or own > 0.0
+    assert math.isnan(bench.cpu_seconds(2**31 - 1))
+
+
+@pytest.mark.slow
+def test_bench_nodes_quick_gives_well_formed_rows() -> None:
+    rows = bench.bench_nodes(quick=True)
+    assert rows and all(set(r) == KEYS for r in rows)
+    assert all(isinstance(r[k], str) and r[k] for r in rows for k in KEYS)
+    assert all(r["met"] in ("yes", "no", "n/a") for r in rows)
+    assert rows[0]["what"] == "load average (1 min)"
+    failed = [r for r in rows if r["what"].endswith(": failed")]
+    assert not failed, failed
+    whats = " ".join(r["what"] for r in rows)
+    for part in ("loopback floor", "predictor latency", "predictor throughput", "coil driver latency",
+                 "coil driver keeps up", "tracker measure_tip", "tracker node", "recorder (zstd): drops"):
+        assert part in whats
+    # every row with a target says whether it was met
+    assert all(r["met"] in ("yes", "no") for r in rows if r["target"] != "-")
+    assert not list(bench.bag_root().glob("run_*"))  # the bags were deleted
