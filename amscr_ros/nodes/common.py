@@ -78,6 +78,33 @@ def reject_parameters(validators: dict[str, Callable[[Any], str | None]]) -> Cal
     return callback
 
 
+EXECUTOR_ENV = "AMSCR_EXECUTOR"
+
+
+def make_executor() -> Any:
+    """The executor the nodes spin in: the SingleThreadedExecutor, or with
+    ``AMSCR_EXECUTOR=events`` rclpy's experimental EventsExecutor, which costs about half
+    the CPU per timer tick (measured by the node benchmarks) but does not yet let the sweep
+    node end itself or handle Ctrl-C as the nodes expect: opt-in, for high-rate coil
+    drivers only.
+    """
+    choice = os.environ.get(EXECUTOR_ENV, "single").strip().lower()
+    if choice not in ("events", "single"):
+        from amscr_ros.errors import InputError
+
+        raise InputError(f"{EXECUTOR_ENV} must be 'events' or 'single', got {choice!r}")
+    if choice == "events":
+        try:
+            from rclpy.experimental import EventsExecutor
+
+            return EventsExecutor()
+        except ImportError:
+            pass
+    from rclpy.executors import SingleThreadedExecutor
+
+    return SingleThreadedExecutor()
+
+
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """``main()`` the Jazzy way (ros2/demos): spin inside ``try``; catch Ctrl-C and
     external shutdown; then ``destroy_node()`` and ``rclpy.try_shutdown()``.
@@ -93,7 +120,9 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     status = 0
     try:
         node = factory()
-        rclpy.spin(node)
+        executor = make_executor()
+        executor.add_node(node)
+        executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except AmscrError as err:
