@@ -138,7 +138,7 @@ class PredictorNode(Node):
                                                   common.qos_for(topics.PREDICTED_POSTURE))
         self._pub_marker = self.create_publisher(Marker, topics.PREDICTOR_MARKER,
                                                  common.qos_for(topics.PREDICTOR_MARKER))
-        self.create_subscription(FIELD_TOPICS[field_topic], field_topic, self._on_field, common.qos_for(field_topic))
+        self.create_subscription(FIELD_TOPICS[field_topic], field_topic, self._on_field, common.INPUT_QOS)
         log.info(f"predicting {self.robot.describe()} from {field_topic}")
 
     # -- callbacks --------------------------------------------------------------------
