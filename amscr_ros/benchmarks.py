@@ -12,8 +12,10 @@ error against time. Sections (``--only``):
               n = 5 ... 640 and both discretizations; map resolution against workspace
               error;
 ``rig``       the ROS-free hot paths of the rig nodes (predictor update, coil driver
-              step, tracker per frame, bag writer throughput); the node round-trip
-              latencies are measured by ``amscr bench --only nodes`` where rclpy exists.
+              step, tracker per frame);
+``nodes``     the nodes as their own processes on loopback DDS: predictor latency and
+              1 kHz throughput, coil driver request -> currents, tracker frame -> tip,
+              recorder drops with frames at 30 fps (skipped, with a note, without rclpy).
 
 Speed targets live here, not in unit tests.
 """
@@ -225,7 +227,7 @@ def run_benchmarks(*, out_md: Path, quick: bool = False, baseline_points: int = 
     """Run the benchmark sections, print tables, write the Markdown page and the PNG."""
     from amscr_ros.cli import CliError
 
-    chosen = list(sections or ("targets", "baseline", "accuracy", "rig"))
+    chosen = list(sections or SECTIONS)
     bad = [s for s in chosen if s not in SECTIONS]
     if bad:
         raise CliError(f"unknown benchmark section(s) {bad}; known: {', '.join(SECTIONS)}")
@@ -294,11 +296,18 @@ def run_benchmarks(*, out_md: Path, quick: bool = False, baseline_points: int = 
         try:
             from amscr_ros.nodes.bench import bench_nodes
         except ImportError as err:
-            raise CliError(f"node benchmarks need rclpy and the nodes ({err})") from err
-        rows = bench_nodes(quick=quick)
-        result["nodes"] = rows
-        say(["## Node round trips on loopback (ROS 2)", "", "| measurement | value | target | met |", "|---|---|---|---|"]
-            + [f"| {r['what']} | {r['value']} | {r['target']} | {r['met']} |" for r in rows])
+            if sections:
+                raise CliError(f"node benchmarks need rclpy and the nodes ({err})") from err
+            say(["## Node round trips on loopback (ROS 2)", "", f"Not run: rclpy is not importable here ({err})."])
+            bench_nodes = None
+        rows = bench_nodes(quick=quick) if bench_nodes is not None else []
+        if rows:
+            result["nodes"] = rows
+            say(["## Node round trips on loopback (ROS 2)", "",
+                 "Each node runs as its own process with its config file; a measuring node in the bench "
+                 "process sends the inputs and times the outputs (loopback DDS, a private domain).", "",
+                 "| measurement | value | target | met |", "|---|---|---|---|"]
+                + [f"| {r['what']} | {r['value']} | {r['target']} | {r['met']} |" for r in rows])
     out_md.parent.mkdir(parents=True, exist_ok=True)
     out_md.write_text("\n".join(md) + "\n")
     if echo:
