@@ -19,9 +19,10 @@ from amscr_ros.bags.topics import QOS_SENSOR_DATA, TOPICS
 RELIABLE_QOS = QoSProfile(depth=10)
 """Commands and states: keep last 10, reliable, volatile (rig.md)."""
 INPUT_QOS = QoSProfile(depth=100)
-"""Subscriptions to high-rate reliable inputs (field requests and fields at up to 1 kHz):
-reliable like the publishers, but a deeper queue, so that a callback that stalls for a
-few ms (a snap computed live) does not drop the messages that arrive meanwhile."""
+"""The predictor's field input: reliable like the publishers, but a deeper queue, so that
+a callback that stalls for a few ms (a snap computed live) does not drop the fields that
+arrive meanwhile (the predictor must see the history). Commands to the coil driver keep
+the 10-deep queue: a backlog of stale requests would only add latency."""
 SENSOR_QOS = qos_profile_sensor_data
 """Images and camera info: best effort, keep last 5 (rig.md)."""
 
