@@ -131,7 +131,7 @@ class CoilDriverNode(Node):
         self._pub_field = self.create_publisher(FieldState, topics.FIELD_APPLIED, common.qos_for(topics.FIELD_APPLIED))
         self._pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, common.qos_for(topics.DIAGNOSTICS))
         self.create_subscription(FieldRequest, topics.FIELD_REQUEST, self._on_request,
-                                 common.INPUT_QOS)
+                                 common.qos_for(topics.FIELD_REQUEST))
         self._driver_services = [
             self.create_service(Trigger, f"~/{name}", self._trigger(action))
             for name, action in (
