@@ -416,7 +416,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = add("workspace", "extreme tip angles and snaps on the branch that starts at phi = 0")
     p.add_argument("--phi-limit-deg", type=float, default=720.0, help="sweep each side this far (deg)")
-    p.add_argument("--step-deg", type=float, default=1.0, help="sampling step of phi (deg)")
+    p.add_argument("--step-deg", type=float, default=2.0, help="sampling step of phi (deg); extremes and folds are solved exactly between samples")
 
     p = add("map", "reduced energy map E*(phi, theta_n) with stable minima and snaps")
     p.add_argument("--phi-step-deg", type=float, default=0.5)

@@ -28,7 +28,7 @@ from amscr_ros.model.robot import Robot
 Array = NDArray[np.float64]
 
 DEFAULT_PHI_LIMIT_RAD = float(np.radians(720.0))
-DEFAULT_STEP_RAD = float(np.radians(1.0))
+DEFAULT_STEP_RAD = float(np.radians(2.0))
 
 
 @dataclass(frozen=True)
@@ -177,7 +177,8 @@ def workspace(
     start = ramp_up(robot, 0.0, robot.lam, options=options).theta[-1]
     grid = np.arange(0.0, limit + 0.5 * step, step)
     sides = []
-    for sign in (1.0, -1.0):
+    peaks: list[tuple[int, Array, float, float, float]] = []  # side, theta, vertex, lo, hi
+    for side, sign in enumerate((1.0, -1.0)):
         phis = sign * grid
         res = follow(start, robot.psi, robot.weights, phis, np.full(phis.size, robot.lam),
                      stop_at_fold=True, options=options)
@@ -193,12 +194,17 @@ def workspace(
         x_ext, y_ext = refine_extreme(ph, tips, maximum=sign > 0)
         k = int(np.argmax(tips if sign > 0 else -tips))
         if 0 < k < res.reached - 1:
-            px, py, good = refine_peaks(res.theta[k][None, :], np.array([x_ext]), np.array([min(ph[k - 1], ph[k + 1])]),
-                                        np.array([max(ph[k - 1], ph[k + 1])]), robot.psi[None, :], robot.weights,
-                                        np.array([robot.lam]))
-            if good[0]:
-                x_ext, y_ext = float(px[0]), float(py[0])
-        sides.append((x_ext, y_ext, snap_phi, snap_tip))
+            peaks.append((side, res.theta[k], x_ext, min(ph[k - 1], ph[k + 1]), max(ph[k - 1], ph[k + 1])))
+        sides.append([x_ext, y_ext, snap_phi, snap_tip])
+    if peaks:
+        # both sides' interior extremes solved exactly in one batch
+        px, py, good = refine_peaks(np.array([p[1] for p in peaks]), np.array([p[2] for p in peaks]),
+                                    np.array([p[3] for p in peaks]), np.array([p[4] for p in peaks]),
+                                    np.tile(robot.psi, (len(peaks), 1)), robot.weights,
+                                    np.full(len(peaks), robot.lam))
+        for (side, *_), x, y, ok in zip(peaks, px, py, good):
+            if ok:
+                sides[side][0], sides[side][1] = float(x), float(y)
     (pp, tp, sp, stp), (pm, tm, sm, stm) = sides
     return Workspace(robot.lam, float(start[-1]), tp, tm, pp, pm, sp, stp, sm, stm)
 
