@@ -445,7 +445,7 @@ def compare(run: Run, *, predict: Predictor | None = None,
         A jump larger than this between consecutive measurements is a snap, deg (> 0).
     full_field_fraction : float
         In (0, 1]: the sweep starts (theta_3) at the first sample whose field magnitude
-        reaches this fraction of the maximum.
+        reaches this fraction of the maximum and where every series present has a value.
     transition_window_s : float
         Samples this close (s) to a snap of any compared series are left out of the RMS
         and maximum over the sweep (``sweep``; ``sweep_all`` keeps every sample): during
@@ -486,6 +486,13 @@ def compare(run: Run, *, predict: Predictor | None = None,
     magnitude = np.array(run.field_magnitude)
     if np.isfinite(magnitude).any():
         full = magnitude >= full_field_fraction * np.nanmax(magnitude)
+        # the first full-field sample where every series present has a value (a topic
+        # whose first message arrives a frame later would otherwise leave theta_3 empty)
+        for values in series.values():
+            if np.isfinite(values).any():
+                full_and = full & np.isfinite(values)
+                if full_and.any():
+                    full = full_and
         start = int(np.argmax(full))
     else:
         start = 0
