@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
+import scipy
 
 from amscr_ros.model import Pattern, Robot, energy_map, grid_deg, respond, scan_tip_angle, sweep_path, workspace
 from amscr_ros.model import energy as E
@@ -55,7 +56,7 @@ def machine() -> dict[str, Any]:
         "cores": os.cpu_count(),
         "python": platform.python_version(),
         "numpy": np.__version__,
-        "scipy": __import__("scipy").__version__,
+        "scipy": scipy.__version__,
         "load_1min": load,
         "date": time.strftime("%Y-%m-%d %H:%M"),
     }

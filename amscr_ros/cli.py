@@ -252,7 +252,7 @@ def cmd_response(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def cmd_map(args: argparse.Namespace) -> dict[str, Any]:
-    from amscr_ros.model import energy_map, grid_deg, respond, sweep_path
+    from amscr_ros.model import convexity_limit, energy_map, grid_deg, respond, sweep_path
 
     robot = robot_from_args(args)
     phis = grid_deg(args.phi_range_deg[0], args.phi_range_deg[1], args.phi_step_deg, "map phi")
@@ -283,7 +283,7 @@ def cmd_map(args: argparse.Namespace) -> dict[str, Any]:
         "phi_step_deg": args.phi_step_deg,
         "tip_step_deg": args.tip_step_deg,
         "time_s": dt,
-        "inner_minimum_unique": bool(robot.lam < __import__("amscr_ros.model", fromlist=["x"]).convexity_limit(robot.n)),
+        "inner_minimum_unique": bool(robot.lam < convexity_limit(robot.n)),
         "inner_stable_fraction": float(np.mean(emap.inner_stable)),
         "minima_count": int(mp.size),
         "energy_scale_j": emap.energy_scale_j,
@@ -300,11 +300,11 @@ def cmd_map(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def cmd_design(args: argparse.Namespace) -> dict[str, Any]:
-    from amscr_ros.model import compare_patterns, scan_tip_angle, workspace
+    from amscr_ros.model import Pattern, compare_patterns, scan_tip_angle, workspace
 
     robot = robot_from_args(args)
     pattern = args.pattern or "linear"
-    base = robot.with_(pattern=__import__("amscr_ros.model", fromlist=["Pattern"]).Pattern())
+    base = robot.with_(pattern=Pattern())
     lo, hi = args.tip_range_deg
     if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo):
         raise CliError(f"--tip-range-deg must be finite with high > low, got {lo:g} {hi:g}")

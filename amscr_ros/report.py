@@ -10,8 +10,6 @@ from __future__ import annotations
 import platform
 import time
 from pathlib import Path
-from typing import Any
-
 import numpy as np
 
 from amscr_ros import plots
@@ -116,4 +114,3 @@ def design_report(
 
 
 __all__ = ["design_report"]
-_ = Any

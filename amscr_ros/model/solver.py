@@ -176,8 +176,7 @@ def minimize(
     stable = np.zeros(bsz, dtype=bool)
     status = np.full(bsz, STATUS_MAX_ITER, dtype=np.int64)
     iters = np.zeros(bsz, dtype=np.int64)
-    if k == 0:
-        h = E.hessian_diagonal(theta, alpha, mu)
+    if k == 0:  # nothing free (n = 1 with the tip held): the state is what it is
         return SolveResult(theta, np.ones(bsz, bool), np.ones(bsz, bool), iters, np.zeros(bsz, np.int64))
     active = np.arange(bsz)
     for it in range(max_iter):
