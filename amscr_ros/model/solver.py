@@ -340,6 +340,7 @@ def newton_columns(
     sn_all = np.zeros((n, bsz))
     idx = np.arange(bsz)
     tt, at, mu = tt_all, at_all, mu_all
+    last_step = np.full(bsz, np.inf)  # per live column: the previous Newton step
     for it in range(max_iter):
         c = at - tt
         sn = np.sin(c)
@@ -373,7 +374,7 @@ def newton_columns(
         done = pd & (step <= xtol)
         # give up on columns that lost definiteness or stopped converging (the caller
         # halves its step); keep the rest
-        stalled = ~pd if it < 2 else ~pd | (step > 0.5 * last_step)
+        stalled = ~pd | ((it >= 2) & (step > 0.5 * last_step))
         last_step = step
         finished = done | stalled
         if np.all(finished):
