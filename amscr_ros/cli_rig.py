@@ -59,6 +59,9 @@ def replay_bag(bag: Path, *, out: Path | None, robot_name: str | None, recompute
         run = replay.load_run(bag, allow_partial=allow_partial)
     except BagError as err:
         raise RigError(str(err)) from err
+    if run.partial and echo:
+        print(f"amscr: warning: {run.warning or 'the bag is damaged'}; replaying what could be read",
+              file=sys.stderr)
     predict = _predict_callable(load_robot(robot_name or "conventional")) if recompute else None
     comp = replay.compare(run, predict=predict)
     table = replay.format_table(comp)
@@ -71,6 +74,8 @@ def replay_bag(bag: Path, *, out: Path | None, robot_name: str | None, recompute
         print(f"  wrote {png}")
     return {
         "bag": str(bag),
+        "partial": bool(run.partial),
+        "warning": run.warning,
         "samples": comp.n_samples,
         "prediction_source": comp.prediction_source,
         "postures": list(comp.postures),

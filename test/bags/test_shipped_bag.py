@@ -56,3 +56,26 @@ def test_recomputed_predictions_match_the_recorded_ones(capsys: pytest.CaptureFi
     # the model, recomputed offline from the recorded field, meets the tracker within 1 deg at the postures
     assert np.nanmax(np.abs(np.array(table["model prediction"]) - np.array(table["measurement (tracker)"]))) < 1.0
     assert d["sweep"]["measurement - truth"]["rms_deg"] < 0.5
+
+
+def test_replay_of_a_truncated_bag_warns_and_replays_what_it_can(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    import shutil
+
+    bag = tmp_path / "cut"
+    shutil.copytree(SHIPPED, bag)
+    mcap_file = next(bag.glob("*.mcap"))
+    with open(mcap_file, "r+b") as f:
+        f.truncate(1_000_000)
+    assert main(["replay", str(bag), "--out", str(tmp_path / "out")]) == 0
+    captured = capsys.readouterr()
+    assert "warning" in captured.err and "Traceback" not in captured.err
+    assert "theta_1" in captured.out
+
+
+def test_replay_of_garbage_is_one_error_line(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(bytes(range(256)) * 20)
+    assert main(["replay", str(junk), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("amscr: error:") and "\n" not in err
