@@ -88,10 +88,10 @@ EXECUTOR_ENV = "AMSCR_EXECUTOR"
 
 def make_executor() -> Any:
     """The executor the nodes spin in: the SingleThreadedExecutor, or with
-    ``AMSCR_EXECUTOR=events`` rclpy's experimental EventsExecutor, which costs about half
-    the CPU per timer tick (measured by the node benchmarks) but does not yet let the sweep
-    node end itself or handle Ctrl-C as the nodes expect: opt-in, for high-rate coil
-    drivers only.
+    ``AMSCR_EXECUTOR=events`` rclpy's experimental EventsExecutor (Jazzy). The latter costs
+    about half the CPU per timer tick in isolation, but here it broke the sweep's self-exit
+    and Ctrl-C handling, and a coil driver with a 1 kHz timer published nothing under it
+    (100 % CPU): an opt-in for experiments, not the default.
     """
     choice = os.environ.get(EXECUTOR_ENV, "single").strip().lower()
     if choice not in ("events", "single"):
