@@ -33,8 +33,24 @@ def design_report(
     map_step_deg: float = 1.0,
     progress: bool = False,
 ) -> Path:
-    """Write the report into ``folder``; returns the Markdown path."""
+    """Write the report into ``folder``; returns the Markdown path.
+
+    With ``progress``, a bar on stderr counts the stages (two responses, two energy maps,
+    the figures and the mold).
+    """
     t_start = time.perf_counter()
+    bar = None
+    if progress:
+        import sys
+
+        from tqdm import tqdm
+
+        bar = tqdm(total=6, desc="design report", file=sys.stderr, leave=False)
+
+    def stage() -> None:
+        if bar is not None:
+            bar.update(1)
+
     optimal = base.with_(pattern=Pattern(scan.pattern, scan.optimal_tip), name=f"{scan.pattern} optimum")
     robots = {"conventional": base.with_(name="conventional"), "optimal": optimal}
     sweep = sweep_path([0.0, 360.0, -360.0, 0.0], 0.5)
@@ -68,6 +84,7 @@ def design_report(
             f"at {np.degrees(s.phi_rad):.2f} deg ({np.degrees(s.tip_before_rad):.1f} -> "
             f"{np.degrees(s.tip_after_rad):.1f} deg)" for s in res.snaps) or "none") + "\n")
         add(f"![response {key}]({png.name})\n")
+        stage()
 
     add(f"## Energy maps ({map_step_deg:g} deg grid over +-360 deg)\n")
     add(f"The inner minimization (tip angle held) is strictly convex for Lambda < 4 n^2 sin^2(pi/2n) = "
@@ -79,6 +96,7 @@ def design_report(
         res = respond(r, sweep)
         png = plots.plot_energy_map(emap, folder / f"energy_map_{key}.png", response=res)
         add(f"![energy map {key}]({png.name})\n")
+        stage()
 
     add(f"## |theta_max-| against psi_tip ({scan.pattern} pattern)\n")
     lo, hi = np.degrees(scan.plateau)
@@ -87,6 +105,7 @@ def design_report(
         f"{np.degrees(scan.optimal_max_minus):.2f} deg; plateau (within 0.1 deg of the optimum): "
         f"{lo:.1f} .. {hi:.1f} deg. Scan of {scan.tips.size} values.\n")
     add(f"![design curve]({png.name})\n")
+    stage()
 
     add(f"## Patterns at equal psi_tip = {compare_tip_deg:g} deg\n")
     add("| pattern | theta_max- (deg) | theta_max+ (deg) | usable (deg) | vs conventional |")
@@ -107,6 +126,9 @@ def design_report(
         f"the pattern spans the free {base.params.free_length_m * 1e3:g} mm after a straight "
         f"{base.params.clamped_length_m * 1e3:g} mm lead-in for the clamped part.\n")
     add(f"![mold]({png.name})\n")
+    stage()
+    if bar is not None:
+        bar.close()
     add(f"\n_Report computed in {time.perf_counter() - t_start:.1f} s._\n")
     path = folder / "design_report.md"
     path.write_text("\n".join(lines))

@@ -130,3 +130,16 @@ def test_console_script_error_has_no_traceback() -> None:
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "Traceback" not in proc.stderr
+
+
+def test_design_report(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    d = run_json(capsys, "design", "--tip-range-deg", "95", "110", "--tip-step-deg", "1", "--report", str(tmp_path),
+                 "--no-plot", "--no-progress")
+    md = Path(d["report"]).read_text()
+    for heading in ("## Workspace", "## Response to the reference sweep", "## Energy maps",
+                    "## |theta_max-| against psi_tip", "## Patterns at equal psi_tip", "## Fixation mold"):
+        assert heading in md
+    for png in ("energy_map_conventional.png", "energy_map_optimal.png", "response_optimal.png", "mold_optimal.png"):
+        assert (tmp_path / png).is_file() and f"({png})" in md
+    assert (tmp_path / "mold_optimal.svg").is_file() and (tmp_path / "mold_optimal.csv").is_file()
+    assert f"{d['optimal_tip_deg']:.1f} deg" in md
