@@ -205,7 +205,7 @@ def bench_rig(quick: bool) -> list[dict[str, Any]]:
     except ImportError as err:  # pragma: no cover
         rows.append({"what": f"coil driver: not available ({err})", "time_us": float("nan")})
     try:
-        from amscr_ros.vision.bench import bench_tracker
+        from amscr_ros.rig.tracker_bench import bench_tracker
 
         tb = bench_tracker(n_frames=50 if quick else 200)
         rows.append({"what": "tracker per 640x480 frame (median)", "time_us": tb["median_ms"] * 1e3})

@@ -1,12 +1,11 @@
 """Vision: tip measurement from top-view camera frames (numpy + OpenCV, no ROS, no rig).
 
 :func:`measure_tip` turns one mono8 frame into a :class:`TipResult` (tip angle,
-position, confidence, or the reason the frame is unusable); :func:`bench_tracker` times
-it on synthetic frames.
+position, confidence, or the reason the frame is unusable). Its benchmark on rendered
+frames lives with the renderer, in :mod:`amscr_ros.rig.tracker_bench`.
 """
 from __future__ import annotations
 
-from amscr_ros.vision.bench import bench_tracker
 from amscr_ros.vision.errors import TrackerOptionsError, VisionError
 from amscr_ros.vision.tip import CameraGeometry, TipResult, TrackerOptions, measure_tip
 
@@ -16,6 +15,5 @@ __all__ = [
     "TrackerOptions",
     "TrackerOptionsError",
     "VisionError",
-    "bench_tracker",
     "measure_tip",
 ]

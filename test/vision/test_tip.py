@@ -33,7 +33,8 @@ from amscr_ros.rig.camera_effects import (
     apply_camera_effects,
     distortion_coefficients,
 )
-from amscr_ros.vision import TipResult, TrackerOptions, TrackerOptionsError, bench_tracker, measure_tip
+from amscr_ros.rig.tracker_bench import bench_tracker
+from amscr_ros.vision import TipResult, TrackerOptions, TrackerOptionsError, measure_tip
 
 # tolerances of this module, in one place
 IDEAL_ANGLE_DEG = 0.5

@@ -1,0 +1,63 @@
+"""The import direction of architecture.md, checked on the source (every import, also
+the ones inside functions): nodes and the command line on top; rig and bags in the
+middle; model and vision at the ground; nothing outside nodes/ imports rclpy."""
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parents[1] / "amscr_ros"
+
+# what each layer may import from the package (besides itself and the shared roots)
+SHARED = {"amscr_ros", "amscr_ros.errors", "amscr_ros.config_paths"}
+ALLOWED = {
+    "model": set(),
+    "vision": set(),
+    "rig": {"model", "vision", "bags.topics"},
+    "bags": {"model"},
+    "nodes": {"model", "vision", "rig", "bags", "nodes"},
+}
+ROS_MODULES = ("rclpy", "rcl_interfaces", "std_msgs", "sensor_msgs", "geometry_msgs", "diagnostic_msgs",
+               "std_srvs", "visualization_msgs", "builtin_interfaces", "amscr_msgs", "launch", "launch_ros")
+
+
+def imports_of(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text(), filename=str(path))
+    found: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            found.add(node.module)
+    return found
+
+
+def layer_files(layer: str) -> list[Path]:
+    return sorted((PACKAGE / layer).rglob("*.py"))
+
+
+@pytest.mark.parametrize("layer", sorted(ALLOWED))
+def test_layer_imports_only_what_is_below_it(layer: str) -> None:
+    bad = []
+    for path in layer_files(layer):
+        for mod in imports_of(path):
+            if not mod.startswith("amscr_ros") or mod in SHARED:
+                continue
+            part = mod.split(".")[1]
+            dotted = ".".join(mod.split(".")[1:3])
+            if part != layer and part not in ALLOWED[layer] and dotted not in ALLOWED[layer]:
+                bad.append(f"{path.relative_to(PACKAGE.parent)} imports {mod}")
+    assert not bad, "\n".join(bad)
+
+
+def test_only_nodes_import_ros() -> None:
+    bad = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        if "nodes" in path.relative_to(PACKAGE).parts:
+            continue
+        for mod in imports_of(path):
+            if mod.split(".")[0] in ROS_MODULES:
+                bad.append(f"{path.relative_to(PACKAGE.parent)} imports {mod}")
+    assert not bad, "\n".join(bad)
