@@ -7,12 +7,13 @@ result objects.
 """
 from __future__ import annotations
 
+from functools import partial
 from typing import Any
 
-import numpy as np
-from numpy.typing import ArrayLike, NDArray
-
 from amscr_ros.errors import AmscrError, InputError
+from amscr_ros.validation import validate_array
+from amscr_ros.validation import validate_int as _validate_int
+from amscr_ros.validation import validate_scalar as _validate_scalar
 
 
 class ModelError(AmscrError):
@@ -23,60 +24,11 @@ class ModelInputError(ModelError, InputError):
     """An input of the physics core is invalid; the message names it and the allowed range."""
 
 
-def validate_finite(name: str, value: ArrayLike) -> NDArray[np.float64]:
-    """Return ``value`` as a float array, or raise if any entry is NaN or infinite."""
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as err:
-        raise ModelInputError(f"{name} must be a number or an array of numbers, got {value!r}") from err
-    if not np.all(np.isfinite(arr)):
-        bad = arr[~np.isfinite(arr)].ravel()[0]
-        raise ModelInputError(f"{name} must be finite, got {bad!r}")
-    return arr
-
-
-def validate_scalar(
-    name: str,
-    value: Any,
-    *,
-    low: float | None = None,
-    high: float | None = None,
-    low_inclusive: bool = True,
-    high_inclusive: bool = True,
-    unit: str = "",
-) -> float:
-    """Return ``value`` as a finite float inside ``[low, high]`` (bounds optional)."""
-    if isinstance(value, bool):
-        raise ModelInputError(f"{name} must be a number, got {value!r}")
-    arr = validate_finite(name, value)
-    if arr.ndim != 0:
-        raise ModelInputError(f"{name} must be a single number, got an array of shape {arr.shape}")
-    x = float(arr)
-    unit_txt = f" {unit}" if unit else ""
-    lo_ok = low is None or (x >= low if low_inclusive else x > low)
-    hi_ok = high is None or (x <= high if high_inclusive else x < high)
-    if not (lo_ok and hi_ok):
-        lo_txt = "-inf" if low is None else f"{low:g}"
-        hi_txt = "inf" if high is None else f"{high:g}"
-        lb = "[" if (low_inclusive and low is not None) else "("
-        rb = "]" if (high_inclusive and high is not None) else ")"
-        raise ModelInputError(f"{name} must be in {lb}{lo_txt}, {hi_txt}{rb}{unit_txt}, got {x:g}{unit_txt}")
-    return x
-
-
-def validate_int(name: str, value: Any, *, low: int, high: int | None = None) -> int:
-    """Return ``value`` as an int in ``[low, high]``."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        if isinstance(value, (float, np.floating)) and float(value).is_integer():
-            value = int(value)
-        else:
-            raise ModelInputError(f"{name} must be a whole number, got {value!r}")
-    v = int(value)
-    if v < low or (high is not None and v > high):
-        hi_txt = "" if high is None else f", {high}"
-        rng = f"[{low}{hi_txt}]" if high is not None else f"[{low}, inf)"
-        raise ModelInputError(f"{name} must be in {rng}, got {v}")
-    return v
+# The generic validators (amscr_ros.validation), raising ModelInputError.
+validate_finite = partial(validate_array, error=ModelInputError)
+"""Return a value as a finite float array, or raise naming the first bad entry."""
+validate_scalar = partial(_validate_scalar, error=ModelInputError)
+validate_int = partial(_validate_int, error=ModelInputError)
 
 
 def validate_choice(name: str, value: str, choices: Any) -> str:

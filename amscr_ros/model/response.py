@@ -160,7 +160,7 @@ def sweep_path(phi_deg: ArrayLike, step_deg: float = 0.5) -> Array:
     pts = validate_finite("phi (deg)", phi_deg).ravel()
     if pts.size == 0:
         raise ModelInputError("phi (deg) needs at least one direction")
-    step = validate_scalar("step (deg)", step_deg, low=1e-6, high=360.0, low_inclusive=True)
+    step = validate_scalar("step (deg)", step_deg, low=1e-6, high=360.0)
     validate_phi("phi (deg)", np.radians(pts))
     out = [pts[:1]]
     for a, b in zip(pts[:-1], pts[1:]):

@@ -59,9 +59,9 @@ class RobotParams:
     field_a_per_m: float = 30.0e3
 
     def __post_init__(self) -> None:
-        validate_scalar("youngs_modulus_pa", self.youngs_modulus_pa, low=0.0, low_inclusive=False, high=1e13, unit="Pa")
+        validate_scalar("youngs_modulus_pa", self.youngs_modulus_pa, low=0.0, low_open=True, high=1e13, unit="Pa")
         for name in ("width_m", "thickness_m", "free_length_m"):
-            validate_scalar(name, getattr(self, name), low=0.0, low_inclusive=False, high=100.0, unit="m")
+            validate_scalar(name, getattr(self, name), low=0.0, low_open=True, high=100.0, unit="m")
         validate_scalar("clamped_length_m", self.clamped_length_m, low=0.0, high=100.0, unit="m")
         validate_scalar("magnetization_a_per_m", self.magnetization_a_per_m, low=0.0, high=1e8, unit="A/m")
         validate_scalar("field_a_per_m", self.field_a_per_m, low=0.0, high=1e8, unit="A/m")
