@@ -12,15 +12,16 @@ so the lookup order lives in one place:
 4. ``<sys.prefix>/share/amscr_ros/config`` (where setup.py's ``data_files`` land in a
    plain pip install).
 
-This module imports neither rclpy nor anything else of the package.
+This module imports neither rclpy nor anything of the package but its root errors.
 """
 from __future__ import annotations
 
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
-from amscr_ros.errors import AmscrError
+from amscr_ros.errors import AmscrError, InputError
 
 PACKAGE = "amscr_ros"
 ENV_VAR = "AMSCR_CONFIG_DIR"
@@ -97,3 +98,34 @@ def config_path(*parts: str) -> Path:
     with their own error.
     """
     return config_dir().joinpath(*parts)
+
+
+def known_configs(folder: str) -> list[str]:
+    """Names of the YAML files shipped in ``config/<folder>/`` (without ``.yaml``)."""
+    return sorted(p.stem for p in (config_dir() / folder).glob("*.yaml"))
+
+
+def read_config_yaml(folder: str, name_or_path: str | Path, *, what: str,
+                     error: type[InputError]) -> tuple[Path, Any]:
+    """Find ``config/<folder>/<name>.yaml`` (or take a path with a suffix) and parse it.
+
+    Shared by the robot and experiment loaders. A missing file raises ``error`` listing
+    the shipped names; a YAML syntax error raises it naming the file, line and column.
+    Returns the path and the parsed data.
+    """
+    import yaml
+
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = config_dir() / folder / f"{name_or_path}.yaml"
+    if not path.is_file():
+        raise error(f"{what} {str(name_or_path)!r} not found; known: {', '.join(known_configs(folder))}")
+    try:
+        return path, yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as err:
+        raise error(f"{path}: cannot read the {what} file: {err}") from err
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        at = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+        problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+        raise error(f"{path}: not valid YAML ({at}{problem})") from err

@@ -5,7 +5,7 @@ Axes follow model.md: angles in degrees from +y, counter-clockwise positive.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -20,6 +20,15 @@ def _plt():  # type: ignore[no-untyped-def]
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def _save(fig: Any, path: Path) -> Path:
+    """Write the figure as PNG (110 dpi) and free it."""
+    import matplotlib.pyplot as plt
+
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def plot_energy_map(emap: EnergyMap, path: str | Path, *, response: Response | None = None) -> Path:
@@ -52,9 +61,7 @@ def plot_energy_map(emap: EnergyMap, path: str | Path, *, response: Response | N
                              arrowprops={"arrowstyle": "->", "color": "orange", "lw": 1.5})
         axes[2].legend(loc="lower right", fontsize=8)
     fig.suptitle(f"Reduced energy map: {emap.robot.describe()}", fontsize=10)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_design_curve(scan: TipScan, path: str | Path, *, conventional: Workspace | None = None) -> Path:
@@ -78,9 +85,7 @@ def plot_design_curve(scan: TipScan, path: str | Path, *, conventional: Workspac
     ax.set_ylabel("extreme tip angle (deg)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_response(response: Response, path: str | Path, *, title: str | None = None) -> Path:
@@ -101,9 +106,7 @@ def plot_response(response: Response, path: str | Path, *, title: str | None = N
     ax.set_ylabel("tip angle (deg)")
     ax.set_title(title or response.robot.describe(), fontsize=9)
     ax.grid(alpha=0.3)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_pattern_comparison(results: dict[str, Workspace], tip_deg: float, path: str | Path) -> Path:
@@ -123,9 +126,7 @@ def plot_pattern_comparison(results: dict[str, Workspace], tip_deg: float, path:
     ax.set_ylabel("extreme tip angle (deg)")
     ax.set_title(f"Patterns at psi_tip = {tip_deg:g} deg", fontsize=10)
     ax.legend(fontsize=8)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_mold(mold: Mold, path: str | Path, *, title: str = "") -> Path:
@@ -141,9 +142,7 @@ def plot_mold(mold: Mold, path: str | Path, *, title: str = "") -> Path:
     ax.set_ylabel("y (mm)")
     ax.set_title(title or "fixation mold groove", fontsize=9)
     ax.legend(fontsize=8)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_accuracy_cost(rows: list[dict[str, float | str]], path: str | Path) -> Path:
@@ -162,6 +161,4 @@ def plot_accuracy_cost(rows: list[dict[str, float | str]], path: str | Path) -> 
     ax.set_ylabel("|theta_max - continuum| (deg)")
     ax.grid(alpha=0.3, which="both")
     ax.legend()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)

@@ -77,8 +77,9 @@ def design_report(
         f"({100 * gain / abs(ws_of['conventional'].max_minus):.1f} %).\n")
 
     add("## Response to the reference sweep (0 -> +360 -> -360 -> 0 deg, 0.5 deg steps)\n")
+    responses = {key: respond(r, sweep) for key, r in robots.items()}  # the maps below reuse them
     for key, r in robots.items():
-        res = respond(r, sweep)
+        res = responses[key]
         png = plots.plot_response(res, folder / f"response_{key}.png", title=f"{key}: {r.pattern.describe()}")
         add(f"**{key}** ({r.pattern.describe()}): snaps " + (", ".join(
             f"at {np.degrees(s.phi_rad):.2f} deg ({np.degrees(s.tip_before_rad):.1f} -> "
@@ -93,8 +94,7 @@ def design_report(
     grid = grid_deg(-360.0, 360.0, map_step_deg, "report map")
     for key, r in robots.items():
         emap = energy_map(r, grid, grid)
-        res = respond(r, sweep)
-        png = plots.plot_energy_map(emap, folder / f"energy_map_{key}.png", response=res)
+        png = plots.plot_energy_map(emap, folder / f"energy_map_{key}.png", response=responses[key])
         add(f"![energy map {key}]({png.name})\n")
         stage()
 

@@ -29,10 +29,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 
-from amscr_ros.config_paths import config_dir
+from amscr_ros.config_paths import read_config_yaml
 from amscr_ros.errors import InputError
 
 Array = NDArray[np.float64]
@@ -234,14 +233,5 @@ def parse_experiment(data: object, *, source: str = "<experiment>") -> Experimen
 
 def load_experiment(name_or_path: str | Path) -> Experiment:
     """Load ``config/experiments/<name>.yaml`` or a YAML file path."""
-    path = Path(name_or_path)
-    if not path.suffix:
-        path = config_dir() / "experiments" / f"{name_or_path}.yaml"
-    if not path.is_file():
-        known = sorted(p.stem for p in (config_dir() / "experiments").glob("*.yaml"))
-        raise ExperimentError(f"experiment {str(name_or_path)!r} not found; known: {', '.join(known)}")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as err:
-        raise ExperimentError(f"{path}: not valid YAML ({str(err).splitlines()[0]})") from err
+    path, data = read_config_yaml("experiments", name_or_path, what="experiment", error=ExperimentError)
     return parse_experiment(data, source=str(path))

@@ -21,9 +21,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import yaml
 
-from amscr_ros.config_paths import config_dir
+from amscr_ros.config_paths import known_configs, read_config_yaml
 from amscr_ros.errors import InputError
 from amscr_ros.model import Pattern, Robot, RobotParams
 
@@ -44,7 +43,7 @@ class RobotConfigError(InputError):
 
 def known_robots() -> list[str]:
     """Names of the robots shipped in config/robots/."""
-    return sorted(p.stem for p in (config_dir() / "robots").glob("*.yaml"))
+    return known_configs("robots")
 
 
 def pattern_from_dict(data: object, where: str) -> Pattern:
@@ -101,13 +100,5 @@ def robot_from_dict(data: object, *, source: str = "<robot>") -> Robot:
 
 def load_robot(name_or_path: str | Path) -> Robot:
     """``config/robots/<name>.yaml`` or a YAML path, as a :class:`Robot`."""
-    path = Path(name_or_path)
-    if not path.suffix:
-        path = config_dir() / "robots" / f"{name_or_path}.yaml"
-    if not path.is_file():
-        raise RobotConfigError(f"robot {str(name_or_path)!r} not found; known: {', '.join(known_robots())}")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as err:
-        raise RobotConfigError(f"{path}: not valid YAML ({str(err).splitlines()[0]})") from err
+    path, data = read_config_yaml("robots", name_or_path, what="robot", error=RobotConfigError)
     return robot_from_dict(data, source=str(path))
