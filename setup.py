@@ -1,4 +1,5 @@
 """ament_python package definition of amscr_ros (also installs as a plain pip package)."""
+
 from __future__ import annotations
 
 from glob import glob

@@ -4,6 +4,7 @@ The physics (``amscr_ros.model``), the rig simulation (``amscr_ros.rig``), the v
 (``amscr_ros.vision``) and the bag tools (``amscr_ros.bags``) import numpy, scipy, OpenCV,
 mcap and rosbags only; ``amscr_ros.nodes`` holds the rclpy adapters on top.
 """
+
 from __future__ import annotations
 
 __version__ = "0.1.0"

@@ -19,6 +19,7 @@ error against time. Sections (``--only``):
 
 Speed targets live here, not in unit tests.
 """
+
 from __future__ import annotations
 
 import os
@@ -26,13 +27,23 @@ import platform
 import statistics
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import scipy
 
-from amscr_ros.model import Pattern, Robot, energy_map, grid_deg, respond, scan_tip_angle, sweep_path, workspace
+from amscr_ros.model import (
+    Pattern,
+    Robot,
+    energy_map,
+    grid_deg,
+    respond,
+    scan_tip_angle,
+    sweep_path,
+    workspace,
+)
 from amscr_ros.model import energy as E
 from amscr_ros.model.continuum import continuum_extreme
 from amscr_ros.model.maps import trace_branch
@@ -78,21 +89,53 @@ def bench_targets(quick: bool) -> list[dict[str, Any]]:
     grid = grid_deg(-360.0, 360.0, 0.5, "map")
     rows = []
     t_map, _ = _median_time(lambda: energy_map(robot, grid, grid), rep)
-    rows.append({"what": "energy map 1441 x 1441 (0.5 deg, +-360 deg, n = 10)", "time": t_map, "target": 2.0,
-                 "unit": "s"})
+    rows.append(
+        {
+            "what": "energy map 1441 x 1441 (0.5 deg, +-360 deg, n = 10)",
+            "time": t_map,
+            "target": 2.0,
+            "unit": "s",
+        }
+    )
     t_ws, _ = _median_time(lambda: workspace(robot), 5 if quick else 20)
-    rows.append({"what": "workspace of one pattern (uniform)", "time": t_ws * 1e3, "target": 10.0, "unit": "ms"})
+    rows.append(
+        {
+            "what": "workspace of one pattern (uniform)",
+            "time": t_ws * 1e3,
+            "target": 10.0,
+            "unit": "ms",
+        }
+    )
     lin = robot.with_(pattern=Pattern("linear", np.radians(90.0)))
     t_ws2, _ = _median_time(lambda: workspace(lin), 5 if quick else 20)
-    rows.append({"what": "workspace of one pattern (linear 90 deg)", "time": t_ws2 * 1e3, "target": 10.0, "unit": "ms"})
+    rows.append(
+        {
+            "what": "workspace of one pattern (linear 90 deg)",
+            "time": t_ws2 * 1e3,
+            "target": 10.0,
+            "unit": "ms",
+        }
+    )
     tips = np.radians(np.arange(0.0, 180.0 + 0.05, 0.1))
     t_scan, _ = _median_time(lambda: scan_tip_angle(robot, tips), rep)
-    rows.append({"what": "psi_tip scan 0..180 deg in 0.1 deg (1801 workspaces)", "time": t_scan, "target": 2.0,
-                 "unit": "s"})
+    rows.append(
+        {
+            "what": "psi_tip scan 0..180 deg in 0.1 deg (1801 workspaces)",
+            "time": t_scan,
+            "target": 2.0,
+            "unit": "s",
+        }
+    )
     phis = sweep_path([0.0, 360.0, -360.0, 0.0], 0.5)
     t_resp, _ = _median_time(lambda: respond(robot, phis), rep + 2)
-    rows.append({"what": f"continuation step, amortized ({phis.size}-step reference sweep)",
-                 "time": t_resp / phis.size * 1e6, "target": 20.0, "unit": "us"})
+    rows.append(
+        {
+            "what": f"continuation step, amortized ({phis.size}-step reference sweep)",
+            "time": t_resp / phis.size * 1e6,
+            "target": 20.0,
+            "unit": "us",
+        }
+    )
     for r in rows:
         r["met"] = r["time"] <= r["target"]
     return rows
@@ -123,7 +166,9 @@ def bench_baseline(points: int, quick: bool) -> dict[str, Any]:
             th = np.append(x, tip)[None, :]
             return E.gradient(th, alpha, mu)[0, :-1]
 
-        res = general_minimize(f, np.zeros(n - 1), jac=jac, method="SLSQP", options={"ftol": 1e-12, "maxiter": 500})
+        res = general_minimize(
+            f, np.zeros(n - 1), jac=jac, method="SLSQP", options={"ftol": 1e-12, "maxiter": 500}
+        )
         energies[k] = res.fun
     t_sample = time.perf_counter() - t0
     per_point = t_sample / points
@@ -156,20 +201,38 @@ def bench_accuracy(quick: bool) -> dict[str, Any]:
             r = robot.with_(n=n, discretization=disc)
             reps = 3 if n <= 80 else 1
             t, ws = _median_time(lambda r=r: workspace(r), reps)
-            rows.append({"discretization": disc, "n": n, "time_ms": t * 1e3,
-                         "theta_max_deg": float(np.degrees(ws.max_plus)),
-                         "error_deg": float(abs(np.degrees(ws.max_plus - reference)))})
+            rows.append(
+                {
+                    "discretization": disc,
+                    "n": n,
+                    "time_ms": t * 1e3,
+                    "theta_max_deg": float(np.degrees(ws.max_plus)),
+                    "error_deg": float(abs(np.degrees(ws.max_plus - reference))),
+                }
+            )
     exact = workspace(robot).max_plus
     maps = []
-    for step in ((4.0, 2.0, 1.0) if quick else (4.0, 2.0, 1.0, 0.5)):
+    for step in (4.0, 2.0, 1.0) if quick else (4.0, 2.0, 1.0, 0.5):
         grid = grid_deg(-360.0, 360.0, step, "map")
         t, emap = _median_time(lambda g=grid: energy_map(robot, g, g), 1)
         _, tips, end = trace_branch(emap)
-        maps.append({"step_deg": step, "time_s": t, "theta_max_deg": float(np.degrees(tips.max())),
-                     "error_deg": float(abs(np.degrees(tips.max() - exact))),
-                     "snap_phi_deg": float(np.degrees(end))})
-    return {"continuum_deg": float(np.degrees(reference)), "continuum_levels": levels, "continuum_time_s": t_ref,
-            "rows": rows, "maps": maps, "engine_theta_max_deg": float(np.degrees(exact))}
+        maps.append(
+            {
+                "step_deg": step,
+                "time_s": t,
+                "theta_max_deg": float(np.degrees(tips.max())),
+                "error_deg": float(abs(np.degrees(tips.max() - exact))),
+                "snap_phi_deg": float(np.degrees(end)),
+            }
+        )
+    return {
+        "continuum_deg": float(np.degrees(reference)),
+        "continuum_levels": levels,
+        "continuum_time_s": t_ref,
+        "rows": rows,
+        "maps": maps,
+        "engine_theta_max_deg": float(np.degrees(exact)),
+    }
 
 
 def bench_rig(quick: bool) -> list[dict[str, Any]]:
@@ -186,8 +249,12 @@ def bench_rig(quick: bool) -> list[dict[str, Any]]:
     t0 = time.perf_counter()
     for p in phis:
         pred.update(p, 30e3)
-    rows.append({"what": "predictor update (table + continuation at folds)",
-                 "time_us": (time.perf_counter() - t0) / phis.size * 1e6})
+    rows.append(
+        {
+            "what": "predictor update (table + continuation at folds)",
+            "time_us": (time.perf_counter() - t0) / phis.size * 1e6,
+        }
+    )
     try:
         from amscr_ros.rig.backend import make_backend
         from amscr_ros.rig.driver import CoilDriver
@@ -200,15 +267,21 @@ def bench_rig(quick: bool) -> list[dict[str, Any]]:
             t = i * 1e-3
             drv.request_field(30e3, 0.01 * i, t)
             drv.step(t)
-        rows.append({"what": "coil driver request + step (simulated backend)",
-                     "time_us": (time.perf_counter() - t0) / k * 1e6})
+        rows.append(
+            {
+                "what": "coil driver request + step (simulated backend)",
+                "time_us": (time.perf_counter() - t0) / k * 1e6,
+            }
+        )
     except ImportError as err:  # pragma: no cover
         rows.append({"what": f"coil driver: not available ({err})", "time_us": float("nan")})
     try:
         from amscr_ros.rig.tracker_bench import bench_tracker
 
         tb = bench_tracker(n_frames=50 if quick else 200)
-        rows.append({"what": "tracker per 640x480 frame (median)", "time_us": tb["median_ms"] * 1e3})
+        rows.append(
+            {"what": "tracker per 640x480 frame (median)", "time_us": tb["median_ms"] * 1e3}
+        )
         rows.append({"what": "tracker per 640x480 frame (p95)", "time_us": tb["p95_ms"] * 1e3})
     except ImportError as err:  # pragma: no cover
         rows.append({"what": f"tracker: not available ({err})", "time_us": float("nan")})
@@ -218,13 +291,21 @@ def bench_rig(quick: bool) -> list[dict[str, Any]]:
 def _fmt_targets(rows: list[dict[str, Any]]) -> list[str]:
     out = ["| benchmark | measured | target | met |", "|---|---|---|---|"]
     for r in rows:
-        out.append(f"| {r['what']} | {r['time']:.3g} {r['unit']} | <= {r['target']:g} {r['unit']} | "
-                   f"{'yes' if r['met'] else 'NO'} |")
+        out.append(
+            f"| {r['what']} | {r['time']:.3g} {r['unit']} | <= {r['target']:g} {r['unit']} | "
+            f"{'yes' if r['met'] else 'NO'} |"
+        )
     return out
 
 
-def run_benchmarks(*, out_md: Path, quick: bool = False, baseline_points: int = 400, echo: bool = True,
-                   sections: list[str] | None = None) -> dict[str, Any]:
+def run_benchmarks(
+    *,
+    out_md: Path,
+    quick: bool = False,
+    baseline_points: int = 400,
+    echo: bool = True,
+    sections: list[str] | None = None,
+) -> dict[str, Any]:
     """Run the benchmark sections, print tables, write the Markdown page and the PNG."""
     from amscr_ros.cli import CliError
 
@@ -234,11 +315,15 @@ def run_benchmarks(*, out_md: Path, quick: bool = False, baseline_points: int = 
         raise CliError(f"unknown benchmark section(s) {bad}; known: {', '.join(SECTIONS)}")
     info = machine()
     result: dict[str, Any] = {"machine": info}
-    md = ["# Benchmarks: what accuracy costs in time", "",
-          f"Generated by `amscr bench{' --quick' if quick else ''}` on {info['cpu']} ({info['cores']} cores, "
-          f"Python {info['python']}, numpy {info['numpy']}, scipy {info['scipy']}), {info['date']}, "
-          f"1-minute load {info['load_1min']:.2f}. Re-run it to reproduce; times are medians of repeated runs "
-          "and vary with the load of the machine.", ""]
+    md = [
+        "# Benchmarks: what accuracy costs in time",
+        "",
+        f"Generated by `amscr bench{' --quick' if quick else ''}` on {info['cpu']} ({info['cores']} cores, "
+        f"Python {info['python']}, numpy {info['numpy']}, scipy {info['scipy']}), {info['date']}, "
+        f"1-minute load {info['load_1min']:.2f}. Re-run it to reproduce; times are medians of repeated runs "
+        "and vary with the load of the machine.",
+        "",
+    ]
 
     def say(lines: list[str]) -> None:
         md.extend(lines + [""])
@@ -252,37 +337,57 @@ def run_benchmarks(*, out_md: Path, quick: bool = False, baseline_points: int = 
     if "baseline" in chosen:
         b = bench_baseline(baseline_points if not quick else min(baseline_points, 100), quick)
         result["baseline"] = b
-        say(["## Reference approach vs this engine (same map grid)", "",
-             f"The reference study minimized each grid point with a general constrained optimizer (MATLAB "
-             f"fmincon) from a straight start, about one hour per pattern on an i7-9700K. Here the same "
-             f"per-point approach is scipy.optimize.minimize (SLSQP, analytic gradient, tip held) on a random "
-             f"sample of {b['points']} points of the {b['grid']} grid, extrapolated to the whole grid.", "",
-             "| approach | time for the full map | per point |", "|---|---|---|",
-             f"| general optimizer per point (extrapolated) | {b['extrapolated_s']:.0f} s | {b['per_point_ms']:.2f} ms |",
-             f"| this engine (batched Newton, continuation in tip angle) | {b['engine_s']:.2f} s | "
-             f"{b['engine_s'] / (1441 ** 2) * 1e6:.2f} us |",
-             "", f"Speed-up: **{b['ratio']:.0f}x**. Largest energy difference on the sample: "
-             f"{b['max_energy_difference']:.2e} (dimensionless); the optimizer found a lower energy at "
-             f"{b['baseline_lower_count']} and a higher one at {b['baseline_higher_count']} of the points."])
+        say(
+            [
+                "## Reference approach vs this engine (same map grid)",
+                "",
+                f"The reference study minimized each grid point with a general constrained optimizer (MATLAB "
+                f"fmincon) from a straight start, about one hour per pattern on an i7-9700K. Here the same "
+                f"per-point approach is scipy.optimize.minimize (SLSQP, analytic gradient, tip held) on a random "
+                f"sample of {b['points']} points of the {b['grid']} grid, extrapolated to the whole grid.",
+                "",
+                "| approach | time for the full map | per point |",
+                "|---|---|---|",
+                f"| general optimizer per point (extrapolated) | {b['extrapolated_s']:.0f} s | {b['per_point_ms']:.2f} ms |",
+                f"| this engine (batched Newton, continuation in tip angle) | {b['engine_s']:.2f} s | "
+                f"{b['engine_s'] / (1441**2) * 1e6:.2f} us |",
+                "",
+                f"Speed-up: **{b['ratio']:.0f}x**. Largest energy difference on the sample: "
+                f"{b['max_energy_difference']:.2e} (dimensionless); the optimizer found a lower energy at "
+                f"{b['baseline_lower_count']} and a higher one at {b['baseline_higher_count']} of the points.",
+            ]
+        )
     if "accuracy" in chosen:
         a = bench_accuracy(quick)
         result["accuracy"] = a
-        lines = ["## Accuracy against cost", "",
-                 f"Error of theta_max+ of the calibrated conventional robot against the continuum value "
-                 f"{a['continuum_deg']:.6f} deg (Richardson extrapolation of the second-order discretization at "
-                 f"n = {a['continuum_levels'][0]} and {a['continuum_levels'][1]}, {a['continuum_time_s']:.1f} s).",
-                 "", "| discretization | n | theta_max+ (deg) | error (deg) | time per workspace (ms) |",
-                 "|---|---|---|---|---|"]
+        lines = [
+            "## Accuracy against cost",
+            "",
+            f"Error of theta_max+ of the calibrated conventional robot against the continuum value "
+            f"{a['continuum_deg']:.6f} deg (Richardson extrapolation of the second-order discretization at "
+            f"n = {a['continuum_levels'][0]} and {a['continuum_levels'][1]}, {a['continuum_time_s']:.1f} s).",
+            "",
+            "| discretization | n | theta_max+ (deg) | error (deg) | time per workspace (ms) |",
+            "|---|---|---|---|---|",
+        ]
         for r in a["rows"]:
-            lines.append(f"| {r['discretization']} | {r['n']} | {r['theta_max_deg']:.5f} | {r['error_deg']:.2e} | "
-                         f"{r['time_ms']:.2f} |")
-        lines += ["", "Map resolution against workspace error (theta_max+ read off the map by following its "
-                  f"valley, against the engine's {a['engine_theta_max_deg']:.5f} deg at n = 10):", "",
-                  "| map step (deg) | map time (s) | theta_max+ from the map (deg) | error (deg) | valley ends at phi (deg) |",
-                  "|---|---|---|---|---|"]
+            lines.append(
+                f"| {r['discretization']} | {r['n']} | {r['theta_max_deg']:.5f} | {r['error_deg']:.2e} | "
+                f"{r['time_ms']:.2f} |"
+            )
+        lines += [
+            "",
+            "Map resolution against workspace error (theta_max+ read off the map by following its "
+            f"valley, against the engine's {a['engine_theta_max_deg']:.5f} deg at n = 10):",
+            "",
+            "| map step (deg) | map time (s) | theta_max+ from the map (deg) | error (deg) | valley ends at phi (deg) |",
+            "|---|---|---|---|---|",
+        ]
         for m in a["maps"]:
-            lines.append(f"| {m['step_deg']:g} | {m['time_s']:.2f} | {m['theta_max_deg']:.4f} | {m['error_deg']:.4f} | "
-                         f"{m['snap_phi_deg']:.1f} |")
+            lines.append(
+                f"| {m['step_deg']:g} | {m['time_s']:.2f} | {m['theta_max_deg']:.4f} | {m['error_deg']:.4f} | "
+                f"{m['snap_phi_deg']:.1f} |"
+            )
         from amscr_ros.plots import plot_accuracy_cost
 
         png = plot_accuracy_cost(a["rows"], out_md.parent / "accuracy_cost.png")
@@ -291,24 +396,39 @@ def run_benchmarks(*, out_md: Path, quick: bool = False, baseline_points: int = 
     if "rig" in chosen:
         rows = bench_rig(quick)
         result["rig"] = rows
-        say(["## Hot paths of the rig nodes (no ROS)", "", "| path | time per call |", "|---|---|"]
-            + [f"| {r['what']} | {r['time_us']:.1f} us |" for r in rows])
+        say(
+            ["## Hot paths of the rig nodes (no ROS)", "", "| path | time per call |", "|---|---|"]
+            + [f"| {r['what']} | {r['time_us']:.1f} us |" for r in rows]
+        )
     if "nodes" in chosen:
         try:
             from amscr_ros.nodes.bench import bench_nodes
         except ImportError as err:
             if sections:
                 raise CliError(f"node benchmarks need rclpy and the nodes ({err})") from err
-            say(["## Node round trips on loopback (ROS 2)", "", f"Not run: rclpy is not importable here ({err})."])
+            say(
+                [
+                    "## Node round trips on loopback (ROS 2)",
+                    "",
+                    f"Not run: rclpy is not importable here ({err}).",
+                ]
+            )
             bench_nodes = None
         rows = bench_nodes(quick=quick) if bench_nodes is not None else []
         if rows:
             result["nodes"] = rows
-            say(["## Node round trips on loopback (ROS 2)", "",
-                 "Each node runs as its own process with its config file; a measuring node in the bench "
-                 "process sends the inputs and times the outputs (loopback DDS, a private domain).", "",
-                 "| measurement | value | target | met |", "|---|---|---|---|"]
-                + [f"| {r['what']} | {r['value']} | {r['target']} | {r['met']} |" for r in rows])
+            say(
+                [
+                    "## Node round trips on loopback (ROS 2)",
+                    "",
+                    "Each node runs as its own process with its config file; a measuring node in the bench "
+                    "process sends the inputs and times the outputs (loopback DDS, a private domain).",
+                    "",
+                    "| measurement | value | target | met |",
+                    "|---|---|---|---|",
+                ]
+                + [f"| {r['what']} | {r['value']} | {r['target']} | {r['met']} |" for r in rows]
+            )
     out_md.parent.mkdir(parents=True, exist_ok=True)
     out_md.write_text("\n".join(md) + "\n")
     if echo:

@@ -4,6 +4,7 @@ Every subcommand takes ``--json`` and then prints exactly one JSON object on std
 without it, a short human summary. Long runs show progress on stderr. Errors are one
 line on stderr and exit status 2, never a traceback.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -12,8 +13,9 @@ import math
 import os
 import sys
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -37,22 +39,41 @@ class _Parser(argparse.ArgumentParser):
 
 # --- robot options -----------------------------------------------------------------
 
+
 def _add_robot_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("robot (default: the calibrated conventional robot)")
-    g.add_argument("--robot", metavar="NAME|FILE", help="robot file: config/robots/NAME.yaml or a YAML path")
-    g.add_argument("--pattern", metavar="NAME", help="uniform, linear, square, exponential, sinusoidal, custom")
-    g.add_argument("--tip-deg", type=float, metavar="DEG", help="tip magnetization angle psi_tip (deg)")
-    g.add_argument("--samples-deg", metavar="A,B,...", help="custom pattern: psi at equally spaced s (deg)")
-    g.add_argument("--samples-file", metavar="FILE", help="custom pattern: psi samples (deg), one per line")
+    g.add_argument(
+        "--robot", metavar="NAME|FILE", help="robot file: config/robots/NAME.yaml or a YAML path"
+    )
+    g.add_argument(
+        "--pattern",
+        metavar="NAME",
+        help="uniform, linear, square, exponential, sinusoidal, custom",
+    )
+    g.add_argument(
+        "--tip-deg", type=float, metavar="DEG", help="tip magnetization angle psi_tip (deg)"
+    )
+    g.add_argument(
+        "--samples-deg", metavar="A,B,...", help="custom pattern: psi at equally spaced s (deg)"
+    )
+    g.add_argument(
+        "--samples-file", metavar="FILE", help="custom pattern: psi samples (deg), one per line"
+    )
     g.add_argument("--n", type=int, metavar="N", help="number of segments (default 10)")
     g.add_argument("--discretization", metavar="NAME", help="paper (default) or trapezoid")
-    g.add_argument("--lambda", dest="lam", type=float, metavar="VALUE", help="magneto-elastic number Lambda")
+    g.add_argument(
+        "--lambda", dest="lam", type=float, metavar="VALUE", help="magneto-elastic number Lambda"
+    )
     g.add_argument("--youngs-modulus-pa", type=float, metavar="PA")
     g.add_argument("--magnetization-a-per-m", type=float, metavar="A/M")
-    g.add_argument("--field-a-per-m", type=float, metavar="A/M", help="working field (default 30000)")
+    g.add_argument(
+        "--field-a-per-m", type=float, metavar="A/M", help="working field (default 30000)"
+    )
     g.add_argument("--free-length-mm", type=float, metavar="MM")
     g.add_argument("--width-mm", type=float, metavar="MM", help="cross-section out of the plane")
-    g.add_argument("--thickness-mm", type=float, metavar="MM", help="cross-section in the bending plane")
+    g.add_argument(
+        "--thickness-mm", type=float, metavar="MM", help="cross-section in the bending plane"
+    )
 
 
 def robot_from_args(args: argparse.Namespace) -> Any:
@@ -88,7 +109,11 @@ def robot_from_args(args: argparse.Namespace) -> Any:
         name = args.pattern or (pattern.name if pattern.name != "uniform" else "linear")
         if name == "custom":
             raise CliError("--pattern custom needs --samples-deg or --samples-file")
-        tip = args.tip_deg if args.tip_deg is not None else (np.degrees(pattern.tip_rad) if pattern.name == name else 90.0)
+        tip = (
+            args.tip_deg
+            if args.tip_deg is not None
+            else (np.degrees(pattern.tip_rad) if pattern.name == name else 90.0)
+        )
         pattern = Pattern(name, float(np.radians(tip)))
     kw: dict[str, Any] = {"params": params, "pattern": pattern}
     if args.n is not None:
@@ -108,7 +133,9 @@ def _read_samples(args: argparse.Namespace) -> np.ndarray:
         else:
             vals = [float(x) for x in args.samples_deg.split(",") if x.strip()]
     except OSError as err:
-        raise CliError(f"cannot read --samples-file {args.samples_file!r}: {err.strerror}") from err
+        raise CliError(
+            f"cannot read --samples-file {args.samples_file!r}: {err.strerror}"
+        ) from err
     except ValueError as err:
         raise CliError(f"custom pattern samples must be numbers (deg): {err}") from err
     return np.asarray(vals)
@@ -130,7 +157,10 @@ def _robot_json(robot: Any) -> dict[str, Any]:
 
 # --- progress --------------------------------------------------------------------
 
-def _progress(total: int, desc: str, enabled: bool) -> tuple[Callable[[int], None], Callable[[], None]]:
+
+def _progress(
+    total: int, desc: str, enabled: bool
+) -> tuple[Callable[[int], None], Callable[[], None]]:
     """A progress bar on stderr (tqdm) that is updated with absolute counts."""
     if not enabled:
         return (lambda k: None), (lambda: None)
@@ -155,21 +185,31 @@ def _out_dir(path: str | None, default: str) -> Path:
 
 # --- subcommands ---------------------------------------------------------------
 
+
 def cmd_workspace(args: argparse.Namespace) -> dict[str, Any]:
     from amscr_ros.model import workspace
 
     robot = robot_from_args(args)
     t0 = time.perf_counter()
-    ws = workspace(robot, phi_limit_rad=np.radians(args.phi_limit_deg), step_rad=np.radians(args.step_deg))
+    ws = workspace(
+        robot, phi_limit_rad=np.radians(args.phi_limit_deg), step_rad=np.radians(args.step_deg)
+    )
     out = ws.as_dict() | {"robot": _robot_json(robot), "time_ms": 1e3 * (time.perf_counter() - t0)}
     if not args.json:
         d = ws.as_dict()
         print(robot.describe())
         print(f"  tip at phi = 0      : {d['tip_at_zero_deg']:8.3f} deg")
         for side in ("plus", "minus"):
-            snap = "no snap within the limit" if d[f"snap_{side}_phi_deg"] is None else (
-                f"snaps at phi = {d[f'snap_{side}_phi_deg']:.4f} deg with tip {d[f'snap_{side}_tip_deg']:.3f} deg")
-            print(f"  theta_max{'+' if side == 'plus' else '-'}         : {d[f'max_{side}_deg']:8.3f} deg ({snap})")
+            snap = (
+                "no snap within the limit"
+                if d[f"snap_{side}_phi_deg"] is None
+                else (
+                    f"snaps at phi = {d[f'snap_{side}_phi_deg']:.4f} deg with tip {d[f'snap_{side}_tip_deg']:.3f} deg"
+                )
+            )
+            print(
+                f"  theta_max{'+' if side == 'plus' else '-'}         : {d[f'max_{side}_deg']:8.3f} deg ({snap})"
+            )
         print(f"  usable workspace    : +-{d['usable_deg']:.3f} deg")
     return out
 
@@ -187,8 +227,10 @@ def cmd_calibrate(args: argparse.Namespace) -> dict[str, Any]:
         "robot": _robot_json(cal.robot),
     }
     if not args.json:
-        print(f"Lambda = {cal.lam:.10g}, M = {cal.magnetization_a_per_m:.8g} A/m at |H| = "
-              f"{robot.params.field_a_per_m:g} A/m (theta_max+ = {np.degrees(cal.achieved_rad):.6f} deg)")
+        print(
+            f"Lambda = {cal.lam:.10g}, M = {cal.magnetization_a_per_m:.8g} A/m at |H| = "
+            f"{robot.params.field_a_per_m:g} A/m (theta_max+ = {np.degrees(cal.achieved_rad):.6f} deg)"
+        )
     return out
 
 
@@ -234,16 +276,26 @@ def cmd_response(args: argparse.Namespace) -> dict[str, Any]:
         from amscr_ros.plots import plot_response
 
         folder = _out_dir(args.out, "out/response")
-        data = np.column_stack([np.degrees(res.phi_rad), res.magnitude_a_per_m, np.degrees(res.tip_rad), res.branch])
-        np.savetxt(folder / "response.csv", data, delimiter=",", header="phi_deg,magnitude_a_per_m,tip_deg,branch",
-                   comments="", fmt="%.9g")
+        data = np.column_stack(
+            [np.degrees(res.phi_rad), res.magnitude_a_per_m, np.degrees(res.tip_rad), res.branch]
+        )
+        np.savetxt(
+            folder / "response.csv",
+            data,
+            delimiter=",",
+            header="phi_deg,magnitude_a_per_m,tip_deg,branch",
+            comments="",
+            fmt="%.9g",
+        )
         plot_response(res, folder / "response.png")
         out["files"] = [str(folder / "response.csv"), str(folder / "response.png")]
     if not args.json:
         print(f"{robot.describe()}\n  {label}: {phis.size} waypoints in {1e3 * dt:.1f} ms")
         for s in res.snaps:
             d = s.as_dict()
-            print(f"  snap at phi = {d['phi_deg']:9.4f} deg: tip {d['tip_before_deg']:8.3f} -> {d['tip_after_deg']:8.3f} deg")
+            print(
+                f"  snap at phi = {d['phi_deg']:9.4f} deg: tip {d['tip_before_deg']:8.3f} -> {d['tip_after_deg']:8.3f} deg"
+            )
         if not res.snaps:
             print("  no snaps")
         for f in out.get("files", []):
@@ -256,7 +308,9 @@ def cmd_map(args: argparse.Namespace) -> dict[str, Any]:
 
     robot = robot_from_args(args)
     phis = grid_deg(args.phi_range_deg[0], args.phi_range_deg[1], args.phi_step_deg, "map phi")
-    tips = grid_deg(args.tip_range_deg[0], args.tip_range_deg[1], args.tip_step_deg, "map tip angle")
+    tips = grid_deg(
+        args.tip_range_deg[0], args.tip_range_deg[1], args.tip_step_deg, "map tip angle"
+    )
     update, close = _progress(tips.size, "energy map rows", not args.no_progress)
     t0 = time.perf_counter()
     try:
@@ -269,9 +323,16 @@ def cmd_map(args: argparse.Namespace) -> dict[str, Any]:
     res = respond(robot, sweep_path(legs, 0.5))
     mp, mt = emap.minima()
     folder = _out_dir(args.out, "out/map")
-    np.savez_compressed(folder / "energy_map.npz", phi_rad=emap.phi_rad, tip_rad=emap.tip_rad, total=emap.total,
-                        elastic=emap.elastic, magnetic=emap.magnetic, inner_stable=emap.inner_stable,
-                        energy_scale_j=emap.energy_scale_j)
+    np.savez_compressed(
+        folder / "energy_map.npz",
+        phi_rad=emap.phi_rad,
+        tip_rad=emap.tip_rad,
+        total=emap.total,
+        elastic=emap.elastic,
+        magnetic=emap.magnetic,
+        inner_stable=emap.inner_stable,
+        energy_scale_j=emap.energy_scale_j,
+    )
     files = [str(folder / "energy_map.npz")]
     if not args.no_plot:
         from amscr_ros.plots import plot_energy_map
@@ -291,9 +352,12 @@ def cmd_map(args: argparse.Namespace) -> dict[str, Any]:
         "files": files,
     }
     if not args.json:
-        print(f"{robot.describe()}\n  map {tips.size} x {phis.size} in {dt:.2f} s; {mp.size} stable minima; "
-              f"snaps of the 0 -> +360 -> -360 -> 0 sweep: "
-              + ", ".join(f"{s.as_dict()['phi_deg']:.2f}" for s in res.snaps) + " deg")
+        print(
+            f"{robot.describe()}\n  map {tips.size} x {phis.size} in {dt:.2f} s; {mp.size} stable minima; "
+            f"snaps of the 0 -> +360 -> -360 -> 0 sweep: "
+            + ", ".join(f"{s.as_dict()['phi_deg']:.2f}" for s in res.snaps)
+            + " deg"
+        )
         for f in files:
             print(f"  wrote {f}")
     return out
@@ -339,22 +403,39 @@ def cmd_design(args: argparse.Namespace) -> dict[str, Any]:
         folder = _out_dir(args.out, "out/design")
         out["files"] = [
             str(plot_design_curve(scan, folder / f"design_{pattern}.png", conventional=conv)),
-            str(plot_pattern_comparison(comparison, args.compare_tip_deg, folder / "pattern_comparison.png")),
+            str(
+                plot_pattern_comparison(
+                    comparison, args.compare_tip_deg, folder / "pattern_comparison.png"
+                )
+            ),
         ]
     if args.report:
         from amscr_ros.report import design_report
 
-        out["report"] = str(design_report(base, scan, comparison, conv, _out_dir(args.report, "out/report"),
-                                          compare_tip_deg=args.compare_tip_deg, progress=not args.no_progress))
+        out["report"] = str(
+            design_report(
+                base,
+                scan,
+                comparison,
+                conv,
+                _out_dir(args.report, "out/report"),
+                compare_tip_deg=args.compare_tip_deg,
+                progress=not args.no_progress,
+            )
+        )
     if not args.json:
         print(f"{pattern} pattern, {tips.size} psi_tip values in {dt:.2f} s")
-        print(f"  optimum psi_tip = {out['optimal_tip_deg']:.1f} deg: theta_max- = {out['optimal_max_minus_deg']:.3f} deg "
-              f"(conventional {out['conventional_max_minus_deg']:.3f} deg)")
+        print(
+            f"  optimum psi_tip = {out['optimal_tip_deg']:.1f} deg: theta_max- = {out['optimal_max_minus_deg']:.3f} deg "
+            f"(conventional {out['conventional_max_minus_deg']:.3f} deg)"
+        )
         print(f"  plateau (within 0.1 deg): {plateau[0]:.1f} .. {plateau[1]:.1f} deg")
         print(f"  at psi_tip = {args.compare_tip_deg:g} deg:")
         for k, v in comparison.items():
             d = v.as_dict()
-            print(f"    {k:12s} theta_max- = {d['max_minus_deg']:8.3f}  theta_max+ = {d['max_plus_deg']:8.3f} deg")
+            print(
+                f"    {k:12s} theta_max- = {d['max_minus_deg']:8.3f}  theta_max+ = {d['max_plus_deg']:8.3f} deg"
+            )
         for f in out.get("files", []) + ([out["report"]] if "report" in out else []):
             print(f"  wrote {f}")
     return out
@@ -365,7 +446,9 @@ def cmd_mold(args: argparse.Namespace) -> dict[str, Any]:
 
     robot = robot_from_args(args)
     if robot.pattern.name == "uniform":
-        raise CliError("mold needs a non-uniform pattern (--pattern NAME --tip-deg DEG); a uniform sample needs no mold")
+        raise CliError(
+            "mold needs a non-uniform pattern (--pattern NAME --tip-deg DEG); a uniform sample needs no mold"
+        )
     m = mold(robot, span=args.span, points=args.points)
     folder = _out_dir(args.out, "out/mold")
     stem = f"mold_{robot.pattern.name}_{np.degrees(robot.pattern.tip_rad):g}deg"
@@ -374,11 +457,18 @@ def cmd_mold(args: argparse.Namespace) -> dict[str, Any]:
         from amscr_ros.plots import plot_mold
 
         files.append(str(plot_mold(m, folder / f"{stem}.png", title=robot.pattern.describe())))
-    out = {"robot": _robot_json(robot), "span": args.span, "length_mm": float(m.arc_length_mm[-1]),
-           "end_mm": [float(m.x_mm[-1]), float(m.y_mm[-1])], "files": files}
+    out = {
+        "robot": _robot_json(robot),
+        "span": args.span,
+        "length_mm": float(m.arc_length_mm[-1]),
+        "end_mm": [float(m.x_mm[-1]), float(m.y_mm[-1])],
+        "files": files,
+    }
     if not args.json:
-        print(f"mold groove for {robot.pattern.describe()} ({args.span} span), end at "
-              f"({m.x_mm[-1]:.3f}, {m.y_mm[-1]:.3f}) mm")
+        print(
+            f"mold groove for {robot.pattern.describe()} ({args.span} span), end at "
+            f"({m.x_mm[-1]:.3f}, {m.y_mm[-1]:.3f}) mm"
+        )
         for f in files:
             print(f"  wrote {f}")
     return out
@@ -387,8 +477,13 @@ def cmd_mold(args: argparse.Namespace) -> dict[str, Any]:
 def cmd_bench(args: argparse.Namespace) -> dict[str, Any]:
     from amscr_ros.benchmarks import run_benchmarks
 
-    return run_benchmarks(out_md=Path(args.out), quick=args.quick, baseline_points=args.baseline_points,
-                          echo=not args.json, sections=args.only)
+    return run_benchmarks(
+        out_md=Path(args.out),
+        quick=args.quick,
+        baseline_points=args.baseline_points,
+        echo=not args.json,
+        sections=args.only,
+    )
 
 
 COMMANDS: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
@@ -415,37 +510,66 @@ def build_parser() -> argparse.ArgumentParser:
         return p
 
     p = add("workspace", "extreme tip angles and snaps on the branch that starts at phi = 0")
-    p.add_argument("--phi-limit-deg", type=float, default=720.0, help="sweep each side this far (deg)")
-    p.add_argument("--step-deg", type=float, default=2.0, help="sampling step of phi (deg); extremes and folds are solved exactly between samples")
+    p.add_argument(
+        "--phi-limit-deg", type=float, default=720.0, help="sweep each side this far (deg)"
+    )
+    p.add_argument(
+        "--step-deg",
+        type=float,
+        default=2.0,
+        help="sampling step of phi (deg); extremes and folds are solved exactly between samples",
+    )
 
     p = add("map", "reduced energy map E*(phi, theta_n) with stable minima and snaps")
     p.add_argument("--phi-step-deg", type=float, default=0.5)
     p.add_argument("--tip-step-deg", type=float, default=0.5)
-    p.add_argument("--phi-range-deg", type=float, nargs=2, default=(-360.0, 360.0), metavar=("LOW", "HIGH"))
-    p.add_argument("--tip-range-deg", type=float, nargs=2, default=(-360.0, 360.0), metavar=("LOW", "HIGH"))
+    p.add_argument(
+        "--phi-range-deg", type=float, nargs=2, default=(-360.0, 360.0), metavar=("LOW", "HIGH")
+    )
+    p.add_argument(
+        "--tip-range-deg", type=float, nargs=2, default=(-360.0, 360.0), metavar=("LOW", "HIGH")
+    )
     p.add_argument("--out", metavar="DIR", help="output folder (default out/map)")
     p.add_argument("--no-plot", action="store_true")
     p.add_argument("--no-progress", action="store_true")
 
     p = add("response", "quasi-static response to a field sweep, with snaps")
-    p.add_argument("--phi-deg", type=float, nargs="+", metavar="DEG", help="directions visited in order (deg)")
-    p.add_argument("--experiment", metavar="NAME|FILE", help="experiment plan: config/experiments/NAME.yaml")
-    p.add_argument("--step-deg", type=float, default=0.5, help="direction step between waypoints (deg)")
-    p.add_argument("--magnitude-a-per-m", type=float, help="field magnitude (default: the robot's field)")
+    p.add_argument(
+        "--phi-deg", type=float, nargs="+", metavar="DEG", help="directions visited in order (deg)"
+    )
+    p.add_argument(
+        "--experiment", metavar="NAME|FILE", help="experiment plan: config/experiments/NAME.yaml"
+    )
+    p.add_argument(
+        "--step-deg", type=float, default=0.5, help="direction step between waypoints (deg)"
+    )
+    p.add_argument(
+        "--magnitude-a-per-m", type=float, help="field magnitude (default: the robot's field)"
+    )
     p.add_argument("--out", metavar="DIR", help="write response.csv and response.png there")
 
     p = add("design", "psi_tip scan with its optimum and plateau, pattern comparison, report")
-    p.add_argument("--tip-range-deg", type=float, nargs=2, default=(0.0, 180.0), metavar=("LOW", "HIGH"))
+    p.add_argument(
+        "--tip-range-deg", type=float, nargs=2, default=(0.0, 180.0), metavar=("LOW", "HIGH")
+    )
     p.add_argument("--tip-step-deg", type=float, default=0.1)
-    p.add_argument("--compare-tip-deg", type=float, default=90.0, help="psi_tip of the pattern comparison")
+    p.add_argument(
+        "--compare-tip-deg", type=float, default=90.0, help="psi_tip of the pattern comparison"
+    )
     p.add_argument("--out", metavar="DIR", help="plots folder (default out/design)")
-    p.add_argument("--report", metavar="DIR", help="write the design report (Markdown + PNGs) there")
+    p.add_argument(
+        "--report", metavar="DIR", help="write the design report (Markdown + PNGs) there"
+    )
     p.add_argument("--no-plot", action="store_true")
     p.add_argument("--no-progress", action="store_true")
 
     p = add("mold", "fixation-mold groove centreline (CSV) and outline (SVG, mm)")
-    p.add_argument("--span", choices=("free", "sample"), default="free",
-                   help="pattern over the free length (default) or the whole sample")
+    p.add_argument(
+        "--span",
+        choices=("free", "sample"),
+        default="free",
+        help="pattern over the free length (default) or the whole sample",
+    )
     p.add_argument("--points", type=int, default=601)
     p.add_argument("--out", metavar="DIR", help="output folder (default out/mold)")
     p.add_argument("--no-plot", action="store_true")
@@ -453,10 +577,21 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("calibrate", "Lambda and M that give a target extreme tip angle theta_max+")
     p.add_argument("--target-deg", type=float, required=True)
 
-    p = add("bench", "benchmarks: what accuracy costs in time (tables + docs/benchmarks.md)", robot=False)
+    p = add(
+        "bench",
+        "benchmarks: what accuracy costs in time (tables + docs/benchmarks.md)",
+        robot=False,
+    )
     p.add_argument("--out", default="docs/benchmarks.md", help="Markdown page to write")
-    p.add_argument("--quick", action="store_true", help="fewer repetitions and a smaller baseline sample")
-    p.add_argument("--baseline-points", type=int, default=400, help="map points solved by the general optimizer")
+    p.add_argument(
+        "--quick", action="store_true", help="fewer repetitions and a smaller baseline sample"
+    )
+    p.add_argument(
+        "--baseline-points",
+        type=int,
+        default=400,
+        help="map points solved by the general optimizer",
+    )
     p.add_argument("--only", nargs="+", metavar="SECTION", help="run only these sections")
     _register_extra_commands(sub, add)
     return parser
@@ -497,13 +632,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("amscr: interrupted", file=sys.stderr)
         return 130
     except OSError as err:
-        print(f"amscr: error: {err.strerror or err}: {getattr(err, 'filename', '') or ''}".rstrip(": "), file=sys.stderr)
+        print(
+            f"amscr: error: {err.strerror or err}: {getattr(err, 'filename', '') or ''}".rstrip(
+                ": "
+            ),
+            file=sys.stderr,
+        )
         return EXIT_ERROR
     except Exception as err:  # noqa: BLE001 - the promise: one line, never a traceback
         if os.environ.get("AMSCR_DEBUG"):
             raise
-        print(f"amscr: internal error: {type(err).__name__}: {err} (set AMSCR_DEBUG=1 for the traceback; "
-              "please report it)", file=sys.stderr)
+        print(
+            f"amscr: internal error: {type(err).__name__}: {err} (set AMSCR_DEBUG=1 for the traceback; "
+            "please report it)",
+            file=sys.stderr,
+        )
         return EXIT_INTERNAL
 
 

@@ -7,6 +7,7 @@
 ``amscr demo``    the README's main job: ``rig`` for the conventional and the optimal
                   linear-pattern robot, one after the other.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -15,8 +16,9 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -48,8 +50,15 @@ def _predict_callable(robot: Any) -> Callable[[np.ndarray, np.ndarray], np.ndarr
     return predict
 
 
-def replay_bag(bag: Path, *, out: Path | None, robot_name: str | None, recompute: bool, echo: bool,
-               allow_partial: bool = True) -> dict[str, Any]:
+def replay_bag(
+    bag: Path,
+    *,
+    out: Path | None,
+    robot_name: str | None,
+    recompute: bool,
+    echo: bool,
+    allow_partial: bool = True,
+) -> dict[str, Any]:
     """Replay a bag against predictions; print the table; write the hysteresis PNG."""
     from amscr_ros.bags import replay
     from amscr_ros.bags.errors import BagError
@@ -60,15 +69,21 @@ def replay_bag(bag: Path, *, out: Path | None, robot_name: str | None, recompute
     except BagError as err:
         raise RigError(str(err)) from err
     if run.partial and echo:
-        print(f"amscr: warning: {run.warning or 'the bag is damaged'}; replaying what could be read",
-              file=sys.stderr)
+        print(
+            f"amscr: warning: {run.warning or 'the bag is damaged'}; replaying what could be read",
+            file=sys.stderr,
+        )
     predict = _predict_callable(load_robot(robot_name or "conventional")) if recompute else None
     comp = replay.compare(run, predict=predict)
     table = replay.format_table(comp)
     folder = out or Path("out") / "replay" / Path(bag).name
     folder.mkdir(parents=True, exist_ok=True)
-    png = replay.plot_hysteresis(run, comp, folder / "replay_hysteresis.png",
-                                 title=f"{Path(bag).name}" + (f" vs {robot_name}" if robot_name else ""))
+    png = replay.plot_hysteresis(
+        run,
+        comp,
+        folder / "replay_hysteresis.png",
+        title=f"{Path(bag).name}" + (f" vs {robot_name}" if robot_name else ""),
+    )
     if echo:
         print(table)
         print(f"  wrote {png}")
@@ -82,12 +97,24 @@ def replay_bag(bag: Path, *, out: Path | None, robot_name: str | None, recompute
         "posture_phi_deg": np.asarray(comp.posture_phi_deg).tolist(),
         "table_deg": {k: np.asarray(v).tolist() for k, v in comp.table_deg.items()},
         "errors_deg": {k: np.asarray(v).tolist() for k, v in comp.errors_deg.items()},
-        "sweep": {k: {"rms_deg": v.rms_deg, "max_deg": v.max_deg, "n": v.n} for k, v in comp.sweep.items()},
-        "sweep_all": {k: {"rms_deg": v.rms_deg, "max_deg": v.max_deg, "n": v.n} for k, v in comp.sweep_all.items()},
+        "sweep": {
+            k: {"rms_deg": v.rms_deg, "max_deg": v.max_deg, "n": v.n}
+            for k, v in comp.sweep.items()
+        },
+        "sweep_all": {
+            k: {"rms_deg": v.rms_deg, "max_deg": v.max_deg, "n": v.n}
+            for k, v in comp.sweep_all.items()
+        },
         "transition_samples": comp.transition_samples,
-        "snaps": [{"phi_before_deg": float(np.degrees(s.phi_before_rad)), "phi_after_deg": float(np.degrees(s.phi_after_rad)),
-                   "tip_before_deg": float(np.degrees(s.tip_before_rad)), "tip_after_deg": float(np.degrees(s.tip_after_rad))}
-                  for s in comp.snaps],
+        "snaps": [
+            {
+                "phi_before_deg": float(np.degrees(s.phi_before_rad)),
+                "phi_after_deg": float(np.degrees(s.phi_after_rad)),
+                "tip_before_deg": float(np.degrees(s.tip_before_rad)),
+                "tip_after_deg": float(np.degrees(s.tip_after_rad)),
+            }
+            for s in comp.snaps
+        ],
         "notes": list(comp.notes),
         "plot": str(png),
         "table": table,
@@ -111,8 +138,18 @@ def _node_command(node: str, params: dict[str, Any], params_file: Path) -> list[
     return cmd
 
 
-def run_rig(*, robot: str, scene: str, experiment: str, bag_dir: Path, name: str | None, echo: bool,
-            timeout_s: float | None = None, replay: bool = True, out: Path | None = None) -> dict[str, Any]:
+def run_rig(
+    *,
+    robot: str,
+    scene: str,
+    experiment: str,
+    bag_dir: Path,
+    name: str | None,
+    echo: bool,
+    timeout_s: float | None = None,
+    replay: bool = True,
+    out: Path | None = None,
+) -> dict[str, Any]:
     """Start the graph, run the experiment, record, stop, and compare (see module docstring)."""
     from amscr_ros.rig.experiment import load_experiment
     from amscr_ros.rig.robot_config import load_robot
@@ -148,42 +185,66 @@ def run_rig(*, robot: str, scene: str, experiment: str, bag_dir: Path, name: str
     t_start = time.monotonic()
     budget = timeout_s if timeout_s is not None else exp.duration_s + 60.0
     if echo:
-        print(f"rig: {robot} robot, scene {scene}, experiment {exp.name} ({exp.duration_s:.0f} s), "
-              f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} on loopback; logs in {logs}", file=sys.stderr, flush=True)
+        print(
+            f"rig: {robot} robot, scene {scene}, experiment {exp.name} ({exp.duration_s:.0f} s), "
+            f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} on loopback; logs in {logs}",
+            file=sys.stderr,
+            flush=True,
+        )
     try:
         for node in NODES:
             log = open(logs / f"{node}.log", "wb")  # noqa: SIM115 (closed in finally)
             files.append(log)
-            procs[node] = subprocess.Popen(_node_command(node, per_node[node], cfg / f"{node}.yaml"), env=env,
-                                           stdout=log, stderr=subprocess.STDOUT)
+            procs[node] = subprocess.Popen(
+                _node_command(node, per_node[node], cfg / f"{node}.yaml"),
+                env=env,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+            )
         sweep = procs["sweep"]
         last = -1
         while sweep.poll() is None:
             for node, proc in procs.items():
                 if node != "sweep" and proc.poll() is not None:
-                    raise RigError(f"node {node} stopped with status {proc.returncode} during the experiment; "
-                                   f"see {logs / (node + '.log')}")
+                    raise RigError(
+                        f"node {node} stopped with status {proc.returncode} during the experiment; "
+                        f"see {logs / (node + '.log')}"
+                    )
             elapsed = time.monotonic() - t_start
             if elapsed > budget:
                 raise RigError(f"the experiment did not finish within {budget:.0f} s; see {logs}")
             if echo and int(elapsed) // 5 != last:
                 last = int(elapsed) // 5
-                print(f"  {elapsed:5.0f} s / ~{exp.duration_s + 5:.0f} s", file=sys.stderr, flush=True)
+                print(
+                    f"  {elapsed:5.0f} s / ~{exp.duration_s + 5:.0f} s",
+                    file=sys.stderr,
+                    flush=True,
+                )
             time.sleep(0.2)
         if sweep.returncode != 0:
-            raise RigError(f"sweep exited with status {sweep.returncode}; see {logs / 'sweep.log'}")
+            raise RigError(
+                f"sweep exited with status {sweep.returncode}; see {logs / 'sweep.log'}"
+            )
     finally:
         _stop_all(procs)
         for f in files:
             f.close()
     if not (bag_path / "metadata.yaml").is_file():
         raise RigError(f"no bag was written at {bag_path}; see {logs / 'recorder.log'}")
-    result: dict[str, Any] = {"bag": str(bag_path), "logs": str(logs), "robot": robot, "scene": scene,
-                              "experiment": exp.name, "wall_time_s": time.monotonic() - t_start}
+    result: dict[str, Any] = {
+        "bag": str(bag_path),
+        "logs": str(logs),
+        "robot": robot,
+        "scene": scene,
+        "experiment": exp.name,
+        "wall_time_s": time.monotonic() - t_start,
+    }
     if echo:
         print(f"recorded {bag_path}")
     if replay:
-        result["replay"] = replay_bag(bag_path, out=out, robot_name=robot, recompute=False, echo=echo)
+        result["replay"] = replay_bag(
+            bag_path, out=out, robot_name=robot, recompute=False, echo=echo
+        )
     return result
 
 
@@ -204,18 +265,32 @@ def _stop_all(procs: dict[str, subprocess.Popen[bytes]]) -> None:
 
 # --- command-line glue ------------------------------------------------------------
 
+
 def cmd_rig(args: argparse.Namespace) -> dict[str, Any]:
-    return run_rig(robot=args.robot, scene=args.scene, experiment=args.experiment, bag_dir=Path(args.bag_dir),
-                   name=args.name, echo=not args.json, timeout_s=args.timeout_s, replay=not args.no_replay,
-                   out=Path(args.out) if args.out else None)
+    return run_rig(
+        robot=args.robot,
+        scene=args.scene,
+        experiment=args.experiment,
+        bag_dir=Path(args.bag_dir),
+        name=args.name,
+        echo=not args.json,
+        timeout_s=args.timeout_s,
+        replay=not args.no_replay,
+        out=Path(args.out) if args.out else None,
+    )
 
 
 def cmd_replay(args: argparse.Namespace) -> dict[str, Any]:
     bag = Path(args.bag)
     if not bag.exists():
         raise RigError(f"bag {bag} not found")
-    return replay_bag(bag, out=Path(args.out) if args.out else None, robot_name=args.robot,
-                      recompute=args.recompute, echo=not args.json)
+    return replay_bag(
+        bag,
+        out=Path(args.out) if args.out else None,
+        robot_name=args.robot,
+        recompute=args.recompute,
+        echo=not args.json,
+    )
 
 
 def cmd_demo(args: argparse.Namespace) -> dict[str, Any]:
@@ -223,21 +298,35 @@ def cmd_demo(args: argparse.Namespace) -> dict[str, Any]:
     for robot in args.robots:
         if not args.json:
             print(f"\n=== {robot} robot ===", flush=True)
-        runs[robot] = run_rig(robot=robot, scene=args.scene, experiment=args.experiment, bag_dir=Path(args.bag_dir),
-                              name=None, echo=not args.json)
+        runs[robot] = run_rig(
+            robot=robot,
+            scene=args.scene,
+            experiment=args.experiment,
+            bag_dir=Path(args.bag_dir),
+            name=None,
+            echo=not args.json,
+        )
     return {"runs": runs}
 
 
 def register(add: Callable[..., argparse.ArgumentParser], commands: dict[str, Any]) -> None:
     """Add ``rig``, ``replay`` and ``demo`` to the ``amscr`` parser."""
-    p = add("rig", "run an experiment on the simulated rig (all nodes, loopback), record it, compare", robot=False)
+    p = add(
+        "rig",
+        "run an experiment on the simulated rig (all nodes, loopback), record it, compare",
+        robot=False,
+    )
     p.add_argument("--robot", default="conventional", help="config/robots/NAME.yaml or a path")
     p.add_argument("--scene", default="ideal", help="config/scenes/NAME.yaml or a path")
-    p.add_argument("--experiment", default="reference_sweep", help="config/experiments/NAME.yaml or a path")
+    p.add_argument(
+        "--experiment", default="reference_sweep", help="config/experiments/NAME.yaml or a path"
+    )
     p.add_argument("--bag-dir", default="bags", help="folder of the recorded bags")
     p.add_argument("--name", help="bag name (default: experiment_robot_timestamp)")
     p.add_argument("--out", help="folder of the comparison plot (default: out/replay/BAGNAME)")
-    p.add_argument("--timeout-s", type=float, help="give up after this long (default: plan + 60 s)")
+    p.add_argument(
+        "--timeout-s", type=float, help="give up after this long (default: plan + 60 s)"
+    )
     p.add_argument("--no-replay", action="store_true", help="record only")
     commands["rig"] = cmd_rig
 
@@ -245,11 +334,18 @@ def register(add: Callable[..., argparse.ArgumentParser], commands: dict[str, An
     p.add_argument("bag", help="bag folder (rosbag2 layout) or .mcap file")
     p.add_argument("--out", help="folder of the plot (default: out/replay/BAGNAME)")
     p.add_argument("--robot", help="robot of the recomputed predictions (with --recompute)")
-    p.add_argument("--recompute", action="store_true",
-                   help="recompute predictions from the recorded field instead of using the recorded ones")
+    p.add_argument(
+        "--recompute",
+        action="store_true",
+        help="recompute predictions from the recorded field instead of using the recorded ones",
+    )
     commands["replay"] = cmd_replay
 
-    p = add("demo", "the main job: the reference sweep on the simulated rig for both robots", robot=False)
+    p = add(
+        "demo",
+        "the main job: the reference sweep on the simulated rig for both robots",
+        robot=False,
+    )
     p.add_argument("--robots", nargs="+", default=["conventional", "linear_optimal"])
     p.add_argument("--scene", default="ideal")
     p.add_argument("--experiment", default="reference_sweep")

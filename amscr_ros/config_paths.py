@@ -14,6 +14,7 @@ so the lookup order lives in one place:
 
 This module imports neither rclpy nor anything of the package but its root errors.
 """
+
 from __future__ import annotations
 
 import os
@@ -105,8 +106,9 @@ def known_configs(folder: str) -> list[str]:
     return sorted(p.stem for p in (config_dir() / folder).glob("*.yaml"))
 
 
-def read_config_yaml(folder: str, name_or_path: str | Path, *, what: str,
-                     error: type[InputError]) -> tuple[Path, Any]:
+def read_config_yaml(
+    folder: str, name_or_path: str | Path, *, what: str, error: type[InputError]
+) -> tuple[Path, Any]:
     """Find ``config/<folder>/<name>.yaml`` (or take a path with a suffix) and parse it.
 
     Shared by the robot and experiment loaders. A missing file raises ``error`` listing
@@ -119,7 +121,9 @@ def read_config_yaml(folder: str, name_or_path: str | Path, *, what: str,
     if not path.suffix:
         path = config_dir() / folder / f"{name_or_path}.yaml"
     if not path.is_file():
-        raise error(f"{what} {str(name_or_path)!r} not found; known: {', '.join(known_configs(folder))}")
+        raise error(
+            f"{what} {str(name_or_path)!r} not found; known: {', '.join(known_configs(folder))}"
+        )
     try:
         return path, yaml.safe_load(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError) as err:

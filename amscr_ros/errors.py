@@ -5,6 +5,7 @@ subsystem has a small ``errors`` module with its own subclasses. Invalid input i
 :class:`InputError` (also a ``ValueError``) whose message names the culprit and the
 allowed range.
 """
+
 from __future__ import annotations
 
 

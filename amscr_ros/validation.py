@@ -5,6 +5,7 @@ subclass chosen by the caller's subsystem) with a one-line message naming the va
 was given and the allowed range. The subsystems bind their own error class
 (``amscr_ros.model.errors``, ``amscr_ros.rig.errors``).
 """
+
 from __future__ import annotations
 
 import math
@@ -52,8 +53,10 @@ def validate_array(
     except (TypeError, ValueError) as err:
         raise error(f"{name} must be numbers, got {value!r}") from err
     if shape is not None:
-        tail = arr.shape[arr.ndim - len(shape):] if arr.ndim >= len(shape) else None
-        if tail is None or any(want is not None and got != want for got, want in zip(tail, shape, strict=True)):
+        tail = arr.shape[arr.ndim - len(shape) :] if arr.ndim >= len(shape) else None
+        if tail is None or any(
+            want is not None and got != want for got, want in zip(tail, shape, strict=True)
+        ):
             want_txt = "(..., " + ", ".join("n" if s is None else str(s) for s in shape) + ")"
             raise error(f"{name} must have shape {want_txt}, got shape {arr.shape}")
     finite = np.isfinite(arr)
@@ -94,7 +97,9 @@ def validate_scalar(
     """
     unit_txt = f" {unit}" if unit else ""
     allowed = _range_text(low, high, low_open, high_open) + unit_txt
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+    if isinstance(value, (bool, np.bool_)) or not isinstance(
+        value, (int, float, np.integer, np.floating)
+    ):
         raise error(f"{name} must be a number in {allowed}, got {value!r}")
     x = float(value)
     if math.isnan(x) or (math.isinf(x) and not allow_inf):

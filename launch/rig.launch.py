@@ -14,12 +14,12 @@ its bag on the SIGINT that launch sends).
 Arguments: robot (conventional), scene (ideal), experiment (reference_sweep), record
 (true), bag_dir (bags/, relative to the working directory).
 """
+
 from __future__ import annotations
 
 import os
 
 from ament_index_python.packages import get_package_share_directory
-from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, EmitEvent, LogInfo, RegisterEventHandler
 from launch.conditions import IfCondition
 from launch.event_handlers import OnProcessExit
@@ -28,10 +28,16 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 
+from launch import LaunchDescription
+
 PACKAGE = "amscr_ros"
 
 ARGUMENTS = (
-    ("robot", "conventional", "robot: a name in config/robots or a YAML path (rig_sim and predictor)"),
+    (
+        "robot",
+        "conventional",
+        "robot: a name in config/robots or a YAML path (rig_sim and predictor)",
+    ),
     ("scene", "ideal", "scene of the simulated rig: a name in config/scenes or a YAML path"),
     ("experiment", "reference_sweep", "experiment: a name in config/experiments or a YAML path"),
     ("record", "true", "record every topic with the recorder; the sweep starts and stops it"),
@@ -53,26 +59,46 @@ def rig_node(executable: str, overrides: dict | None = None, **kwargs) -> Node:
     parameters: list = [params_file(executable)]
     if overrides:
         parameters.append(overrides)
-    return Node(package=PACKAGE, executable=executable, name=executable, output="screen",
-                parameters=parameters, **kwargs)
+    return Node(
+        package=PACKAGE,
+        executable=executable,
+        name=executable,
+        output="screen",
+        parameters=parameters,
+        **kwargs,
+    )
 
 
 def generate_launch_description() -> LaunchDescription:
     record = LaunchConfiguration("record")
-    sweep = rig_node("sweep", {"experiment": text("experiment"),
-                               "record": ParameterValue(record, value_type=bool)})
-    return LaunchDescription([
-        *(DeclareLaunchArgument(name, default_value=default, description=description)
-          for name, default, description in ARGUMENTS),
-        rig_node("coil_driver", {"scene": text("scene")}),
-        rig_node("rig_sim", {"robot": text("robot"), "scene": text("scene")}),
-        rig_node("tracker"),
-        rig_node("predictor", {"robot": text("robot")}),
-        rig_node("recorder", {"output_dir": text("bag_dir"), "autostart": False}, condition=IfCondition(record)),
-        sweep,
-        RegisterEventHandler(OnProcessExit(
-            target_action=sweep,
-            on_exit=[LogInfo(msg="sweep finished: shutting the rig down"),
-                     EmitEvent(event=Shutdown(reason="sweep finished"))],
-        )),
-    ])
+    sweep = rig_node(
+        "sweep",
+        {"experiment": text("experiment"), "record": ParameterValue(record, value_type=bool)},
+    )
+    return LaunchDescription(
+        [
+            *(
+                DeclareLaunchArgument(name, default_value=default, description=description)
+                for name, default, description in ARGUMENTS
+            ),
+            rig_node("coil_driver", {"scene": text("scene")}),
+            rig_node("rig_sim", {"robot": text("robot"), "scene": text("scene")}),
+            rig_node("tracker"),
+            rig_node("predictor", {"robot": text("robot")}),
+            rig_node(
+                "recorder",
+                {"output_dir": text("bag_dir"), "autostart": False},
+                condition=IfCondition(record),
+            ),
+            sweep,
+            RegisterEventHandler(
+                OnProcessExit(
+                    target_action=sweep,
+                    on_exit=[
+                        LogInfo(msg="sweep finished: shutting the rig down"),
+                        EmitEvent(event=Shutdown(reason="sweep finished")),
+                    ],
+                )
+            ),
+        ]
+    )

@@ -12,6 +12,7 @@ first context is created):
 Markers (registered in pytest.ini): ``slow`` (deselected by default) and ``ros`` (needs
 rclpy; skipped, with the reason, where rclpy is not installed).
 """
+
 from __future__ import annotations
 
 import importlib.util
@@ -44,9 +45,11 @@ HAVE_RCLPY = importlib.util.find_spec("rclpy") is not None
 
 
 def pytest_report_header(config: pytest.Config) -> str:
-    return (f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} "
-            f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']} "
-            f"rclpy={'yes' if HAVE_RCLPY else 'not installed'}")
+    return (
+        f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} "
+        f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']} "
+        f"rclpy={'yes' if HAVE_RCLPY else 'not installed'}"
+    )
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:

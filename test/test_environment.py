@@ -1,5 +1,7 @@
 """Smoke tests of the set-up: ROS 2 on loopback, amscr_msgs, console scripts, and a core
-that does not need ROS."""
+that does not need ROS.
+"""
+
 from __future__ import annotations
 
 import importlib.util
@@ -27,9 +29,8 @@ def test_session_environment_is_loopback_and_private() -> None:
 def test_field_request_round_trip_on_loopback() -> None:
     """Two nodes in one context: a FieldRequest goes through DDS and comes back intact."""
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-
     from amscr_msgs.msg import FieldRequest
+    from rclpy.executors import SingleThreadedExecutor
 
     topic = f"amscr_env_smoke_{uuid.uuid4().hex[:8]}"
     context = rclpy.Context()
@@ -93,8 +94,9 @@ def test_core_imports_without_rclpy(module: str) -> None:
         "loaded = sorted(m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rosidl_runtime_py'))\n"
         "assert loaded == ['rclpy'], loaded\n"
     )
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                            timeout=120, check=False)
+    result = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False
+    )
     assert result.returncode == 0, f"importing {module} needs ROS:\n{result.stderr}"
 
 

@@ -1,6 +1,8 @@
 """The import direction of architecture.md, checked on the source (every import, also
 the ones inside functions): nodes and the command line on top; rig and bags in the
-middle; model and vision at the ground; nothing outside nodes/ imports rclpy."""
+middle; model and vision at the ground; nothing outside nodes/ imports rclpy.
+"""
+
 from __future__ import annotations
 
 import ast
@@ -19,8 +21,20 @@ ALLOWED = {
     "bags": {"model"},
     "nodes": {"model", "vision", "rig", "bags", "nodes"},
 }
-ROS_MODULES = ("rclpy", "rcl_interfaces", "std_msgs", "sensor_msgs", "geometry_msgs", "diagnostic_msgs",
-               "std_srvs", "visualization_msgs", "builtin_interfaces", "amscr_msgs", "launch", "launch_ros")
+ROS_MODULES = (
+    "rclpy",
+    "rcl_interfaces",
+    "std_msgs",
+    "sensor_msgs",
+    "geometry_msgs",
+    "diagnostic_msgs",
+    "std_srvs",
+    "visualization_msgs",
+    "builtin_interfaces",
+    "amscr_msgs",
+    "launch",
+    "launch_ros",
+)
 
 
 def imports_of(path: Path) -> set[str]:

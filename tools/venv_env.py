@@ -19,6 +19,7 @@ package's own .pth re-executes Python once with ``LD_LIBRARY_PATH`` set to
 ``site-packages/ros_*.libs`` folders; the os.environ changes made here are passed on to
 that re-executed process. With /opt/ros/jazzy, its setup.bash sets the library path.
 """
+
 import os
 import sys
 

@@ -6,6 +6,7 @@ rosbags, mcap or the operating system are translated into these classes with
 library was underneath (the pattern of rosbags ``rosbag2/errors.py`` and mcap
 ``exceptions.py``).
 """
+
 from __future__ import annotations
 
 from amscr_ros.errors import AmscrError

@@ -18,12 +18,14 @@ time within each chunk.
 A folder without ``metadata.yaml`` (a recording that never finished) is read through its
 single ``.mcap`` file.
 """
+
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType, TracebackType
-from typing import TYPE_CHECKING, Any, Callable, Iterable, Iterator, Literal, Mapping, NamedTuple
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
 from amscr_ros.bags.errors import BagReadError
 from amscr_ros.bags.types import deserialize_cdr
@@ -121,8 +123,9 @@ class Bag:
         info = self.topics.get(topic)
         return info.count if info else 0
 
-    def messages(self, topics: Iterable[str] | str | None = None, *,
-                 raw: bool = False) -> Iterator[BagMessage]:
+    def messages(
+        self, topics: Iterable[str] | str | None = None, *, raw: bool = False
+    ) -> Iterator[BagMessage]:
         """Iterate the messages as ``(topic, t_ns, msg)``.
 
         Parameters
@@ -151,8 +154,10 @@ class Bag:
             try:
                 msg = deserialize_cdr(self._typestore, data, msgtype)
             except Exception as err:  # SerdeError, struct.error, ValueError, ...
-                raise BagReadError(f"bag {self.path}: cannot deserialize {msgtype} on {topic} "
-                                   f"at t={t_ns} ns: {err}") from err
+                raise BagReadError(
+                    f"bag {self.path}: cannot deserialize {msgtype} on {topic} "
+                    f"at t={t_ns} ns: {err}"
+                ) from err
             yield BagMessage(topic, t_ns, msg)
 
     def __iter__(self) -> Iterator[BagMessage]:
@@ -160,15 +165,19 @@ class Bag:
 
     def summary(self) -> str:
         """A short human-readable description (like ``ros2 bag info``)."""
-        lines = [f"bag:      {self.path}", f"storage:  {self.storage_path.name}",
-                 f"messages: {self.message_count}",
-                 f"duration: {self.duration_ns / 1e9:.3f} s"]
+        lines = [
+            f"bag:      {self.path}",
+            f"storage:  {self.storage_path.name}",
+            f"messages: {self.message_count}",
+            f"duration: {self.duration_ns / 1e9:.3f} s",
+        ]
         if self.partial or self.warning:
             lines.append(f"warning:  {self.warning}")
         width = max((len(name) for name in self.topics), default=0)
         for info in self.topics.values():
-            lines.append(f"  {info.name:<{width}}  {info.count:>7}  {info.msgtype} "
-                         f"({info.reliability})")
+            lines.append(
+                f"  {info.name:<{width}}  {info.count:>7}  {info.msgtype} ({info.reliability})"
+            )
         return "\n".join(lines)
 
     def close(self) -> None:
@@ -177,12 +186,17 @@ class Bag:
     def __enter__(self) -> Bag:
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> Literal[False]:
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> Literal[False]:
         return False
 
 
 # --------------------------------------------------------------------------- opening
+
 
 def open_bag(path: Path | str, *, allow_partial: bool = False) -> Bag:
     """Open a rosbag2 bag folder or a bare ``.mcap`` file.
@@ -231,11 +245,16 @@ def _resolve(path: Path) -> tuple[Path, Path, str]:
             return path, storage, ""
         mcaps = sorted(path.glob("*.mcap"))
         if len(mcaps) == 1:
-            return mcaps[0], mcaps[0], (f"{path} has no metadata.yaml (recording not "
-                                        f"finished?); read {mcaps[0].name} directly")
+            return (
+                mcaps[0],
+                mcaps[0],
+                (
+                    f"{path} has no metadata.yaml (recording not "
+                    f"finished?); read {mcaps[0].name} directly"
+                ),
+            )
         what = "no .mcap file" if not mcaps else f"{len(mcaps)} .mcap files"
-        raise BagReadError(f"cannot read bag {path}: not a bag folder (no metadata.yaml, "
-                           f"{what})")
+        raise BagReadError(f"cannot read bag {path}: not a bag folder (no metadata.yaml, {what})")
     return path, path, ""
 
 
@@ -263,8 +282,10 @@ def _open_complete(bag_path: Path, target: Path, storage_path: Path, note: str) 
         end = reader.end_time - 1 if count else None  # rosbags' end_time is exclusive
         custom = dict(getattr(reader.storage.metadata, "custom", None) or {})
     formats = {MessageDefinitionFormat.MSG: "ros2msg", MessageDefinitionFormat.IDL: "ros2idl"}
-    schemas = {c.msgtype: _Schema(c.msgtype, formats.get(c.msgdef.format, ""), c.msgdef.data)
-               for c in connections}
+    schemas = {
+        c.msgtype: _Schema(c.msgtype, formats.get(c.msgdef.format, ""), c.msgdef.data)
+        for c in connections
+    }
     typestore = _typestore_for(bag_path, schemas.values())
     topics: dict[str, BagTopic] = {}
     for conn in connections:
@@ -274,11 +295,26 @@ def _open_complete(bag_path: Path, target: Path, storage_path: Path, note: str) 
             reliability = qos[0].reliability.name.lower()
         previous = topics.get(conn.topic)
         topics[conn.topic] = BagTopic(
-            conn.topic, conn.msgtype, conn.msgcount + (previous.count if previous else 0),
-            reliability, getattr(conn.ext, "serialization_format", "cdr"))
+            conn.topic,
+            conn.msgtype,
+            conn.msgcount + (previous.count if previous else 0),
+            reliability,
+            getattr(conn.ext, "serialization_format", "cdr"),
+        )
     source = _complete_source(bag_path, target)
-    return Bag(bag_path, storage_path, MappingProxyType(dict(sorted(topics.items()))), count,
-               start, end, False, note, MappingProxyType(custom), typestore, source)
+    return Bag(
+        bag_path,
+        storage_path,
+        MappingProxyType(dict(sorted(topics.items()))),
+        count,
+        start,
+        end,
+        False,
+        note,
+        MappingProxyType(custom),
+        typestore,
+        source,
+    )
 
 
 _Raw = tuple[str, int, str, bytes]  # topic, log time (ns), message type, CDR bytes
@@ -287,6 +323,7 @@ _Source = Callable[[set[str]], Iterator[_Raw]]
 
 def _complete_source(bag_path: Path, target: Path) -> _Source:
     """Raw messages of a complete bag, in time order, through rosbags' reader."""
+
     def source(wanted: set[str]) -> Iterator[_Raw]:
         from rosbags.rosbag2 import Reader
 
@@ -299,13 +336,19 @@ def _complete_source(bag_path: Path, target: Path) -> _Source:
             raise
         except Exception as err:
             raise BagReadError(f"cannot read bag {bag_path}: {err}") from err
+
     return source
 
 
 def _typestore_for(bag_path: Path, schemas: Iterable[_Schema]) -> Typestore:
     """Typestore with the bag's embedded definitions; ours for types the bag does not define."""
-    from rosbags.typesys import (Stores, TypesysError, get_types_from_idl, get_types_from_msg,
-                                 get_typestore as rosbags_typestore)
+    from rosbags.typesys import (
+        Stores,
+        TypesysError,
+        get_types_from_idl,
+        get_types_from_msg,
+    )
+    from rosbags.typesys import get_typestore as rosbags_typestore
 
     from amscr_ros.bags.types import get_typestore
 
@@ -316,8 +359,11 @@ def _typestore_for(bag_path: Path, schemas: Iterable[_Schema]) -> Typestore:
             if schema.encoding == "ros2msg" and schema.text:
                 typs.update(get_types_from_msg(schema.text, schema.msgtype))
             elif schema.encoding == "ros2idl" and schema.text:
-                parts = (schema.text.split(_IDL_SEPARATOR)[1:]
-                         if schema.text.startswith(_IDL_SEPARATOR) else ["IDL: \n" + schema.text])
+                parts = (
+                    schema.text.split(_IDL_SEPARATOR)[1:]
+                    if schema.text.startswith(_IDL_SEPARATOR)
+                    else ["IDL: \n" + schema.text]
+                )
                 for part in parts:
                     typs.update(get_types_from_idl(part.split("\n", 1)[1]))
             else:
@@ -328,16 +374,18 @@ def _typestore_for(bag_path: Path, schemas: Iterable[_Schema]) -> Typestore:
             fallback = get_typestore().fielddefs
             store.register({k: v for k, v in fallback.items() if k not in store.fielddefs})
     except TypesysError as err:
-        raise BagReadError(f"bag {bag_path}: cannot parse its message definitions: {err}") \
-            from err
+        raise BagReadError(f"bag {bag_path}: cannot parse its message definitions: {err}") from err
     unknown = sorted(t for t in missing if t not in store.fielddefs)
     if unknown:
-        raise BagReadError(f"bag {bag_path}: no definition for message type(s) {unknown} "
-                           "(not embedded, not known to amscr_ros)")
+        raise BagReadError(
+            f"bag {bag_path}: no definition for message type(s) {unknown} "
+            "(not embedded, not known to amscr_ros)"
+        )
     return store
 
 
 # --------------------------------------------------------------------------- damage
+
 
 def _file_ends(path: Path) -> tuple[int, bytes, bytes]:
     try:
@@ -367,8 +415,7 @@ def _describe_failure(path: Path, err: BaseException) -> str:
         if head != MCAP_MAGIC:
             return f"{path.name} is not an MCAP file (bad magic at the start)"
         if tail != MCAP_MAGIC:
-            return (f"{path.name} is truncated or unfinished (no MCAP footer; "
-                    f"{size} bytes)")
+            return f"{path.name} is truncated or unfinished (no MCAP footer; {size} bytes)"
     text = str(err).strip() or type(err).__name__
     return f"{path.name}: {text}"
 
@@ -382,8 +429,7 @@ def _reliability(channel_metadata: Mapping[str, str]) -> str:
         value = profiles[0]["reliability"]
     except Exception:
         return "unknown"
-    names = {1: "reliable", 2: "best_effort", "reliable": "reliable",
-             "best_effort": "best_effort"}
+    names = {1: "reliable", 2: "best_effort", "reliable": "reliable", "best_effort": "best_effort"}
     return names.get(value.lower() if isinstance(value, str) else value, "unknown")
 
 
@@ -403,7 +449,8 @@ class _Scan:
     def batches(self) -> Iterator[list[Any]]:
         """Yield the messages of each complete chunk (sorted by log time), or each top-level
         message, from the start of the file up to the first damaged record (then stop and
-        keep the reason in :attr:`error`)."""
+        keep the reason in :attr:`error`).
+        """
         from mcap.records import Channel, Chunk, Footer, Message, Schema
         from mcap.stream_reader import StreamReader, breakup_chunk
 
@@ -426,16 +473,21 @@ class _Scan:
         except Exception as err:  # EndOfFile, struct.error, CRC, zstd errors, ...
             self.error = f"{type(err).__name__}: {err}" if str(err) else type(err).__name__
 
-    def _take(self, records: list[Any], schema_cls: type, channel_cls: type,
-              message_cls: type) -> list[Any]:
+    def _take(
+        self, records: list[Any], schema_cls: type, channel_cls: type, message_cls: type
+    ) -> list[Any]:
         messages = []
         for record in records:
             if isinstance(record, schema_cls):
-                self.schemas[record.id] = _Schema(record.name, record.encoding,
-                                                  record.data.decode("utf-8", "replace"))
+                self.schemas[record.id] = _Schema(
+                    record.name, record.encoding, record.data.decode("utf-8", "replace")
+                )
             elif isinstance(record, channel_cls):
-                self.channels[record.id] = (record.topic, record.schema_id,
-                                            _reliability(record.metadata))
+                self.channels[record.id] = (
+                    record.topic,
+                    record.schema_id,
+                    _reliability(record.metadata),
+                )
             elif isinstance(record, message_cls):
                 messages.append(record)
         messages.sort(key=lambda m: m.log_time)
@@ -466,8 +518,10 @@ def _open_partial(bag_path: Path, storage_path: Path, reason: str) -> Bag | None
     typestore = _typestore_for(bag_path, list(scan.schemas.values()))
     total = sum(scan.counts.values())
     stop = f" (stopped at: {scan.error})" if scan.error else ""
-    warning = (f"partial read of {storage_path.name}: {reason}; using {total} messages from "
-               f"{scan.chunks} complete chunks{stop}")
+    warning = (
+        f"partial read of {storage_path.name}: {reason}; using {total} messages from "
+        f"{scan.chunks} complete chunks{stop}"
+    )
 
     def source(wanted: set[str]) -> Iterator[_Raw]:
         rescan = _Scan(storage_path)
@@ -477,5 +531,16 @@ def _open_partial(bag_path: Path, storage_path: Path, reason: str) -> Bag | None
                 if topic in wanted and sid in rescan.schemas:
                     yield topic, m.log_time, rescan.schemas[sid].msgtype, m.data
 
-    return Bag(bag_path, storage_path, MappingProxyType(dict(sorted(topics.items()))), total,
-               scan.start, scan.end, True, warning, MappingProxyType({}), typestore, source)
+    return Bag(
+        bag_path,
+        storage_path,
+        MappingProxyType(dict(sorted(topics.items()))),
+        total,
+        scan.start,
+        scan.end,
+        True,
+        warning,
+        MappingProxyType({}),
+        typestore,
+        source,
+    )

@@ -40,13 +40,15 @@ the absolute difference over every sample where both series are finite).
 A snap is a jump of more than ``snap_threshold_deg`` (default 20 deg) between consecutive
 valid measurements.
 """
+
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Callable, Literal, Mapping
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -66,8 +68,7 @@ PAIRS: tuple[tuple[str, str, str], ...] = (
 )
 """(name, row a, row b) of the error ``a - b`` reported for each pair of rows."""
 
-EVENT_KINDS: Mapping[int, str] = MappingProxyType(
-    {0: "start", 1: "phase", 2: "end", 3: "abort"})
+EVENT_KINDS: Mapping[int, str] = MappingProxyType({0: "start", 1: "phase", 2: "end", 3: "abort"})
 
 FloatArray = NDArray[np.float64]
 
@@ -79,6 +80,7 @@ def _frozen(array: Any, dtype: Any = np.float64) -> NDArray[Any]:
 
 
 # --------------------------------------------------------------------------- kernels
+
 
 def zoh(src_t: NDArray[Any], src_values: NDArray[Any], t: NDArray[Any]) -> FloatArray:
     """Zero-order hold: the latest ``src_values`` at or before each time of ``t``.
@@ -139,8 +141,9 @@ class Snap:
         return self.tip_after_rad - self.tip_before_rad
 
 
-def detect_snaps(t_ns: NDArray[Any], phi: FloatArray, tip: FloatArray, *,
-                 threshold_rad: float) -> tuple[Snap, ...]:
+def detect_snaps(
+    t_ns: NDArray[Any], phi: FloatArray, tip: FloatArray, *, threshold_rad: float
+) -> tuple[Snap, ...]:
     """Jumps of ``tip`` larger than ``threshold_rad`` between consecutive finite samples.
 
     Parameters
@@ -160,12 +163,21 @@ def detect_snaps(t_ns: NDArray[Any], phi: FloatArray, tip: FloatArray, *,
     snaps = []
     for k in np.flatnonzero(np.abs(jumps) > threshold_rad):
         before, after = int(valid[k]), int(valid[k + 1])
-        snaps.append(Snap(after, int(t_ns[after]), float(phi[before]), float(phi[after]),
-                          float(tip[before]), float(tip[after])))
+        snaps.append(
+            Snap(
+                after,
+                int(t_ns[after]),
+                float(phi[before]),
+                float(phi[after]),
+                float(tip[before]),
+                float(tip[after]),
+            )
+        )
     return tuple(snaps)
 
 
 # --------------------------------------------------------------------------- loading
+
 
 @dataclass(frozen=True)
 class Event:
@@ -239,8 +251,9 @@ class Run:
         return bool(np.isfinite(self.predicted).any())
 
 
-def load_run(path: Path | str, *, clock: Literal["header", "log"] = "header",
-             allow_partial: bool = False) -> Run:
+def load_run(
+    path: Path | str, *, clock: Literal["header", "log"] = "header", allow_partial: bool = False
+) -> Run:
     """Read a bag into a :class:`Run` (see the module docstring for the alignment).
 
     Parameters
@@ -265,8 +278,13 @@ def load_run(path: Path | str, *, clock: Literal["header", "log"] = "header",
     if clock not in ("header", "log"):
         raise InputError(f"clock must be 'header' or 'log', got {clock!r}")
     bag = open_bag(path, allow_partial=allow_partial)
-    field_topic = (T.FIELD_APPLIED if bag.count(T.FIELD_APPLIED)
-                   else T.FIELD_REQUEST if bag.count(T.FIELD_REQUEST) else None)
+    field_topic = (
+        T.FIELD_APPLIED
+        if bag.count(T.FIELD_APPLIED)
+        else T.FIELD_REQUEST
+        if bag.count(T.FIELD_REQUEST)
+        else None
+    )
     wanted = [T.TRACKER_TIP, T.PREDICTED_POSTURE, T.TRUE_POSTURE, T.EXPERIMENT_EVENTS]
     if field_topic:
         wanted.append(field_topic)
@@ -287,10 +305,20 @@ def load_run(path: Path | str, *, clock: Literal["header", "log"] = "header",
         elif topic == field_topic:
             series[topic].append((t, float(msg.magnitude_a_per_m), float(msg.direction_rad)))
         elif topic == T.EXPERIMENT_EVENTS:
-            events.append(Event(t, int(msg.kind), EVENT_KINDS.get(int(msg.kind), "unknown"),
-                                msg.experiment, msg.phase, int(msg.step_index),
-                                int(msg.repeat_index), float(msg.target_magnitude_a_per_m),
-                                float(msg.target_direction_rad), msg.detail))
+            events.append(
+                Event(
+                    t,
+                    int(msg.kind),
+                    EVENT_KINDS.get(int(msg.kind), "unknown"),
+                    msg.experiment,
+                    msg.phase,
+                    int(msg.step_index),
+                    int(msg.repeat_index),
+                    float(msg.target_magnitude_a_per_m),
+                    float(msg.target_direction_rad),
+                    msg.detail,
+                )
+            )
 
     def arrays(topic: str | None) -> tuple[NDArray[np.int64], FloatArray, FloatArray]:
         rows = sorted(series.get(topic, []), key=lambda r: r[0]) if topic else []
@@ -302,29 +330,47 @@ def load_run(path: Path | str, *, clock: Literal["header", "log"] = "header",
     pred_t, pred, _ = arrays(T.PREDICTED_POSTURE)
     true_t, true, _ = arrays(T.TRUE_POSTURE)
     field_t, field_mag, field_dir = arrays(field_topic)
-    for source, times in ((T.TRACKER_TIP, meas_t), (T.TRUE_POSTURE, true_t),
-                          (T.PREDICTED_POSTURE, pred_t), (field_topic, field_t)):
+    for source, times in (
+        (T.TRACKER_TIP, meas_t),
+        (T.TRUE_POSTURE, true_t),
+        (T.PREDICTED_POSTURE, pred_t),
+        (field_topic, field_t),
+    ):
         if times.size:
             sample_source, t = source, times
             break
     else:
-        raise BagReadError(f"bag {bag.path} has no tip measurement, posture or field "
-                           f"messages to compare (topics: {', '.join(bag.topics) or 'none'})")
+        raise BagReadError(
+            f"bag {bag.path} has no tip measurement, posture or field "
+            f"messages to compare (topics: {', '.join(bag.topics) or 'none'})"
+        )
     return Run(
-        path=Path(path), t_ns=_frozen(t, np.int64), sample_source=str(sample_source),
+        path=Path(path),
+        t_ns=_frozen(t, np.int64),
+        sample_source=str(sample_source),
         field_source=field_topic,
         field_magnitude=_frozen(zoh(field_t, field_mag, t)),
         field_direction=_frozen(zoh(field_t, field_dir, t)),
         measured=_frozen(zoh(meas_t, meas, t) if sample_source != T.TRACKER_TIP else meas),
-        predicted=_frozen(zoh(pred_t, pred, t)), true=_frozen(zoh(true_t, true, t)),
-        field_t_ns=_frozen(field_t, np.int64), field_magnitude_all=_frozen(field_mag),
-        field_direction_all=_frozen(field_dir), predicted_t_ns=_frozen(pred_t, np.int64),
-        predicted_all=_frozen(pred), true_t_ns=_frozen(true_t, np.int64),
-        true_all=_frozen(true), events=tuple(sorted(events, key=lambda e: e.t_ns)),
-        invalid_measurements=invalid, clock=clock, partial=bag.partial, warning=bag.warning)
+        predicted=_frozen(zoh(pred_t, pred, t)),
+        true=_frozen(zoh(true_t, true, t)),
+        field_t_ns=_frozen(field_t, np.int64),
+        field_magnitude_all=_frozen(field_mag),
+        field_direction_all=_frozen(field_dir),
+        predicted_t_ns=_frozen(pred_t, np.int64),
+        predicted_all=_frozen(pred),
+        true_t_ns=_frozen(true_t, np.int64),
+        true_all=_frozen(true),
+        events=tuple(sorted(events, key=lambda e: e.t_ns)),
+        invalid_measurements=invalid,
+        clock=clock,
+        partial=bag.partial,
+        warning=bag.warning,
+    )
 
 
 # --------------------------------------------------------------------------- comparing
+
 
 @dataclass(frozen=True)
 class ErrorStats:
@@ -404,11 +450,14 @@ def _recompute(run: Run, predict: Predictor, predict_on: str) -> FloatArray:
         raise InputError("the recorded field has gaps (NaN) after its first sample")
     values = np.full(magnitude.shape, np.nan)
     if start < magnitude.size:
-        out = np.asarray(predict(np.array(magnitude[start:]), np.array(direction[start:])),
-                         dtype=np.float64)
+        out = np.asarray(
+            predict(np.array(magnitude[start:]), np.array(direction[start:])), dtype=np.float64
+        )
         if out.shape != (magnitude.size - start,):
-            raise InputError(f"predict returned shape {out.shape}, expected "
-                             f"({magnitude.size - start},): one tip angle per field sample")
+            raise InputError(
+                f"predict returned shape {out.shape}, expected "
+                f"({magnitude.size - start},): one tip angle per field sample"
+            )
         values[start:] = out
     if predict_on == "field":
         return zoh(run.field_t_ns, values, run.t_ns)
@@ -420,14 +469,20 @@ def _rms_max(a: FloatArray, b: FloatArray) -> ErrorStats:
     diff = diff[np.isfinite(diff)]
     if diff.size == 0:
         return ErrorStats(math.nan, math.nan, 0)
-    return ErrorStats(float(np.sqrt(np.mean(diff**2))), float(np.max(np.abs(diff))),
-                      int(diff.size))
+    return ErrorStats(
+        float(np.sqrt(np.mean(diff**2))), float(np.max(np.abs(diff))), int(diff.size)
+    )
 
 
-def compare(run: Run, *, predict: Predictor | None = None,
-            predict_on: Literal["field", "samples"] = "field",
-            snap_threshold_deg: float = 20.0, full_field_fraction: float = 0.99,
-            transition_window_s: float = 0.1) -> Comparison:
+def compare(
+    run: Run,
+    *,
+    predict: Predictor | None = None,
+    predict_on: Literal["field", "samples"] = "field",
+    snap_threshold_deg: float = 20.0,
+    full_field_fraction: float = 0.99,
+    transition_window_s: float = 0.1,
+) -> Comparison:
     """Compare predictions with measurements (and the truth) of a run.
 
     Parameters
@@ -468,10 +523,16 @@ def compare(run: Run, *, predict: Predictor | None = None,
     else:
         predicted = np.array(run.predicted)
         source = "recorded" if run.has_prediction else "none"
-    series = {ROW_PREDICTION: predicted, ROW_TRUTH: np.array(run.true),
-              ROW_MEASUREMENT: np.array(run.measured)}
-    for reference, row in (("measurement", ROW_MEASUREMENT), ("truth", ROW_TRUTH),
-                           ("prediction", ROW_PREDICTION)):
+    series = {
+        ROW_PREDICTION: predicted,
+        ROW_TRUTH: np.array(run.true),
+        ROW_MEASUREMENT: np.array(run.measured),
+    }
+    for reference, row in (
+        ("measurement", ROW_MEASUREMENT),
+        ("truth", ROW_TRUTH),
+        ("prediction", ROW_PREDICTION),
+    ):
         if np.isfinite(series[row]).any():
             break
     else:
@@ -514,7 +575,9 @@ def compare(run: Run, *, predict: Predictor | None = None,
     rows = [ROW_PREDICTION] + ([ROW_TRUTH] if run.has_truth else []) + [ROW_MEASUREMENT]
     table = {name: _frozen(at(series[name])) for name in rows}
     if not (transition_window_s >= 0 and math.isfinite(transition_window_s)):
-        raise InputError(f"transition_window_s must be finite and >= 0, got {transition_window_s!r}")
+        raise InputError(
+            f"transition_window_s must be finite and >= 0, got {transition_window_s!r}"
+        )
     t_all = np.asarray(run.t_ns, dtype=np.int64)
     steady = np.ones(t_all.size, dtype=bool)
     window_ns = int(transition_window_s * 1e9)
@@ -536,20 +599,33 @@ def compare(run: Run, *, predict: Predictor | None = None,
     phi_post[have] = np.degrees(phi[idx[have]])
     snaps = detect_snaps(run.t_ns, phi, ref, threshold_rad=threshold)
     return Comparison(
-        postures=POSTURES, posture_index=tuple(index), posture_t_ns=_frozen(t_post, np.int64),
-        posture_phi_deg=_frozen(phi_post), table_deg=MappingProxyType(table),
-        errors_deg=MappingProxyType(errors), sweep=MappingProxyType(sweep), snaps=snaps,
-        predicted=_frozen(predicted), prediction_source=source, extreme_reference=reference,
-        snap_threshold_deg=float(snap_threshold_deg), n_samples=run.n, notes=tuple(notes),
-        sweep_all=MappingProxyType(sweep_all), transition_samples=int(np.sum(~steady)),
-        transition_window_s=float(transition_window_s))
+        postures=POSTURES,
+        posture_index=tuple(index),
+        posture_t_ns=_frozen(t_post, np.int64),
+        posture_phi_deg=_frozen(phi_post),
+        table_deg=MappingProxyType(table),
+        errors_deg=MappingProxyType(errors),
+        sweep=MappingProxyType(sweep),
+        snaps=snaps,
+        predicted=_frozen(predicted),
+        prediction_source=source,
+        extreme_reference=reference,
+        snap_threshold_deg=float(snap_threshold_deg),
+        n_samples=run.n,
+        notes=tuple(notes),
+        sweep_all=MappingProxyType(sweep_all),
+        transition_samples=int(np.sum(~steady)),
+        transition_window_s=float(transition_window_s),
+    )
 
 
 # --------------------------------------------------------------------------- output
 
+
 def _cells(values: FloatArray, width: int) -> str:
-    return "".join(f"{'n/a':>{width}}" if not np.isfinite(v) else f"{v:>{width}.1f}"
-                   for v in values)
+    return "".join(
+        f"{'n/a':>{width}}" if not np.isfinite(v) else f"{v:>{width}.1f}" for v in values
+    )
 
 
 def format_table(comparison: Comparison) -> str:
@@ -557,9 +633,11 @@ def format_table(comparison: Comparison) -> str:
     label = 32
     width = 10
     c = comparison
-    lines = [f"{'tip angle (deg)':<{label}}" + "".join(f"{p:>{width}}" for p in c.postures),
-             f"{'field direction phi (deg)':<{label}}" + _cells(c.posture_phi_deg, width),
-             "-" * (label + width * len(c.postures))]
+    lines = [
+        f"{'tip angle (deg)':<{label}}" + "".join(f"{p:>{width}}" for p in c.postures),
+        f"{'field direction phi (deg)':<{label}}" + _cells(c.posture_phi_deg, width),
+        "-" * (label + width * len(c.postures)),
+    ]
     for name, values in c.table_deg.items():
         lines.append(f"{name:<{label}}" + _cells(values, width))
     if c.errors_deg:
@@ -567,28 +645,36 @@ def format_table(comparison: Comparison) -> str:
         for name, values in c.errors_deg.items():
             lines.append(f"{'error ' + name:<{label}}" + _cells(values, width))
     lines.append("")
-    lines.append(f"over the sweep ({c.n_samples} samples; prediction {c.prediction_source}; "
-                 f"extremes from the {c.extreme_reference}; {c.transition_samples} samples within "
-                 f"{c.transition_window_s:g} s of a snap left out, all samples in brackets):")
+    lines.append(
+        f"over the sweep ({c.n_samples} samples; prediction {c.prediction_source}; "
+        f"extremes from the {c.extreme_reference}; {c.transition_samples} samples within "
+        f"{c.transition_window_s:g} s of a snap left out, all samples in brackets):"
+    )
     for name, stats in c.sweep.items():
         rms = "n/a" if not math.isfinite(stats.rms_deg) else f"{stats.rms_deg:.1f}"
         peak = "n/a" if not math.isfinite(stats.max_deg) else f"{stats.max_deg:.1f}"
         full = c.sweep_all.get(name)
-        extra = "" if full is None or not math.isfinite(full.rms_deg) else (
-            f"   [RMS {full.rms_deg:.1f}, max {full.max_deg:.1f}]")
+        extra = (
+            ""
+            if full is None or not math.isfinite(full.rms_deg)
+            else (f"   [RMS {full.rms_deg:.1f}, max {full.max_deg:.1f}]")
+        )
         lines.append(f"  {name:<28} RMS {rms:>6} deg   max {peak:>6} deg   (n = {stats.n}){extra}")
     lines.append(f"snaps (jumps > {c.snap_threshold_deg:.1f} deg): {len(c.snaps)}")
     for snap in c.snaps:
-        lines.append(f"  phi {math.degrees(snap.phi_before_rad):7.1f} -> "
-                     f"{math.degrees(snap.phi_after_rad):7.1f} deg: tip "
-                     f"{math.degrees(snap.tip_before_rad):7.1f} -> "
-                     f"{math.degrees(snap.tip_after_rad):7.1f} deg")
+        lines.append(
+            f"  phi {math.degrees(snap.phi_before_rad):7.1f} -> "
+            f"{math.degrees(snap.phi_after_rad):7.1f} deg: tip "
+            f"{math.degrees(snap.tip_before_rad):7.1f} -> "
+            f"{math.degrees(snap.tip_after_rad):7.1f} deg"
+        )
     lines.extend(f"note: {note}" for note in c.notes)
     return "\n".join(lines)
 
 
-def plot_hysteresis(run: Run, comparison: Comparison, out_png: Path | str, *,
-                    title: str | None = None) -> Path:
+def plot_hysteresis(
+    run: Run, comparison: Comparison, out_png: Path | str, *, title: str | None = None
+) -> Path:
     """Plot tip angle against field direction (deg): the hysteresis loop with its snaps.
 
     Measured points are coloured by sweep direction (phi increasing / decreasing), the
@@ -613,42 +699,81 @@ def plot_hysteresis(run: Run, comparison: Comparison, out_png: Path | str, *,
     if phi.size > 1:
         dphi[0] = dphi[1]
     measured = np.degrees(np.asarray(run.measured))
-    for mask, colour, label in ((dphi > 0, "tab:blue", "measured, phi increasing"),
-                                (dphi < 0, "tab:red", "measured, phi decreasing"),
-                                (dphi == 0, "0.5", "measured, phi fixed")):
+    for mask, colour, label in (
+        (dphi > 0, "tab:blue", "measured, phi increasing"),
+        (dphi < 0, "tab:red", "measured, phi decreasing"),
+        (dphi == 0, "0.5", "measured, phi fixed"),
+    ):
         mask = mask & np.isfinite(measured)
         if mask.any():
-            ax.scatter(phi[mask], measured[mask], s=7, color=colour, alpha=0.6, lw=0,
-                       label=label, zorder=2)
+            ax.scatter(
+                phi[mask],
+                measured[mask],
+                s=7,
+                color=colour,
+                alpha=0.6,
+                lw=0,
+                label=label,
+                zorder=2,
+            )
     predicted = np.degrees(np.asarray(comparison.predicted))
     if np.isfinite(predicted).any():
-        ax.plot(phi, predicted, "-", color="k", lw=1.0,
-                label=f"prediction ({comparison.prediction_source})", zorder=3)
+        ax.plot(
+            phi,
+            predicted,
+            "-",
+            color="k",
+            lw=1.0,
+            label=f"prediction ({comparison.prediction_source})",
+            zorder=3,
+        )
     true = np.degrees(np.asarray(run.true))
     if np.isfinite(true).any():
         ax.plot(phi, true, "--", color="tab:green", lw=1.0, label="simulated truth", zorder=3)
     # arrows along the reference curve show the sweep direction
     ref = {"measurement": measured, "truth": true, "prediction": predicted}[
-        comparison.extreme_reference]
+        comparison.extreme_reference
+    ]
     finite = np.flatnonzero(np.isfinite(ref) & np.isfinite(phi))
     step = max(4, finite.size // 14)
     for pos in range(step, finite.size, step):
-        span = finite[pos - 3:pos + 1]
+        span = finite[pos - 3 : pos + 1]
         if np.all(np.abs(np.diff(ref[span])) < comparison.snap_threshold_deg):
             j, k = span[0], span[-1]
-            ax.annotate("", xy=(phi[k], ref[k]), xytext=(phi[j], ref[j]),
-                        arrowprops={"arrowstyle": "->", "color": "0.3", "lw": 1.0})
+            ax.annotate(
+                "",
+                xy=(phi[k], ref[k]),
+                xytext=(phi[j], ref[j]),
+                arrowprops={"arrowstyle": "->", "color": "0.3", "lw": 1.0},
+            )
     for n, snap in enumerate(comparison.snaps):
         x0, x1 = math.degrees(snap.phi_before_rad), math.degrees(snap.phi_after_rad)
         y0, y1 = math.degrees(snap.tip_before_rad), math.degrees(snap.tip_after_rad)
-        ax.annotate("", xy=(x1, y1), xytext=(x0, y0),
-                    arrowprops={"arrowstyle": "-|>", "color": "tab:orange", "lw": 1.5})
-        ax.plot([x0], [y0], "o", mfc="none", mec="tab:orange", ms=8,
-                label="snap" if n == 0 else None, zorder=4)
+        ax.annotate(
+            "",
+            xy=(x1, y1),
+            xytext=(x0, y0),
+            arrowprops={"arrowstyle": "-|>", "color": "tab:orange", "lw": 1.5},
+        )
+        ax.plot(
+            [x0],
+            [y0],
+            "o",
+            mfc="none",
+            mec="tab:orange",
+            ms=8,
+            label="snap" if n == 0 else None,
+            zorder=4,
+        )
     for k, name in zip(comparison.posture_index, comparison.postures):
         if k >= 0 and np.isfinite(ref[k]):
-            ax.annotate(name.replace("theta_", "θ"), (phi[k], ref[k]), textcoords="offset points",
-                        xytext=(4, 6), fontsize=8)
+            ax.annotate(
+                name.replace("theta_", "θ"),
+                (phi[k], ref[k]),
+                textcoords="offset points",
+                xytext=(4, 6),
+                fontsize=8,
+            )
     ax.set_xlabel("field direction φ (deg)")
     ax.set_ylabel("tip angle θ_tip (deg)")
     ax.set_title(title or f"hysteresis: {run.path.name}")

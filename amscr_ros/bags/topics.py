@@ -28,11 +28,13 @@ QoS kinds (rig.md: images use the sensor-data QoS, commands and states are relia
 
 Message types are written in the rosbag2 form ``package/msg/Name``.
 """
+
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Literal, Mapping
+from typing import Literal
 
 QosKind = Literal["reliable", "sensor_data"]
 
@@ -76,28 +78,66 @@ class TopicSpec:
 
 
 DEFAULT_TOPICS: tuple[TopicSpec, ...] = (
-    TopicSpec(FIELD_REQUEST, "amscr_msgs/msg/FieldRequest", QOS_RELIABLE,
-              "requested uniform field (magnitude A/m, direction rad)"),
-    TopicSpec(FIELD_APPLIED, "amscr_msgs/msg/FieldState", QOS_RELIABLE,
-              "field produced by the coils, from the measured currents"),
-    TopicSpec(COIL_CURRENTS, "amscr_msgs/msg/CoilCurrents", QOS_RELIABLE,
-              "requested, commanded and measured coil currents (A), driver state"),
-    TopicSpec(TRUE_POSTURE, "amscr_msgs/msg/Posture", QOS_RELIABLE,
-              "posture of the simulated robot (simulated rig only)"),
-    TopicSpec(CAMERA_IMAGE, "sensor_msgs/msg/Image", QOS_SENSOR_DATA,
-              "top-view camera frames, mono8"),
-    TopicSpec(CAMERA_INFO, "sensor_msgs/msg/CameraInfo", QOS_SENSOR_DATA,
-              "camera intrinsics and distortion"),
-    TopicSpec(TRACKER_TIP, "amscr_msgs/msg/TipMeasurement", QOS_RELIABLE,
-              "tip angle and position measured from each frame"),
-    TopicSpec(PREDICTED_POSTURE, "amscr_msgs/msg/Posture", QOS_RELIABLE,
-              "equilibrium posture predicted by the energy model"),
-    TopicSpec(PREDICTOR_MARKER, "visualization_msgs/msg/Marker", QOS_RELIABLE,
-              "predicted centreline as a line strip for RViz / Foxglove"),
-    TopicSpec(EXPERIMENT_EVENTS, "amscr_msgs/msg/ExperimentEvent", QOS_RELIABLE,
-              "phase markers of a scripted sweep"),
-    TopicSpec(DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", QOS_RELIABLE,
-              "node diagnostics"),
+    TopicSpec(
+        FIELD_REQUEST,
+        "amscr_msgs/msg/FieldRequest",
+        QOS_RELIABLE,
+        "requested uniform field (magnitude A/m, direction rad)",
+    ),
+    TopicSpec(
+        FIELD_APPLIED,
+        "amscr_msgs/msg/FieldState",
+        QOS_RELIABLE,
+        "field produced by the coils, from the measured currents",
+    ),
+    TopicSpec(
+        COIL_CURRENTS,
+        "amscr_msgs/msg/CoilCurrents",
+        QOS_RELIABLE,
+        "requested, commanded and measured coil currents (A), driver state",
+    ),
+    TopicSpec(
+        TRUE_POSTURE,
+        "amscr_msgs/msg/Posture",
+        QOS_RELIABLE,
+        "posture of the simulated robot (simulated rig only)",
+    ),
+    TopicSpec(
+        CAMERA_IMAGE, "sensor_msgs/msg/Image", QOS_SENSOR_DATA, "top-view camera frames, mono8"
+    ),
+    TopicSpec(
+        CAMERA_INFO,
+        "sensor_msgs/msg/CameraInfo",
+        QOS_SENSOR_DATA,
+        "camera intrinsics and distortion",
+    ),
+    TopicSpec(
+        TRACKER_TIP,
+        "amscr_msgs/msg/TipMeasurement",
+        QOS_RELIABLE,
+        "tip angle and position measured from each frame",
+    ),
+    TopicSpec(
+        PREDICTED_POSTURE,
+        "amscr_msgs/msg/Posture",
+        QOS_RELIABLE,
+        "equilibrium posture predicted by the energy model",
+    ),
+    TopicSpec(
+        PREDICTOR_MARKER,
+        "visualization_msgs/msg/Marker",
+        QOS_RELIABLE,
+        "predicted centreline as a line strip for RViz / Foxglove",
+    ),
+    TopicSpec(
+        EXPERIMENT_EVENTS,
+        "amscr_msgs/msg/ExperimentEvent",
+        QOS_RELIABLE,
+        "phase markers of a scripted sweep",
+    ),
+    TopicSpec(
+        DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", QOS_RELIABLE, "node diagnostics"
+    ),
 )
 """The topics the recorder records by default, in graph order."""
 

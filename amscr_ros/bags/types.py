@@ -19,14 +19,16 @@ Messages are the typestore's dataclasses. Their constructors want every field, s
 the fields not given with zeros, empty strings and empty arrays (:func:`make_message`).
 Numeric arrays are numpy arrays, as rosbags expects.
 """
+
 from __future__ import annotations
 
 import math
 import os
 import sys
 import threading
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -44,10 +46,19 @@ MSG_DIR_ENV = "AMSCR_MSG_DIR"
 """Environment variable that overrides where the ``.msg`` files are found."""
 
 _NUMPY_DTYPES: Mapping[str, type] = {
-    "bool": np.bool_, "byte": np.uint8, "char": np.uint8,
-    "int8": np.int8, "uint8": np.uint8, "int16": np.int16, "uint16": np.uint16,
-    "int32": np.int32, "uint32": np.uint32, "int64": np.int64, "uint64": np.uint64,
-    "float32": np.float32, "float64": np.float64,
+    "bool": np.bool_,
+    "byte": np.uint8,
+    "char": np.uint8,
+    "int8": np.int8,
+    "uint8": np.uint8,
+    "int16": np.int16,
+    "uint16": np.uint16,
+    "int32": np.int32,
+    "uint32": np.uint32,
+    "int64": np.int64,
+    "uint64": np.uint64,
+    "float32": np.float32,
+    "float64": np.float64,
 }
 
 _LOCK = threading.Lock()
@@ -55,6 +66,7 @@ _CACHE: dict[str, Any] = {}
 
 
 # --------------------------------------------------------------------------- lookup
+
 
 def _candidate_msg_dirs() -> list[Path]:
     """Folders that may hold the amscr_msgs ``.msg`` files, in search order."""
@@ -91,7 +103,8 @@ def find_msg_dir() -> Path:
     searched = ", ".join(str(p) for p in candidates)
     raise BagTypeError(
         f"cannot find the {MSG_PACKAGE} .msg files; searched: {searched} "
-        f"(set {MSG_DIR_ENV} to the folder holding them)")
+        f"(set {MSG_DIR_ENV} to the folder holding them)"
+    )
 
 
 def load_msg_types(msg_dir: Path | str) -> dict[str, Any]:
@@ -133,13 +146,20 @@ def _check_references(store: Typestore, names: Iterable[str], folder: Path) -> N
     for name in names:
         for fieldname, desc in store.fielddefs[name][1]:
             kind, arg = desc
-            nested = arg if kind == Nodetype.NAME else (
-                arg[0][1] if kind in (Nodetype.ARRAY, Nodetype.SEQUENCE)
-                and arg[0][0] == Nodetype.NAME else None)
+            nested = (
+                arg
+                if kind == Nodetype.NAME
+                else (
+                    arg[0][1]
+                    if kind in (Nodetype.ARRAY, Nodetype.SEQUENCE) and arg[0][0] == Nodetype.NAME
+                    else None
+                )
+            )
             if nested is not None and nested not in store.fielddefs:
                 raise BagTypeError(
                     f"{folder / (name.rsplit('/', 1)[-1] + '.msg')}: field {fieldname!r} has "
-                    f"unknown type {nested!r}")
+                    f"unknown type {nested!r}"
+                )
 
 
 def new_typestore(msg_dir: Path | str | None = None) -> Typestore:
@@ -150,7 +170,8 @@ def new_typestore(msg_dir: Path | str | None = None) -> Typestore:
     msg_dir : path, optional
         Folder of the ``.msg`` files; default :func:`find_msg_dir`.
     """
-    from rosbags.typesys import Stores, TypesysError, get_typestore as rosbags_typestore
+    from rosbags.typesys import Stores, TypesysError
+    from rosbags.typesys import get_typestore as rosbags_typestore
 
     store = rosbags_typestore(Stores.ROS2_JAZZY)
     folder = Path(msg_dir) if msg_dir is not None else find_msg_dir()
@@ -179,6 +200,7 @@ def get_typestore() -> Typestore:
 
 # --------------------------------------------------------------------------- serde
 
+
 def msgtype_of(msg: object) -> str:
     """Return the type name (``pkg/msg/Name``) of a typestore message object.
 
@@ -189,13 +211,16 @@ def msgtype_of(msg: object) -> str:
     """
     name = getattr(msg, "__msgtype__", None)
     if not isinstance(name, str):
-        raise BagTypeError(f"{type(msg).__name__} object is not a rosbags message "
-                           "(no __msgtype__); build it with amscr_ros.bags.types")
+        raise BagTypeError(
+            f"{type(msg).__name__} object is not a rosbags message "
+            "(no __msgtype__); build it with amscr_ros.bags.types"
+        )
     return name
 
 
-def serialize(msg: object, msgtype: str | None = None, *,
-              typestore: Typestore | None = None) -> bytes:
+def serialize(
+    msg: object, msgtype: str | None = None, *, typestore: Typestore | None = None
+) -> bytes:
     """Serialize a message to CDR (little endian, with the 4-byte encapsulation header).
 
     The result is what an rclpy subscription with ``raw=True`` delivers.
@@ -214,12 +239,14 @@ def serialize(msg: object, msgtype: str | None = None, *,
     try:
         return bytes(store.serialize_cdr(msg, name, little_endian=True))
     except Exception as err:  # rosbags raises struct/attribute/type errors on bad fields
-        raise BagTypeError(f"cannot serialize {name} message: {type(err).__name__}: {err}") \
-            from err
+        raise BagTypeError(
+            f"cannot serialize {name} message: {type(err).__name__}: {err}"
+        ) from err
 
 
-def deserialize(data: bytes | bytearray | memoryview, msgtype: str, *,
-                typestore: Typestore | None = None) -> Any:
+def deserialize(
+    data: bytes | bytearray | memoryview, msgtype: str, *, typestore: Typestore | None = None
+) -> Any:
     """Deserialize CDR bytes (with the encapsulation header) into a message object.
 
     Raises
@@ -239,8 +266,7 @@ MAX_TRAILING_BYTES = 16
 """Bytes after the end of a CDR message that :func:`deserialize_cdr` tolerates."""
 
 
-def deserialize_cdr(store: Typestore, data: bytes | bytearray | memoryview,
-                    msgtype: str) -> Any:
+def deserialize_cdr(store: Typestore, data: bytes | bytearray | memoryview, msgtype: str) -> Any:
     """``store.deserialize_cdr`` that tolerates a few trailing bytes after the message.
 
     rosbags rejects more than 3 bytes after the message ("CDR message size mismatch").
@@ -267,11 +293,14 @@ def deserialize_cdr(store: Typestore, data: bytes | bytearray | memoryview,
 
 def _check_known(store: Typestore, msgtype: str) -> None:
     if msgtype not in store.fielddefs:
-        raise BagTypeError(f"unknown message type {msgtype!r} (expected pkg/msg/Name of a "
-                           "Jazzy or amscr_msgs type)")
+        raise BagTypeError(
+            f"unknown message type {msgtype!r} (expected pkg/msg/Name of a "
+            "Jazzy or amscr_msgs type)"
+        )
 
 
 # --------------------------------------------------------------------------- builders
+
 
 def _default_value(store: Typestore, desc: tuple[Any, Any]) -> Any:
     """Zero value of one field description of the rosbags parse tree."""
@@ -387,45 +416,77 @@ def stamp_ns(header_or_msg: Any) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
-def make_field_request(t_ns: int, magnitude: float, direction: float, *,
-                       frame_id: str = "") -> Any:
+def make_field_request(
+    t_ns: int, magnitude: float, direction: float, *, frame_id: str = ""
+) -> Any:
     """``amscr_msgs/msg/FieldRequest``: |H| in A/m (>= 0) and direction phi in rad."""
     return make_message(
-        f"{MSG_PACKAGE}/msg/FieldRequest", header=make_header(t_ns, frame_id),
+        f"{MSG_PACKAGE}/msg/FieldRequest",
+        header=make_header(t_ns, frame_id),
         magnitude_a_per_m=_check_finite(magnitude, "magnitude", minimum=0.0),
-        direction_rad=_check_finite(direction, "direction"))
+        direction_rad=_check_finite(direction, "direction"),
+    )
 
 
-def make_field_state(t_ns: int, magnitude: float, direction: float, *,
-                     frame_id: str = "") -> Any:
+def make_field_state(t_ns: int, magnitude: float, direction: float, *, frame_id: str = "") -> Any:
     """``amscr_msgs/msg/FieldState`` of the in-plane field H = |H| (-sin phi, cos phi, 0)."""
     mag = _check_finite(magnitude, "magnitude", minimum=0.0)
     phi = _check_finite(direction, "direction")
-    vector = make_message("geometry_msgs/msg/Vector3",
-                          x=-mag * math.sin(phi), y=mag * math.cos(phi), z=0.0)
-    return make_message(f"{MSG_PACKAGE}/msg/FieldState", header=make_header(t_ns, frame_id),
-                        field_a_per_m=vector, magnitude_a_per_m=mag, direction_rad=phi)
+    vector = make_message(
+        "geometry_msgs/msg/Vector3", x=-mag * math.sin(phi), y=mag * math.cos(phi), z=0.0
+    )
+    return make_message(
+        f"{MSG_PACKAGE}/msg/FieldState",
+        header=make_header(t_ns, frame_id),
+        field_a_per_m=vector,
+        magnitude_a_per_m=mag,
+        direction_rad=phi,
+    )
 
 
-def make_coil_currents(t_ns: int, *, requested: ArrayLike = (0.0, 0.0, 0.0),
-                       commanded: ArrayLike = (0.0, 0.0, 0.0),
-                       measured: ArrayLike = (0.0, 0.0, 0.0), state: int = 1,
-                       saturated: bool = False, saturation_scale: float = 1.0,
-                       watchdog_tripped: bool = False, fault: str = "",
-                       frame_id: str = "") -> Any:
+def make_coil_currents(
+    t_ns: int,
+    *,
+    requested: ArrayLike = (0.0, 0.0, 0.0),
+    commanded: ArrayLike = (0.0, 0.0, 0.0),
+    measured: ArrayLike = (0.0, 0.0, 0.0),
+    state: int = 1,
+    saturated: bool = False,
+    saturation_scale: float = 1.0,
+    watchdog_tripped: bool = False,
+    fault: str = "",
+    frame_id: str = "",
+) -> Any:
     """``amscr_msgs/msg/CoilCurrents``: three currents per kind in A (x, y, z coil pairs)."""
     return make_message(
-        f"{MSG_PACKAGE}/msg/CoilCurrents", header=make_header(t_ns, frame_id), state=state,
-        requested_a=requested, commanded_a=commanded, measured_a=measured,
-        saturated=bool(saturated), saturation_scale=float(saturation_scale),
-        watchdog_tripped=bool(watchdog_tripped), fault=fault)
+        f"{MSG_PACKAGE}/msg/CoilCurrents",
+        header=make_header(t_ns, frame_id),
+        state=state,
+        requested_a=requested,
+        commanded_a=commanded,
+        measured_a=measured,
+        saturated=bool(saturated),
+        saturation_scale=float(saturation_scale),
+        watchdog_tripped=bool(watchdog_tripped),
+        fault=fault,
+    )
 
 
-def make_posture(t_ns: int, segment_angles: ArrayLike, *, tip_angle: float | None = None,
-                 shape_x: ArrayLike = (), shape_y: ArrayLike = (), branch: int = 0,
-                 stable: bool = True, stability_margin: float = 0.0,
-                 field_magnitude: float = 0.0, field_direction: float = 0.0,
-                 snapped: bool = False, frame_id: str = "") -> Any:
+def make_posture(
+    t_ns: int,
+    segment_angles: ArrayLike,
+    *,
+    tip_angle: float | None = None,
+    shape_x: ArrayLike = (),
+    shape_y: ArrayLike = (),
+    branch: int = 0,
+    stable: bool = True,
+    stability_margin: float = 0.0,
+    field_magnitude: float = 0.0,
+    field_direction: float = 0.0,
+    snapped: bool = False,
+    frame_id: str = "",
+) -> Any:
     """``amscr_msgs/msg/Posture``.
 
     Parameters
@@ -441,47 +502,92 @@ def make_posture(t_ns: int, segment_angles: ArrayLike, *, tip_angle: float | Non
     if tip_angle is None:
         tip_angle = float(angles[-1]) if angles.size else 0.0
     return make_message(
-        f"{MSG_PACKAGE}/msg/Posture", header=make_header(t_ns, frame_id),
-        segment_angles_rad=angles, tip_angle_rad=float(tip_angle), shape_x_m=shape_x,
-        shape_y_m=shape_y, branch=int(branch), stable=bool(stable),
+        f"{MSG_PACKAGE}/msg/Posture",
+        header=make_header(t_ns, frame_id),
+        segment_angles_rad=angles,
+        tip_angle_rad=float(tip_angle),
+        shape_x_m=shape_x,
+        shape_y_m=shape_y,
+        branch=int(branch),
+        stable=bool(stable),
         stability_margin=float(stability_margin),
         field_magnitude_a_per_m=float(field_magnitude),
-        field_direction_rad=float(field_direction), snapped=bool(snapped))
+        field_direction_rad=float(field_direction),
+        snapped=bool(snapped),
+    )
 
 
-def make_tip_measurement(t_ns: int, tip_angle: float, *, valid: bool = True,
-                         reason: str = "", tip_x_mm: float = 0.0, tip_y_mm: float = 0.0,
-                         confidence: float = 1.0, frame_id: str = "camera") -> Any:
+def make_tip_measurement(
+    t_ns: int,
+    tip_angle: float,
+    *,
+    valid: bool = True,
+    reason: str = "",
+    tip_x_mm: float = 0.0,
+    tip_y_mm: float = 0.0,
+    confidence: float = 1.0,
+    frame_id: str = "camera",
+) -> Any:
     """``amscr_msgs/msg/TipMeasurement``: tip angle in rad, tip position in mm."""
     return make_message(
-        f"{MSG_PACKAGE}/msg/TipMeasurement", header=make_header(t_ns, frame_id),
-        valid=bool(valid), reason=reason, tip_angle_rad=float(tip_angle),
-        tip_x_mm=float(tip_x_mm), tip_y_mm=float(tip_y_mm), confidence=float(confidence))
+        f"{MSG_PACKAGE}/msg/TipMeasurement",
+        header=make_header(t_ns, frame_id),
+        valid=bool(valid),
+        reason=reason,
+        tip_angle_rad=float(tip_angle),
+        tip_x_mm=float(tip_x_mm),
+        tip_y_mm=float(tip_y_mm),
+        confidence=float(confidence),
+    )
 
 
-def make_experiment_event(t_ns: int, kind: int, experiment: str, phase: str = "", *,
-                          step_index: int = 0, repeat_index: int = 0,
-                          target_magnitude: float = 0.0, target_direction: float = 0.0,
-                          detail: str = "", frame_id: str = "") -> Any:
+def make_experiment_event(
+    t_ns: int,
+    kind: int,
+    experiment: str,
+    phase: str = "",
+    *,
+    step_index: int = 0,
+    repeat_index: int = 0,
+    target_magnitude: float = 0.0,
+    target_direction: float = 0.0,
+    detail: str = "",
+    frame_id: str = "",
+) -> Any:
     """``amscr_msgs/msg/ExperimentEvent``; ``kind`` is one of its KIND_* constants."""
     return make_message(
-        f"{MSG_PACKAGE}/msg/ExperimentEvent", header=make_header(t_ns, frame_id),
-        kind=int(kind), experiment=experiment, phase=phase, step_index=int(step_index),
-        repeat_index=int(repeat_index), target_magnitude_a_per_m=float(target_magnitude),
-        target_direction_rad=float(target_direction), detail=detail)
+        f"{MSG_PACKAGE}/msg/ExperimentEvent",
+        header=make_header(t_ns, frame_id),
+        kind=int(kind),
+        experiment=experiment,
+        phase=phase,
+        step_index=int(step_index),
+        repeat_index=int(repeat_index),
+        target_magnitude_a_per_m=float(target_magnitude),
+        target_direction_rad=float(target_direction),
+        detail=detail,
+    )
 
 
 def make_image(t_ns: int, pixels: ArrayLike, *, frame_id: str = "camera") -> Any:
     """``sensor_msgs/msg/Image`` (mono8) from a 2-D uint8 array of shape (height, width)."""
     image = np.asarray(pixels)
     if image.ndim != 2 or image.dtype != np.uint8:
-        raise InputError(f"pixels must be a 2-D uint8 array (mono8), got shape {image.shape} "
-                         f"dtype {image.dtype}")
+        raise InputError(
+            f"pixels must be a 2-D uint8 array (mono8), got shape {image.shape} "
+            f"dtype {image.dtype}"
+        )
     height, width = image.shape
     return make_message(
-        "sensor_msgs/msg/Image", header=make_header(t_ns, frame_id), height=height,
-        width=width, encoding="mono8", is_bigendian=0, step=width,
-        data=np.ascontiguousarray(image).reshape(-1))
+        "sensor_msgs/msg/Image",
+        header=make_header(t_ns, frame_id),
+        height=height,
+        width=width,
+        encoding="mono8",
+        is_bigendian=0,
+        step=width,
+        data=np.ascontiguousarray(image).reshape(-1),
+    )
 
 
 def image_pixels(msg: Any) -> NDArray[np.uint8]:
@@ -489,42 +595,76 @@ def image_pixels(msg: Any) -> NDArray[np.uint8]:
     if msg.encoding != "mono8":
         raise InputError(f"image encoding {msg.encoding!r} is not supported (mono8 only)")
     rows = np.asarray(msg.data, dtype=np.uint8).reshape(msg.height, msg.step)
-    return rows[:, :msg.width]
+    return rows[:, : msg.width]
 
 
-def make_camera_info(t_ns: int, width: int, height: int, *, fx: float, fy: float,
-                     cx: float, cy: float, distortion: Sequence[float] = (),
-                     distortion_model: str = "plumb_bob", frame_id: str = "camera") -> Any:
+def make_camera_info(
+    t_ns: int,
+    width: int,
+    height: int,
+    *,
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    distortion: Sequence[float] = (),
+    distortion_model: str = "plumb_bob",
+    frame_id: str = "camera",
+) -> Any:
     """``sensor_msgs/msg/CameraInfo`` of a pinhole camera (pixels), identity rectification."""
     k = [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0]
     p = [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0]
     return make_message(
-        "sensor_msgs/msg/CameraInfo", header=make_header(t_ns, frame_id), height=int(height),
-        width=int(width), distortion_model=distortion_model if distortion else "",
-        d=list(distortion), k=k, r=[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0], p=p)
+        "sensor_msgs/msg/CameraInfo",
+        header=make_header(t_ns, frame_id),
+        height=int(height),
+        width=int(width),
+        distortion_model=distortion_model if distortion else "",
+        d=list(distortion),
+        k=k,
+        r=[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        p=p,
+    )
 
 
-def make_line_strip_marker(t_ns: int, x_m: ArrayLike, y_m: ArrayLike, *, ns: str = "amscr",
-                           marker_id: int = 0, width_m: float = 0.001,
-                           rgba: Sequence[float] = (0.1, 0.6, 1.0, 1.0),
-                           frame_id: str = "rig") -> Any:
+def make_line_strip_marker(
+    t_ns: int,
+    x_m: ArrayLike,
+    y_m: ArrayLike,
+    *,
+    ns: str = "amscr",
+    marker_id: int = 0,
+    width_m: float = 0.001,
+    rgba: Sequence[float] = (0.1, 0.6, 1.0, 1.0),
+    frame_id: str = "rig",
+) -> Any:
     """``visualization_msgs/msg/Marker`` LINE_STRIP through points (x, y, 0) in m."""
     xs = np.asarray(x_m, dtype=np.float64).reshape(-1)
     ys = np.asarray(y_m, dtype=np.float64).reshape(-1)
     if xs.shape != ys.shape:
         raise InputError(f"x_m and y_m must have the same length, got {xs.size} and {ys.size}")
-    points = [make_message("geometry_msgs/msg/Point", x=float(x), y=float(y), z=0.0)
-              for x, y in zip(xs, ys)]
+    points = [
+        make_message("geometry_msgs/msg/Point", x=float(x), y=float(y), z=0.0)
+        for x, y in zip(xs, ys)
+    ]
     r, g, b, a = (float(c) for c in rgba)
     store = get_typestore()
     marker_cls = store.types["visualization_msgs/msg/Marker"]
-    pose = make_message("geometry_msgs/msg/Pose",
-                        orientation=make_message("geometry_msgs/msg/Quaternion", w=1.0))
+    pose = make_message(
+        "geometry_msgs/msg/Pose", orientation=make_message("geometry_msgs/msg/Quaternion", w=1.0)
+    )
     return make_message(
-        "visualization_msgs/msg/Marker", header=make_header(t_ns, frame_id), ns=ns,
-        id=int(marker_id), type=marker_cls.LINE_STRIP, action=marker_cls.ADD, pose=pose,
+        "visualization_msgs/msg/Marker",
+        header=make_header(t_ns, frame_id),
+        ns=ns,
+        id=int(marker_id),
+        type=marker_cls.LINE_STRIP,
+        action=marker_cls.ADD,
+        pose=pose,
         scale=make_message("geometry_msgs/msg/Vector3", x=float(width_m)),
-        color=make_message("std_msgs/msg/ColorRGBA", r=r, g=g, b=b, a=a), points=points)
+        color=make_message("std_msgs/msg/ColorRGBA", r=r, g=g, b=b, a=a),
+        points=points,
+    )
 
 
 def make_diagnostic_array(t_ns: int, statuses: Iterable[Mapping[str, Any]]) -> Any:
@@ -538,11 +678,20 @@ def make_diagnostic_array(t_ns: int, statuses: Iterable[Mapping[str, Any]]) -> A
     """
     items = []
     for status in statuses:
-        values = [make_message("diagnostic_msgs/msg/KeyValue", key=str(k), value=str(v))
-                  for k, v in dict(status.get("values", {})).items()]
-        items.append(make_message(
-            "diagnostic_msgs/msg/DiagnosticStatus", level=int(status.get("level", 0)),
-            name=str(status["name"]), message=str(status.get("message", "")),
-            hardware_id=str(status.get("hardware_id", "")), values=values))
-    return make_message("diagnostic_msgs/msg/DiagnosticArray", header=make_header(t_ns),
-                        status=items)
+        values = [
+            make_message("diagnostic_msgs/msg/KeyValue", key=str(k), value=str(v))
+            for k, v in dict(status.get("values", {})).items()
+        ]
+        items.append(
+            make_message(
+                "diagnostic_msgs/msg/DiagnosticStatus",
+                level=int(status.get("level", 0)),
+                name=str(status["name"]),
+                message=str(status.get("message", "")),
+                hardware_id=str(status.get("hardware_id", "")),
+                values=values,
+            )
+        )
+    return make_message(
+        "diagnostic_msgs/msg/DiagnosticArray", header=make_header(t_ns), status=items
+    )

@@ -12,13 +12,15 @@ and translated errors.
 The recorder node uses :meth:`BagWriter.write_serialized` with the CDR bytes an rclpy
 subscription delivers with ``raw=True``, so it never deserializes a message.
 """
+
 from __future__ import annotations
 
 import threading
+from collections.abc import Iterable, Mapping, Sequence
 from contextlib import suppress
 from pathlib import Path
 from types import TracebackType
-from typing import TYPE_CHECKING, Iterable, Literal, Mapping, Sequence, Union
+from typing import TYPE_CHECKING, Literal, Union
 
 from amscr_ros.bags.errors import BagError, BagWriteError
 from amscr_ros.bags.topics import QOS_KINDS, QOS_RELIABLE, QOS_SENSOR_DATA, TopicSpec
@@ -42,7 +44,7 @@ TopicArg = Union[TopicSpec, Sequence[str]]
 
 
 def qos_profile(kind: str) -> Qos:
-    """rosbags QoS profile of a QoS kind.
+    """Rosbags QoS profile of a QoS kind.
 
     ``"reliable"``: keep last 10, reliable, volatile; ``"sensor_data"``: keep last 5, best
     effort, volatile. Deadline, lifespan and liveliness lease are infinite, liveliness
@@ -53,8 +55,14 @@ def qos_profile(kind: str) -> Qos:
     InputError
         Unknown kind.
     """
-    from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
-                                    QosReliability, QosTime)
+    from rosbags.interfaces import (
+        Qos,
+        QosDurability,
+        QosHistory,
+        QosLiveliness,
+        QosReliability,
+        QosTime,
+    )
 
     if kind not in QOS_KINDS:
         raise InputError(f"qos must be one of {list(QOS_KINDS)}, got {kind!r}")
@@ -63,8 +71,17 @@ def qos_profile(kind: str) -> Qos:
         QOS_RELIABLE: (10, QosReliability.RELIABLE),
         QOS_SENSOR_DATA: (5, QosReliability.BEST_EFFORT),
     }[kind]
-    return Qos(QosHistory.KEEP_LAST, depth, reliability, QosDurability.VOLATILE, infinite,
-               infinite, QosLiveliness.AUTOMATIC, infinite, False)
+    return Qos(
+        QosHistory.KEEP_LAST,
+        depth,
+        reliability,
+        QosDurability.VOLATILE,
+        infinite,
+        infinite,
+        QosLiveliness.AUTOMATIC,
+        infinite,
+        False,
+    )
 
 
 class BagWriter:
@@ -103,21 +120,35 @@ class BagWriter:
     ...     bag.write("/field/request", t_ns, make_field_request(t_ns, 30e3, 0.0))
     """
 
-    def __init__(self, path: Path | str, *, topics: Iterable[TopicArg] = (),
-                 compression: str | None = None, custom_data: Mapping[str, str] | None = None,
-                 typestore: Typestore | None = None) -> None:
-        from rosbags.rosbag2 import (CompressionFormat, CompressionMode, StoragePlugin,
-                                     Writer, WriterError)
+    def __init__(
+        self,
+        path: Path | str,
+        *,
+        topics: Iterable[TopicArg] = (),
+        compression: str | None = None,
+        custom_data: Mapping[str, str] | None = None,
+        typestore: Typestore | None = None,
+    ) -> None:
+        from rosbags.rosbag2 import (
+            CompressionFormat,
+            CompressionMode,
+            StoragePlugin,
+            Writer,
+            WriterError,
+        )
 
         if compression == "none":
             compression = None
         if compression not in COMPRESSIONS:
-            raise InputError(f"compression must be one of {list(COMPRESSIONS)}, "
-                             f"got {compression!r}")
+            raise InputError(
+                f"compression must be one of {list(COMPRESSIONS)}, got {compression!r}"
+            )
         self._path = Path(path)
         if self._path.exists() or self._path.is_symlink():
-            raise BagWriteError(f"bag {self._path} exists already; not overwriting it "
-                                "(choose a new name or remove it)")
+            raise BagWriteError(
+                f"bag {self._path} exists already; not overwriting it "
+                "(choose a new name or remove it)"
+            )
         self._typestore = typestore if typestore is not None else get_typestore()
         self._lock = threading.Lock()
         self._connections: dict[str, Connection] = {}
@@ -133,8 +164,7 @@ class BagWriter:
         except WriterError as err:
             raise BagWriteError(f"cannot create bag {self._path}: {err}") from err
         except OSError as err:
-            raise BagWriteError(f"cannot create bag {self._path}: {err.strerror or err}") \
-                from err
+            raise BagWriteError(f"cannot create bag {self._path}: {err.strerror or err}") from err
         self._writer = writer
         try:
             for topic in topics:
@@ -202,24 +232,33 @@ class BagWriter:
             Bad topic name or QoS kind.
         """
         if not isinstance(name, str) or not name.startswith("/") or len(name) < 2:
-            raise InputError(f"topic name must be an absolute name like '/field/request', "
-                             f"got {name!r}")
+            raise InputError(
+                f"topic name must be an absolute name like '/field/request', got {name!r}"
+            )
         profile = qos_profile(qos) if isinstance(qos, str) else qos
         with self._lock:
             self._check_open()
             if name in self._connections:
-                raise BagWriteError(f"bag {self._path}: topic {name} was added already "
-                                    f"(as {self._connections[name].msgtype})")
+                raise BagWriteError(
+                    f"bag {self._path}: topic {name} was added already "
+                    f"(as {self._connections[name].msgtype})"
+                )
             if msgtype not in self._typestore.fielddefs:
-                raise BagWriteError(f"bag {self._path}: unknown message type {msgtype!r} "
-                                    f"for topic {name}")
+                raise BagWriteError(
+                    f"bag {self._path}: unknown message type {msgtype!r} for topic {name}"
+                )
             try:
                 conn = self._writer.add_connection(
-                    name, msgtype, typestore=self._typestore, serialization_format="cdr",
-                    offered_qos_profiles=[profile])
+                    name,
+                    msgtype,
+                    typestore=self._typestore,
+                    serialization_format="cdr",
+                    offered_qos_profiles=[profile],
+                )
             except Exception as err:  # rosbags WriterError, TypesysError, OSError
-                raise BagWriteError(f"bag {self._path}: cannot add topic {name} "
-                                    f"({msgtype}): {err}") from err
+                raise BagWriteError(
+                    f"bag {self._path}: cannot add topic {name} ({msgtype}): {err}"
+                ) from err
             self._connections[name] = conn
             self._counts[name] = 0
 
@@ -238,16 +277,18 @@ class BagWriter:
         conn = self._connection(topic)
         msgtype = msgtype_of(msg)
         if msgtype != conn.msgtype:
-            raise BagWriteError(f"bag {self._path}: topic {topic} is {conn.msgtype}, "
-                                f"got a {msgtype} message")
+            raise BagWriteError(
+                f"bag {self._path}: topic {topic} is {conn.msgtype}, got a {msgtype} message"
+            )
         try:
             data = serialize(msg, msgtype, typestore=self._typestore)
         except BagError as err:
             raise BagWriteError(f"bag {self._path}: topic {topic}: {err}") from err
         self._write(topic, conn, t_ns, data)
 
-    def write_serialized(self, topic: str, t_ns: int,
-                         data: bytes | bytearray | memoryview) -> None:
+    def write_serialized(
+        self, topic: str, t_ns: int, data: bytes | bytearray | memoryview
+    ) -> None:
         """Write a message already serialized as CDR (with its 4-byte encapsulation header).
 
         This is the recorder's path: the bytes an rclpy subscription created with
@@ -263,11 +304,15 @@ class BagWriter:
             CDR bytes of one message of the topic's type.
         """
         if not isinstance(data, (bytes, bytearray, memoryview)):
-            raise BagWriteError(f"bag {self._path}: topic {topic}: serialized data must be "
-                                f"bytes, got {type(data).__name__}")
+            raise BagWriteError(
+                f"bag {self._path}: topic {topic}: serialized data must be "
+                f"bytes, got {type(data).__name__}"
+            )
         if len(data) < 4:
-            raise BagWriteError(f"bag {self._path}: topic {topic}: {len(data)} bytes is not "
-                                "a CDR message (no encapsulation header)")
+            raise BagWriteError(
+                f"bag {self._path}: topic {topic}: {len(data)} bytes is not "
+                "a CDR message (no encapsulation header)"
+            )
         self._write(topic, self._connection(topic), t_ns, bytes(data))
 
     def _connection(self, topic: str) -> Connection:
@@ -275,8 +320,9 @@ class BagWriter:
             return self._connections[topic]
         except KeyError:
             known = ", ".join(self._connections) or "none"
-            raise BagWriteError(f"bag {self._path}: topic {topic!r} was not added "
-                                f"(topics: {known})") from None
+            raise BagWriteError(
+                f"bag {self._path}: topic {topic!r} was not added (topics: {known})"
+            ) from None
 
     def _write(self, topic: str, conn: Connection, t_ns: int, data: bytes) -> None:
         stamp = _check_ns(t_ns)
@@ -285,8 +331,7 @@ class BagWriter:
             try:
                 self._writer.write(conn, stamp, data)
             except Exception as err:  # OSError (disk full), rosbags WriterError
-                raise BagWriteError(f"bag {self._path}: cannot write to {topic}: {err}") \
-                    from err
+                raise BagWriteError(f"bag {self._path}: cannot write to {topic}: {err}") from err
             self._counts[topic] += 1
 
     def flush(self) -> None:
@@ -340,8 +385,12 @@ class BagWriter:
     def __enter__(self) -> BagWriter:
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> Literal[False]:
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> Literal[False]:
         if exc_type is None:
             self.finish()
         else:

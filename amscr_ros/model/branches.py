@@ -14,6 +14,7 @@ before a fold and the snap itself) the live continuation of
 :class:`~amscr_ros.model.response.BranchFollower`, re-attaching to the table as soon as
 its state is found there again. Both give the same postures (tested).
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -104,15 +105,26 @@ class BranchTable:
         h10 = u * (1 - u) ** 2
         h01 = u * u * (3 - 2 * u)
         h11 = u * u * (u - 1)
-        return (h00 * self.theta[j] + h10 * h * self.slope[j] + h01 * self.theta[j + 1]
-                + h11 * h * self.slope[j + 1])
+        return (
+            h00 * self.theta[j]
+            + h10 * h * self.slope[j]
+            + h01 * self.theta[j + 1]
+            + h11 * h * self.slope[j + 1]
+        )
 
     def save(self, path: Path) -> Path:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(".tmp.npz")
-        np.savez_compressed(tmp, phi_rad=self.phi_rad, theta=self.theta, slope=self.slope,
-                            folds=np.array([self.fold_minus_rad, self.fold_plus_rad]), lam=self.lam,
-                            key=np.array(self.key), version=TABLE_VERSION)
+        np.savez_compressed(
+            tmp,
+            phi_rad=self.phi_rad,
+            theta=self.theta,
+            slope=self.slope,
+            folds=np.array([self.fold_minus_rad, self.fold_plus_rad]),
+            lam=self.lam,
+            key=np.array(self.key),
+            version=TABLE_VERSION,
+        )
         os.replace(tmp, path)
         return path
 
@@ -123,8 +135,15 @@ class BranchTable:
             with np.load(path) as d:
                 if int(d["version"]) != TABLE_VERSION or str(d["key"]) != key:
                     return None
-                return cls(d["phi_rad"], d["theta"], d["slope"], float(d["folds"][0]), float(d["folds"][1]),
-                           float(d["lam"]), key)
+                return cls(
+                    d["phi_rad"],
+                    d["theta"],
+                    d["slope"],
+                    float(d["folds"][0]),
+                    float(d["folds"][1]),
+                    float(d["lam"]),
+                    key,
+                )
         except (OSError, ValueError, KeyError):
             return None
 
@@ -132,14 +151,22 @@ class BranchTable:
 def table_key(robot: Robot, lam: float, step_rad: float) -> str:
     """Hash of what a table depends on: psi, weights, Lambda, grid step."""
     h = hashlib.sha256()
-    for arr in (robot.psi, robot.weights, np.array([lam, step_rad, TABLE_VERSION], dtype=np.float64)):
+    for arr in (
+        robot.psi,
+        robot.weights,
+        np.array([lam, step_rad, TABLE_VERSION], dtype=np.float64),
+    ):
         h.update(np.ascontiguousarray(arr, dtype=np.float64).tobytes())
     return h.hexdigest()[:24]
 
 
-def build_table(robot: Robot, magnitude_a_per_m: float | None = None, *,
-                step_rad: float = DEFAULT_TABLE_STEP_RAD,
-                options: ContinuationOptions = ContinuationOptions()) -> BranchTable:
+def build_table(
+    robot: Robot,
+    magnitude_a_per_m: float | None = None,
+    *,
+    step_rad: float = DEFAULT_TABLE_STEP_RAD,
+    options: ContinuationOptions = ContinuationOptions(),
+) -> BranchTable:
     """Compute the principal branch table (see module docstring)."""
     lam = float(_field_lambda(robot, magnitude_a_per_m))
     psi, w = robot.psi, robot.weights
@@ -149,7 +176,9 @@ def build_table(robot: Robot, magnitude_a_per_m: float | None = None, *,
     sides = []
     folds = []
     for sign in (1.0, -1.0):
-        res = follow(start, psi, w, sign * grid, np.full(grid.size, lam), stop_at_fold=True, options=options)
+        res = follow(
+            start, psi, w, sign * grid, np.full(grid.size, lam), stop_at_fold=True, options=options
+        )
         sides.append((sign * grid[: res.reached], res.theta[: res.reached]))
         fold = [ev.phi for ev in res.events if ev.kind == "fold"]
         folds.append(fold[0] if fold else float("nan"))
@@ -164,11 +193,24 @@ def build_table(robot: Robot, magnitude_a_per_m: float | None = None, *,
     c = alpha - theta
     hd = E.stiffness_diagonal(robot.n) + mu * np.cos(c)
     slope, _ = factor_and_solve(hd, mu * np.cos(c))
-    return BranchTable(phi, theta, slope, float(fold_minus), float(fold_plus), lam, table_key(robot, lam, step_rad))
+    return BranchTable(
+        phi,
+        theta,
+        slope,
+        float(fold_minus),
+        float(fold_plus),
+        lam,
+        table_key(robot, lam, step_rad),
+    )
 
 
-def load_or_build_table(robot: Robot, magnitude_a_per_m: float | None = None, *,
-                        step_rad: float = DEFAULT_TABLE_STEP_RAD, directory: Path | None = None) -> BranchTable:
+def load_or_build_table(
+    robot: Robot,
+    magnitude_a_per_m: float | None = None,
+    *,
+    step_rad: float = DEFAULT_TABLE_STEP_RAD,
+    directory: Path | None = None,
+) -> BranchTable:
     """The cached table of ``robot`` at ``magnitude`` (built and cached on first use)."""
     lam = float(_field_lambda(robot, magnitude_a_per_m))
     key = table_key(robot, lam, step_rad)
@@ -203,8 +245,14 @@ class Prediction:
 class BranchPredictor:
     """Follows the field history on the branch table, with live continuation around it."""
 
-    def __init__(self, robot: Robot, *, table: BranchTable | None = None, table_magnitude_a_per_m: float | None = None,
-                 options: ContinuationOptions = ContinuationOptions()) -> None:
+    def __init__(
+        self,
+        robot: Robot,
+        *,
+        table: BranchTable | None = None,
+        table_magnitude_a_per_m: float | None = None,
+        options: ContinuationOptions = ContinuationOptions(),
+    ) -> None:
         self.robot = robot
         self.follower = BranchFollower(robot, options=options)
         self.table = table
@@ -228,7 +276,10 @@ class BranchPredictor:
         base = int(np.floor(phi / (2.0 * np.pi)))
         for k in (base - 1, base, base + 1, base + 2):
             x = tbl.reduce(phi, k)
-            if lo <= x <= hi and np.max(np.abs(tbl.lookup(x) - self.follower.theta)) <= ATTACH_TOL_RAD:
+            if (
+                lo <= x <= hi
+                and np.max(np.abs(tbl.lookup(x) - self.follower.theta)) <= ATTACH_TOL_RAD
+            ):
                 self._turns, self._x = k, x
                 return
 
@@ -240,26 +291,43 @@ class BranchPredictor:
         posture error this admits is of that relative order, far below the solver's.
         """
         lam = float(_field_lambda(self.robot, magnitude_a_per_m))
-        if self._table_lam is not None and abs(lam - self._table_lam) <= MAGNITUDE_MATCH_REL * self._table_lam:
+        if (
+            self._table_lam is not None
+            and abs(lam - self._table_lam) <= MAGNITUDE_MATCH_REL * self._table_lam
+        ):
             lam = self._table_lam
             magnitude_a_per_m = lam / self.robot.params.lam_per_field
         tbl = self.table
-        if tbl is not None and self._turns is not None and lam == self._table_lam == self.follower.lam:
+        if (
+            tbl is not None
+            and self._turns is not None
+            and lam == self._table_lam == self.follower.lam
+        ):
             lo, hi = tbl.window()
             x = tbl.reduce(float(phi_rad), self._turns)
             # on the table only if the whole move stays inside the window (no fold crossed)
-            if lo <= x <= hi and (tbl.periodic or abs((float(phi_rad) - self.follower.phi_rad) - (x - self._x)) < 1e-12):
+            if lo <= x <= hi and (
+                tbl.periodic
+                or abs((float(phi_rad) - self.follower.phi_rad) - (x - self._x)) < 1e-12
+            ):
                 theta = tbl.lookup(x)
                 f = self.follower
                 f.theta, f.phi_rad, f._margin = theta, float(phi_rad), None
                 self._x = x
-                return Prediction(theta, float(theta[-1]), f.branch, True, float("nan"), (), "table")
+                return Prediction(
+                    theta, float(theta[-1]), f.branch, True, float("nan"), (), "table"
+                )
         snaps = self.follower.update(float(phi_rad), float(magnitude_a_per_m))
-        if self._table_lam is not None and abs(self.follower.lam - self._table_lam) <= MAGNITUDE_MATCH_REL * self._table_lam:
+        if (
+            self._table_lam is not None
+            and abs(self.follower.lam - self._table_lam) <= MAGNITUDE_MATCH_REL * self._table_lam
+        ):
             self.follower.lam = self._table_lam
         self._attach()
         f = self.follower
-        return Prediction(f.theta.copy(), f.tip_rad, f.branch, True, float("nan"), snaps, "continuation")
+        return Prediction(
+            f.theta.copy(), f.tip_rad, f.branch, True, float("nan"), snaps, "continuation"
+        )
 
     def margin(self) -> float:
         """Smallest Hessian eigenvalue of the current posture (computed on demand)."""

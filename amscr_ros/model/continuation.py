@@ -18,6 +18,7 @@ parameter plane (field direction phi, magneto-elastic number Lambda), from ``t =
 Members advance in lock-step but with their own step sizes, so one call serves one
 robot or thousands of design candidates.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
@@ -116,7 +117,9 @@ class AdvanceResult:
 
 
 class _Path:
-    def __init__(self, phi0: Array, lam0: Array, phi1: Array, lam1: Array, psi: Array, w: Array, n: int) -> None:
+    def __init__(
+        self, phi0: Array, lam0: Array, phi1: Array, lam1: Array, psi: Array, w: Array, n: int
+    ) -> None:
         self.phi0, self.lam0 = phi0, lam0
         self.dphi, self.dlam = phi1 - phi0, lam1 - lam0
         self.psi, self.wn = psi, w / float(n * n)
@@ -167,11 +170,24 @@ def advance(
     bsz, n = theta.shape
     psi = np.broadcast_to(np.asarray(psi, dtype=np.float64), (bsz, n))
     w = np.asarray(w, dtype=np.float64)
-    path = _Path(_as_batch(phi0, bsz), _as_batch(lam0, bsz), _as_batch(phi1, bsz), _as_batch(lam1, bsz), psi, w, n)
+    path = _Path(
+        _as_batch(phi0, bsz),
+        _as_batch(lam0, bsz),
+        _as_batch(phi1, bsz),
+        _as_batch(lam1, bsz),
+        psi,
+        w,
+        n,
+    )
     lam_ref = np.maximum(np.maximum(np.abs(path.lam0), np.abs(path.lam0 + path.dlam)), 1e-300)
-    units = np.maximum(np.abs(path.dphi) / options.max_step, np.abs(path.dlam) / (lam_ref * options.max_lambda_step))
+    units = np.maximum(
+        np.abs(path.dphi) / options.max_step,
+        np.abs(path.dlam) / (lam_ref * options.max_lambda_step),
+    )
     h_max = np.where(units > 0, np.minimum(1.0, 1.0 / np.maximum(units, 1e-300)), 1.0)
-    h_min = np.where(units > 0, (options.min_step / options.max_step) / np.maximum(units, 1e-300), 1.0)
+    h_min = np.where(
+        units > 0, (options.min_step / options.max_step) / np.maximum(units, 1e-300), 1.0
+    )
     t = np.zeros(bsz)
     h = h_max.copy()
     done = units == 0
@@ -201,7 +217,9 @@ def advance(
         tf = t_fail[act]
         bracketed = np.isfinite(tf)
         verify = bracketed & ((tf - t_now) < h_min[act])
-        t_try = np.where(verify, tf, np.where(bracketed, 0.5 * (t_now + tf), np.minimum(t_now + h[act], 1.0)))
+        t_try = np.where(
+            verify, tf, np.where(bracketed, 0.5 * (t_now + tf), np.minimum(t_now + h[act], 1.0))
+        )
         _, _, a_now, m_now = path.at(act, t_now)
         c = a_now - th
         co, si = np.cos(c), np.sin(c)
@@ -222,10 +240,14 @@ def advance(
             h[sel[grow]] = np.minimum(2.0 * h[sel[grow]], h_max[sel[grow]])
             cleared = sel[verify[ok]]  # the bracket was no fold, only a steep stretch
             t_fail[cleared] = np.inf
-            h[cleared] = np.maximum(t_try[ok][verify[ok]] - t_now[ok][verify[ok]], 4.0 * h_min[cleared])
+            h[cleared] = np.maximum(
+                t_try[ok][verify[ok]] - t_now[ok][verify[ok]], 4.0 * h_min[cleared]
+            )
             done[sel] = t_try[ok] >= 1.0
             if record:
-                rec.append((sel, t_try[ok], phi_t[ok], lam_t[ok], corr.theta[ok, -1], corr.theta[ok]))
+                rec.append(
+                    (sel, t_try[ok], phi_t[ok], lam_t[ok], corr.theta[ok, -1], corr.theta[ok])
+                )
         failed = ~ok
         if np.any(failed):
             fresh = failed & ~bracketed
@@ -257,8 +279,17 @@ def advance(
                 t_fail[miss[h[miss] >= h_min[miss]]] = np.inf
             if fold.size:
                 t_f = t_fail[fold].copy()
-                t_f = _relax(theta, fold, t[fold], t_f, path, options, events, stop_at_fold=stop_at_fold,
-                             skip=0.5 * h_max[fold])
+                t_f = _relax(
+                    theta,
+                    fold,
+                    t[fold],
+                    t_f,
+                    path,
+                    options,
+                    events,
+                    stop_at_fold=stop_at_fold,
+                    skip=0.5 * h_max[fold],
+                )
                 t_fail[fold] = np.inf
                 if stop_at_fold:
                     stopped[fold] = True
@@ -268,7 +299,9 @@ def advance(
                     h[fold] = h_max[fold]
                     done[fold] = t_f >= 1.0
                     if record:
-                        rec.append((fold, t_f, phi_f, lam_f, theta[fold, -1].copy(), theta[fold].copy()))
+                        rec.append(
+                            (fold, t_f, phi_f, lam_f, theta[fold, -1].copy(), theta[fold].copy())
+                        )
     samples: dict[str, Array] = {}
     if record:
         keys = ("member", "t", "phi", "lam", "tip", "theta")
@@ -284,7 +317,13 @@ _FOLD_SOLVE_MAX_N = 48
 
 
 def solve_fold(
-    theta: Array, t0: Array, path: _Path, idx: NDArray[np.int64], *, max_iter: int = 12, tol: float = 1e-12
+    theta: Array,
+    t0: Array,
+    path: _Path,
+    idx: NDArray[np.int64],
+    *,
+    max_iter: int = 12,
+    tol: float = 1e-12,
 ) -> tuple[Array, Array, NDArray[np.bool_]]:
     """Locate folds (limit points) of the branches through ``theta`` (Moore-Spence system).
 
@@ -344,7 +383,7 @@ def solve_fold(
         big = np.max(np.abs(step[:, :n]), axis=1)
         step *= np.minimum(1.0, 0.3 / np.maximum(big, 1e-300))[:, None]
         th[live] += step[:, :n]
-        v[live] += step[:, n:2 * n]
+        v[live] += step[:, n : 2 * n]
         t[live] += step[:, -1]
         rnorm = np.max(np.abs(res), axis=1)
         conv = (np.max(np.abs(step), axis=1) <= tol) & (rnorm <= 1e-9)
@@ -405,14 +444,27 @@ def _relax(
     phi_m, lam_m, _, _ = path.at(idx, t_mid)
     if stop_at_fold:
         for j, b in enumerate(idx):
-            events.append(BranchEvent(int(b), float(t_mid[j]), float(phi_m[j]), float(lam_m[j]),
-                                      float(before[j, -1]), float("nan"), float(margin[j]), "fold",
-                                      before[j], before[j]))
+            events.append(
+                BranchEvent(
+                    int(b),
+                    float(t_mid[j]),
+                    float(phi_m[j]),
+                    float(lam_m[j]),
+                    float(before[j, -1]),
+                    float("nan"),
+                    float(margin[j]),
+                    "fold",
+                    before[j],
+                    before[j],
+                )
+            )
         return np.asarray(ta, dtype=np.float64)
     _, _, a_a, m_a = path.at(idx, ta)
     cubic = E.third_derivative_along(before, a_a, m_a, v)
     scale = np.sum(np.abs(m_a), axis=1) * np.max(np.abs(v), axis=1) ** 3
-    symmetric = np.abs(cubic) <= 1e-3 * scale  # (nearly) a pitchfork: the robot is (nearly) straight
+    symmetric = (
+        np.abs(cubic) <= 1e-3 * scale
+    )  # (nearly) a pitchfork: the robot is (nearly) straight
     # Which way to leave: at a fold (critical eigenvalue ~ 0) the cubic term decides;
     # where the state is already a saddle (critical eigenvalue clearly negative, as just
     # past a pitchfork) both ways descend: keep leaning the way the robot already leans,
@@ -422,8 +474,9 @@ def _relax(
     lean = np.sum(v * before, axis=1)
     leaning = np.abs(lean) > 1e-6  # below a micro-radian, round-off, not a lean
     lean_sign = np.where(leaning, np.sign(lean), 1.0)
-    sign = np.where(saddle | symmetric, np.where(symmetric & ~leaning, 1.0, lean_sign),
-                    -np.sign(cubic))
+    sign = np.where(
+        saddle | symmetric, np.where(symmetric & ~leaning, 1.0, lean_sign), -np.sign(cubic)
+    )
     if skip is not None and np.any(symmetric):
         ta = np.where(symmetric, np.minimum(ta + skip, 1.0), ta)
         _, _, a_a, m_a = path.at(idx, ta)
@@ -433,9 +486,20 @@ def _relax(
     for j, b in enumerate(idx):
         jump = abs(res.theta[j, -1] - before[j, -1])
         kind = "snap" if jump >= options.snap_min_jump and not symmetric[j] else "bifurcation"
-        events.append(BranchEvent(int(b), float(t_mid[j]), float(phi_m[j]), float(lam_m[j]),
-                                  float(before[j, -1]), float(res.theta[j, -1]), float(margin[j]), kind,
-                                  before[j], res.theta[j].copy()))
+        events.append(
+            BranchEvent(
+                int(b),
+                float(t_mid[j]),
+                float(phi_m[j]),
+                float(lam_m[j]),
+                float(before[j, -1]),
+                float(res.theta[j, -1]),
+                float(margin[j]),
+                kind,
+                before[j],
+                res.theta[j].copy(),
+            )
+        )
     return np.asarray(ta, dtype=np.float64)
 
 
@@ -511,8 +575,16 @@ def follow(
     stable = np.zeros(k_total, dtype=bool)
     branch = np.zeros(k_total, dtype=np.int64)
     events: list[BranchEvent] = []
-    start = advance(np.asarray(theta0, dtype=np.float64)[None, :], psi, w,
-                    phi0=phis[0], lam0=lams[0], phi1=phis[0], lam1=lams[0], options=options)
+    start = advance(
+        np.asarray(theta0, dtype=np.float64)[None, :],
+        psi,
+        w,
+        phi0=phis[0],
+        lam0=lams[0],
+        phi1=phis[0],
+        lam1=lams[0],
+        options=options,
+    )
     out[0] = start.theta[0]
     stable[0] = True
     current_branch = len(start.events)
@@ -530,11 +602,11 @@ def follow(
         hd = (kstiff + mu_i * co)[None, :]
         rhs = np.stack([mu_i * co, wn * si])
         tang, _ = factor_and_solve(np.repeat(hd, 2, axis=0), rhs)
-        dphi = phis[i + 1:j + 1] - phis[i]
-        dlam = lams[i + 1:j + 1] - lams[i]
+        dphi = phis[i + 1 : j + 1] - phis[i]
+        dlam = lams[i + 1 : j + 1] - lams[i]
         pred = th_i + dphi[:, None] * tang[0] + dlam[:, None] * tang[1]
-        alpha = phis[i + 1:j + 1, None] - psi
-        mu = lams[i + 1:j + 1, None] * wn
+        alpha = phis[i + 1 : j + 1, None] - psi
+        mu = lams[i + 1 : j + 1, None] * wn
         corr = newton_correct(pred, alpha, mu, xtol=options.xtol, max_iter=8)
         solves += 1
         prev = np.vstack([th_i[None, :], corr.theta[:-1]])
@@ -542,20 +614,34 @@ def follow(
         ok = corr.converged & corr.stable & (jump <= options.jump_tol)
         n_ok = int(np.argmin(ok)) if not np.all(ok) else ok.size
         if n_ok:
-            out[i + 1:i + 1 + n_ok] = corr.theta[:n_ok]
-            stable[i + 1:i + 1 + n_ok] = True
-            branch[i + 1:i + 1 + n_ok] = current_branch
+            out[i + 1 : i + 1 + n_ok] = corr.theta[:n_ok]
+            stable[i + 1 : i + 1 + n_ok] = True
+            branch[i + 1 : i + 1 + n_ok] = current_branch
             i += n_ok
             c = min(2 * c, max_chunk) if n_ok == ok.size else max(1, n_ok)
             continue
-        seg = advance(th_i[None, :], psi, w, phi0=phis[i], lam0=lams[i], phi1=phis[i + 1], lam1=lams[i + 1],
-                      stop_at_fold=stop_at_fold, options=options)
+        seg = advance(
+            th_i[None, :],
+            psi,
+            w,
+            phi0=phis[i],
+            lam0=lams[i],
+            phi1=phis[i + 1],
+            lam1=lams[i + 1],
+            stop_at_fold=stop_at_fold,
+            options=options,
+        )
         solves += seg.steps
         new_events = 0
         for ev in seg.events:
             prev = events[-1] if events else None
-            if (prev is not None and prev.kind == ev.kind == "bifurcation" and prev.member == i - 1
-                    and ev.t <= 1e-6 and prev.t >= 1.0 - 1e-6):
+            if (
+                prev is not None
+                and prev.kind == ev.kind == "bifurcation"
+                and prev.member == i - 1
+                and ev.t <= 1e-6
+                and prev.t >= 1.0 - 1e-6
+            ):
                 # one pitchfork that fell on a waypoint: the end of one segment and the
                 # start of the next saw the same branch change; report it once
                 events[-1] = replace(prev, tip_after=ev.tip_after, theta_after=ev.theta_after)
@@ -571,4 +657,3 @@ def follow(
         i += 1
         c = max(1, int(chunk))
     return PathResult(out, k_total, stable, branch, events, solves)
-

@@ -7,6 +7,7 @@ a fine discrete solution as the initial guess; the tests measure the convergence
 each discretization against it. :func:`continuum_extreme` extrapolates theta_max of the
 second-order discretization (Richardson) for the accuracy-against-cost benchmark.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -39,7 +40,9 @@ class ElasticaSolution:
         return np.interp(s, self.s, self.theta)
 
 
-def solve_elastica(robot: Robot, phi_rad: float, *, tol: float = 1e-10, guess_n: int = 400) -> ElasticaSolution:
+def solve_elastica(
+    robot: Robot, phi_rad: float, *, tol: float = 1e-10, guess_n: int = 400
+) -> ElasticaSolution:
     """Continuum equilibrium on the branch of the discrete one reached from straight.
 
     The discrete ``trapezoid`` solution with ``guess_n`` nodes (relaxed from straight at
@@ -63,7 +66,9 @@ def solve_elastica(robot: Robot, phi_rad: float, *, tol: float = 1e-10, guess_n:
     if not sol.success:
         raise ModelError(f"continuum reference did not converge: {sol.message}")
     s = np.linspace(0.0, 1.0, 4001)
-    return ElasticaSolution(s, sol.sol(s)[0], float(sol.sol(1.0)[0]), float(np.max(sol.rms_residuals)))
+    return ElasticaSolution(
+        s, sol.sol(s)[0], float(sol.sol(1.0)[0]), float(np.max(sol.rms_residuals))
+    )
 
 
 def buckling_lambda(robot: Robot) -> float:

@@ -1,6 +1,7 @@
 """Magnetization design: the psi_tip scan and its optimum, pattern comparison,
 calibration of M (or Lambda) to a measured extreme, and the fixation mold.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -84,12 +85,16 @@ def scan_tip_angle(
     """
     if pattern not in PATTERN_SHAPES or pattern == "uniform":
         names = ", ".join(p for p in PATTERN_SHAPES if p != "uniform")
-        raise ModelInputError(f"pattern for a psi_tip scan must be one of {names}, got {pattern!r}")
+        raise ModelInputError(
+            f"pattern for a psi_tip scan must be one of {names}, got {pattern!r}"
+        )
     tips = validate_finite("psi_tip (rad)", tips_rad).ravel()
     if tips.size == 0:
         raise ModelInputError("psi_tip (rad) needs at least one value")
     psi = np.stack([Pattern(pattern, float(t))(robot.s_nodes) for t in tips])
-    ws = workspace_batch(psi, robot.weights, robot.lam, options=options, sides=sides, phi_limit_rad=phi_limit_rad)
+    ws = workspace_batch(
+        psi, robot.weights, robot.lam, options=options, sides=sides, phi_limit_rad=phi_limit_rad
+    )
     return TipScan(pattern, tips, ws)
 
 
@@ -100,8 +105,10 @@ def compare_patterns(
 ) -> dict[str, Workspace]:
     """Workspace of each pattern at equal psi_tip (rad)."""
     validate_scalar("psi_tip (rad)", tip_rad, low=-10.0, high=10.0)
-    return {name: workspace(robot.with_(pattern=Pattern(name, 0.0 if name == "uniform" else tip_rad)))
-            for name in patterns}
+    return {
+        name: workspace(robot.with_(pattern=Pattern(name, 0.0 if name == "uniform" else tip_rad)))
+        for name in patterns
+    }
 
 
 @dataclass(frozen=True)
@@ -170,8 +177,12 @@ class Mold:
     def write_csv(self, path: str | Path) -> Path:
         """Centreline as CSV: l_mm, x_mm, y_mm, psi_deg."""
         path = Path(path)
-        data = np.column_stack([self.arc_length_mm, self.x_mm, self.y_mm, np.degrees(self.psi_rad)])
-        np.savetxt(path, data, delimiter=",", header="l_mm,x_mm,y_mm,psi_deg", comments="", fmt="%.6f")
+        data = np.column_stack(
+            [self.arc_length_mm, self.x_mm, self.y_mm, np.degrees(self.psi_rad)]
+        )
+        np.savetxt(
+            path, data, delimiter=",", header="l_mm,x_mm,y_mm,psi_deg", comments="", fmt="%.6f"
+        )
         return path
 
     def outline_mm(self) -> Array:
@@ -201,7 +212,7 @@ class Mold:
         svg = (
             f'<svg xmlns="http://www.w3.org/2000/svg" width="{w:.4f}mm" height="{h:.4f}mm" '
             f'viewBox="0 0 {w:.4f} {h:.4f}">\n'
-            f'  <title>amscr_ros fixation mold groove ({self.arc_length_mm[-1]:.3g} mm sample)</title>\n'
+            f"  <title>amscr_ros fixation mold groove ({self.arc_length_mm[-1]:.3g} mm sample)</title>\n"
             f'  <rect id="block" x="0" y="0" width="{w:.4f}" height="{h:.4f}" fill="none" stroke="black" stroke-width="0.1"/>\n'
             f'  <polygon id="groove" points="{pts(ring)}" fill="none" stroke="red" stroke-width="0.05"/>\n'
             f'  <polyline id="centreline" points="{pts(centre)}" fill="none" stroke="blue" stroke-width="0.03" stroke-dasharray="0.3,0.2"/>\n'

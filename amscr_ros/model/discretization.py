@@ -15,10 +15,11 @@ Both share the dimensionless energy
 ``e = 1/2 sum (theta_i - theta_{i-1})^2 - (Lambda/n^2) sum w_i cos(phi - theta_i - psi_i)``
 and differ only in ``s_i``, ``w_i`` and the shape reconstruction.
 """
+
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -69,11 +70,19 @@ class Discretization:
 
 DISCRETIZATIONS: dict[str, Discretization] = {
     "paper": Discretization(
-        "paper", 1, _paper_nodes, _paper_weights, _paper_directions,
+        "paper",
+        1,
+        _paper_nodes,
+        _paper_weights,
+        _paper_directions,
         "segment angles, psi at segment midpoints, unit weights (reference analysis)",
     ),
     "trapezoid": Discretization(
-        "trapezoid", 2, _trap_nodes, _trap_weights, _trap_directions,
+        "trapezoid",
+        2,
+        _trap_nodes,
+        _trap_weights,
+        _trap_directions,
         "node tangent angles, psi at nodes, half weight at the free end (second order)",
     ),
 }
@@ -85,7 +94,9 @@ def get_discretization(name: str) -> Discretization:
     return DISCRETIZATIONS[name]
 
 
-def shape_points(theta: NDArray[np.float64], length_m: float, discretization: str = "paper") -> NDArray[np.float64]:
+def shape_points(
+    theta: NDArray[np.float64], length_m: float, discretization: str = "paper"
+) -> NDArray[np.float64]:
     """Centreline points from the clamp to the tip.
 
     Parameters
@@ -113,7 +124,11 @@ def shape_points(theta: NDArray[np.float64], length_m: float, discretization: st
 
 
 def smooth_shape_points(
-    theta: NDArray[np.float64], length_m: float, discretization: str = "paper", *, samples: int = 201
+    theta: NDArray[np.float64],
+    length_m: float,
+    discretization: str = "paper",
+    *,
+    samples: int = 201,
 ) -> NDArray[np.float64]:
     """A smooth centreline for drawing: the angle interpolated linearly along s.
 
@@ -134,13 +149,17 @@ def smooth_shape_points(
     nodes = disc.nodes(n)
     if discretization == "paper":
         knots_s = np.concatenate([[0.0], nodes, [1.0]])
-        knots = np.concatenate([np.zeros(theta.shape[:-1] + (1,)), theta, theta[..., -1:]], axis=-1)
+        knots = np.concatenate(
+            [np.zeros(theta.shape[:-1] + (1,)), theta, theta[..., -1:]], axis=-1
+        )
     else:
         knots_s = np.concatenate([[0.0], nodes])
         knots = np.concatenate([np.zeros(theta.shape[:-1] + (1,)), theta], axis=-1)
     s = np.linspace(0.0, 1.0, samples)
     flat = knots.reshape(-1, knots.shape[-1])
-    ang = np.stack([np.interp(s, knots_s, row) for row in flat]).reshape(theta.shape[:-1] + (samples,))
+    ang = np.stack([np.interp(s, knots_s, row) for row in flat]).reshape(
+        theta.shape[:-1] + (samples,)
+    )
     # exact integral of the tangent over each sub-interval with linearly varying angle
     a0, a1 = ang[..., :-1], ang[..., 1:]
     ds = length_m / (samples - 1)

@@ -11,6 +11,7 @@ with theta_0 = 0 (the clamp). The Hessian is ``K + diag(mu cos(alpha - theta))``
 K = tridiag(-1, 2, -1) except K_nn = 1, so its off-diagonal is the constant -1 and only
 the diagonal is returned.
 """
+
 from __future__ import annotations
 
 import numpy as np

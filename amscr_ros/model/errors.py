@@ -5,6 +5,7 @@ Helpers in the style of scipy's ``validate_tol``: each checks one argument and r
 range. Numerical outcomes (no convergence, a snap) are never exceptions: solvers return
 result objects.
 """
+
 from __future__ import annotations
 
 from functools import partial

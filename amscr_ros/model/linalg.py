@@ -7,6 +7,7 @@ positive definite iff every pivot is positive. Small n vectorizes over the batch
 over the n rows); large n with a small batch calls LAPACK (``dpttrf``/``dpttrs``) per
 problem, which is O(n) in compiled code.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -84,7 +85,9 @@ def factor_and_solve(h: Array, rhs: Array) -> tuple[Array, NDArray[np.bool_]]:
                 x[b], _ = lapack.dpttrs(dd, ee, rhs[b])
             else:
                 try:
-                    x[b] = scipy.linalg.solve_banded((1, 1), _banded(h[b]), rhs[b], check_finite=False)
+                    x[b] = scipy.linalg.solve_banded(
+                        (1, 1), _banded(h[b]), rhs[b], check_finite=False
+                    )
                 except (np.linalg.LinAlgError, ValueError):
                     x[b] = 0.0
         return x, pd
@@ -132,7 +135,9 @@ def smallest_eigenpair(h: Array) -> tuple[Array, Array]:
         vec = np.empty((bsz, n))
         off = -np.ones(n - 1)
         for b in range(bsz):
-            w, v = scipy.linalg.eigh_tridiagonal(h[b], off, select="i", select_range=(0, 0), check_finite=False)
+            w, v = scipy.linalg.eigh_tridiagonal(
+                h[b], off, select="i", select_range=(0, 0), check_finite=False
+            )
             lam[b], vec[b] = w[0], v[:, 0]
     sign = np.where(vec[:, -1] < 0.0, -1.0, 1.0)
     return lam, vec * sign[:, None]
@@ -147,7 +152,9 @@ def smallest_eigenvalue(h: Array) -> Array:
     off = -np.ones(n - 1)
     out = np.empty(bsz)
     for b in range(bsz):
-        out[b] = scipy.linalg.eigvalsh_tridiagonal(h[b], off, select="i", select_range=(0, 0), check_finite=False)[0]
+        out[b] = scipy.linalg.eigvalsh_tridiagonal(
+            h[b], off, select="i", select_range=(0, 0), check_finite=False
+        )[0]
     return out
 
 

@@ -15,6 +15,7 @@ not positive definite are flagged in ``inner_stable``.
 
 Speed: one batched Newton solve per tip-angle row over all phi at once.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -98,7 +99,9 @@ def grid_deg(low: float, high: float, step: float, name: str) -> Array:
     return np.radians(low + step * np.arange(count))
 
 
-def energy_map(robot: Robot, phi_rad: ArrayLike, tip_rad: ArrayLike, *, progress: object = None) -> EnergyMap:
+def energy_map(
+    robot: Robot, phi_rad: ArrayLike, tip_rad: ArrayLike, *, progress: object = None
+) -> EnergyMap:
     """Reduced energy map of ``robot`` on the grid phi_rad x tip_rad (see module docstring).
 
     Parameters
@@ -149,7 +152,9 @@ def energy_map(robot: Robot, phi_rad: ArrayLike, tip_rad: ArrayLike, *, progress
             th = th + (tips[j] - tips[j - direction]) * tangent
             th, tangent = solve_row(j, th)
             j += direction
-    return EnergyMap(phis, tips, total, elastic, magnetic, stable, robot.params.energy_scale_j(n), robot)
+    return EnergyMap(
+        phis, tips, total, elastic, magnetic, stable, robot.params.energy_scale_j(n), robot
+    )
 
 
 def _newton_row(
@@ -201,8 +206,13 @@ def _tip_tangent(theta: Array, alpha: Array, mu: Array) -> Array:
     return out
 
 
-def trace_branch(emap: EnergyMap, *, direction: int = 1, start_tip_rad: float = 0.0,
-                 max_jump_rad: float | None = None) -> tuple[Array, Array, float]:
+def trace_branch(
+    emap: EnergyMap,
+    *,
+    direction: int = 1,
+    start_tip_rad: float = 0.0,
+    max_jump_rad: float | None = None,
+) -> tuple[Array, Array, float]:
     """Follow a valley of the map from phi = 0 (or the nearest column) along phi.
 
     At each column the local minimum of E*(phi, .) nearest to the previous tip angle is

@@ -6,15 +6,21 @@ f(0) = 0 and f(1) = 1 (``psi(s) = psi_tip * f(s)``); ``uniform`` is identically 
 ``custom`` takes sampled values. Two exact transforms (model.md) are provided:
 ``negated`` mirrors the response, ``offset`` shifts it in field direction.
 """
+
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from amscr_ros.model.errors import ModelInputError, validate_choice, validate_finite, validate_scalar
+from amscr_ros.model.errors import (
+    ModelInputError,
+    validate_choice,
+    validate_finite,
+    validate_scalar,
+)
 
 ShapeFn = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 
@@ -90,8 +96,10 @@ class Pattern:
         return Pattern(self.name, self.tip_rad, self.samples_rad, -self.scale, -self.offset_rad)
 
     def offset(self, c_rad: float) -> Pattern:
-        """psi + c: its response is the original one shifted to phi + c."""
-        return Pattern(self.name, self.tip_rad, self.samples_rad, self.scale, self.offset_rad + float(c_rad))
+        """Psi + c: its response is the original one shifted to phi + c."""
+        return Pattern(
+            self.name, self.tip_rad, self.samples_rad, self.scale, self.offset_rad + float(c_rad)
+        )
 
     def describe(self) -> str:
         """Short human-readable name, e.g. ``linear 90 deg``."""

@@ -9,6 +9,7 @@
 
 Angles are in rad and field magnitudes in A/m; degrees only at the edges.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -94,7 +95,9 @@ def _field_lambda(robot: Robot, magnitude_a_per_m: ArrayLike | None) -> Array:
         return np.asarray(robot.lam, dtype=np.float64)
     mag = validate_finite("field magnitude (A/m)", magnitude_a_per_m)
     if np.any(mag < 0):
-        raise ModelInputError(f"field magnitude (A/m) must be >= 0, got {float(mag[mag < 0].ravel()[0]):g}")
+        raise ModelInputError(
+            f"field magnitude (A/m) must be >= 0, got {float(mag[mag < 0].ravel()[0]):g}"
+        )
     if np.any(mag > 1e8):
         raise ModelInputError(f"field magnitude (A/m) must be <= 1e8, got {float(mag.max()):g}")
     return robot.params.lam_per_field * mag
@@ -104,7 +107,9 @@ def validate_phi(name: str, phi: ArrayLike) -> Array:
     """Unwrapped field directions (rad): finite and within +-1e6 rad."""
     arr = validate_finite(name, phi)
     if np.any(np.abs(arr) > MAX_ABS_PHI_RAD):
-        raise ModelInputError(f"{name} must be within +-{MAX_ABS_PHI_RAD:g} rad, got {float(np.max(np.abs(arr))):g}")
+        raise ModelInputError(
+            f"{name} must be within +-{MAX_ABS_PHI_RAD:g} rad, got {float(np.max(np.abs(arr))):g}"
+        )
     return arr
 
 
@@ -122,7 +127,11 @@ def equilibrium(
     """
     phi = float(validate_phi("phi (rad)", phi_rad))
     lam = float(_field_lambda(robot, magnitude_a_per_m))
-    th0 = np.zeros(robot.n) if theta0 is None else validate_finite("theta0 (rad)", theta0).reshape(-1)
+    th0 = (
+        np.zeros(robot.n)
+        if theta0 is None
+        else validate_finite("theta0 (rad)", theta0).reshape(-1)
+    )
     if th0.size != robot.n:
         raise ModelInputError(f"theta0 must have n = {robot.n} angles, got {th0.size}")
     alpha = phi - robot.psi
@@ -132,8 +141,13 @@ def equilibrium(
     hd = E.hessian_diagonal(th[None, :], alpha, mu)
     margin = float(smallest_eigenvalue(hd)[0])
     return Equilibrium(
-        th, float(th[-1]), bool(res.stable[0]), margin,
-        float(E.total_energy(th[None, :], alpha, mu)[0]), bool(res.converged[0]), MESSAGES[int(res.status[0])],
+        th,
+        float(th[-1]),
+        bool(res.stable[0]),
+        margin,
+        float(E.total_energy(th[None, :], alpha, mu)[0]),
+        bool(res.converged[0]),
+        MESSAGES[int(res.status[0])],
     )
 
 
@@ -143,12 +157,25 @@ which the speculative batching of :func:`~amscr_ros.model.continuation.follow` c
 one or two batched solves."""
 
 
-def ramp_up(robot: Robot, phi_rad: float, lam: float, *,
-            options: ContinuationOptions = ContinuationOptions()) -> PathResult:
+def ramp_up(
+    robot: Robot,
+    phi_rad: float,
+    lam: float,
+    *,
+    options: ContinuationOptions = ContinuationOptions(),
+) -> PathResult:
     """Straight robot, no field -> Lambda = ``lam`` at direction ``phi_rad`` (the coils
-    being switched on). The last row of the result's ``theta`` is the ramped state."""
+    being switched on). The last row of the result's ``theta`` is the ramped state.
+    """
     lams = np.linspace(0.0, lam, RAMP_WAYPOINTS)
-    return follow(np.zeros(robot.n), robot.psi, robot.weights, np.full(lams.size, phi_rad), lams, options=options)
+    return follow(
+        np.zeros(robot.n),
+        robot.psi,
+        robot.weights,
+        np.full(lams.size, phi_rad),
+        lams,
+        options=options,
+    )
 
 
 def sweep_path(phi_deg: ArrayLike, step_deg: float = 0.5) -> Array:
@@ -246,8 +273,14 @@ def respond(
         _snap_from_event(ev) for ev in path.events
     )
     branch = path.branch + len(ramp.events)
-    mags = lams / robot.params.lam_per_field if robot.params.lam_per_field > 0 else np.zeros_like(lams)
-    return Response(robot, phis, mags, lams, path.theta, path.stable, branch, events, ramp.solves + path.solves)
+    mags = (
+        lams / robot.params.lam_per_field
+        if robot.params.lam_per_field > 0
+        else np.zeros_like(lams)
+    )
+    return Response(
+        robot, phis, mags, lams, path.theta, path.stable, branch, events, ramp.solves + path.solves
+    )
 
 
 class BranchFollower:
@@ -258,7 +291,9 @@ class BranchFollower:
     follows the branch, snapping where it ends.
     """
 
-    def __init__(self, robot: Robot, *, options: ContinuationOptions = ContinuationOptions()) -> None:
+    def __init__(
+        self, robot: Robot, *, options: ContinuationOptions = ContinuationOptions()
+    ) -> None:
         self.robot = robot
         self.options = options
         self.theta = np.zeros(robot.n)
@@ -278,7 +313,9 @@ class BranchFollower:
         self.theta = np.zeros(self.robot.n)
         self.phi_rad, self.lam, self.branch, self._margin = 0.0, 0.0, 0, None
 
-    def update(self, phi_rad: float, magnitude_a_per_m: float, *, max_step_rad: float | None = None) -> tuple[Snap, ...]:
+    def update(
+        self, phi_rad: float, magnitude_a_per_m: float, *, max_step_rad: float | None = None
+    ) -> tuple[Snap, ...]:
         """Move to a new field; returns the branch changes met on the way."""
         phi = float(validate_phi("phi (rad)", phi_rad))
         lam = float(_field_lambda(self.robot, magnitude_a_per_m))
@@ -291,7 +328,9 @@ class BranchFollower:
         k = max(1, int(np.ceil(abs(phi - self.phi_rad) / step)))
         phis = np.linspace(self.phi_rad, phi, k + 1)
         lams = np.linspace(self.lam, lam, k + 1)
-        res = follow(self.theta, self.robot.psi, self.robot.weights, phis, lams, options=self.options)
+        res = follow(
+            self.theta, self.robot.psi, self.robot.weights, phis, lams, options=self.options
+        )
         self.theta = res.theta[-1].copy()
         self.phi_rad, self.lam = phi, lam
         self.branch += len(res.events)
@@ -309,7 +348,9 @@ class BranchFollower:
         if self._margin is None:
             alpha = self.phi_rad - self.robot.psi
             mu = self.lam * self.robot.weights / self.robot.n**2
-            self._margin = float(smallest_eigenvalue(E.hessian_diagonal(self.theta[None, :], alpha, mu))[0])
+            self._margin = float(
+                smallest_eigenvalue(E.hessian_diagonal(self.theta[None, :], alpha, mu))[0]
+            )
         return self._margin
 
     def shape(self) -> Array:
@@ -318,6 +359,13 @@ class BranchFollower:
 
 
 __all__ = [
-    "Equilibrium", "Response", "Snap", "BranchFollower", "equilibrium", "respond", "sweep_path",
-    "validate_phi", "smallest_eigenpair",
+    "Equilibrium",
+    "Response",
+    "Snap",
+    "BranchFollower",
+    "equilibrium",
+    "respond",
+    "sweep_path",
+    "validate_phi",
+    "smallest_eigenpair",
 ]

@@ -4,6 +4,7 @@ Lambda = M B A L^2 / (E I) with B = mu0 |H| (model.md). The bending stiffness is
 (the reference text writes "EA/delta"; only EI/delta has the units of a bending
 stiffness). Energies in joules are the dimensionless ones times ``E I n / L``.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
@@ -59,11 +60,22 @@ class RobotParams:
     field_a_per_m: float = 30.0e3
 
     def __post_init__(self) -> None:
-        validate_scalar("youngs_modulus_pa", self.youngs_modulus_pa, low=0.0, low_open=True, high=1e13, unit="Pa")
+        validate_scalar(
+            "youngs_modulus_pa",
+            self.youngs_modulus_pa,
+            low=0.0,
+            low_open=True,
+            high=1e13,
+            unit="Pa",
+        )
         for name in ("width_m", "thickness_m", "free_length_m"):
-            validate_scalar(name, getattr(self, name), low=0.0, low_open=True, high=100.0, unit="m")
+            validate_scalar(
+                name, getattr(self, name), low=0.0, low_open=True, high=100.0, unit="m"
+            )
         validate_scalar("clamped_length_m", self.clamped_length_m, low=0.0, high=100.0, unit="m")
-        validate_scalar("magnetization_a_per_m", self.magnetization_a_per_m, low=0.0, high=1e8, unit="A/m")
+        validate_scalar(
+            "magnetization_a_per_m", self.magnetization_a_per_m, low=0.0, high=1e8, unit="A/m"
+        )
         validate_scalar("field_a_per_m", self.field_a_per_m, low=0.0, high=1e8, unit="A/m")
 
     @property
@@ -90,7 +102,10 @@ class RobotParams:
     def lam(self) -> float:
         """Magneto-elastic number Lambda = M B A L^2 / (E I) (dimensionless)."""
         return (
-            self.magnetization_a_per_m * self.flux_density_t * self.area_m2 * self.free_length_m**2
+            self.magnetization_a_per_m
+            * self.flux_density_t
+            * self.area_m2
+            * self.free_length_m**2
             / self.bending_stiffness_n_m2
         )
 
@@ -100,17 +115,28 @@ class RobotParams:
 
     @property
     def lam_per_field(self) -> float:
-        """d Lambda / d|H| (m/A)."""
-        return self.magnetization_a_per_m * MU0 * self.area_m2 * self.free_length_m**2 / self.bending_stiffness_n_m2
+        """D Lambda / d|H| (m/A)."""
+        return (
+            self.magnetization_a_per_m
+            * MU0
+            * self.area_m2
+            * self.free_length_m**2
+            / self.bending_stiffness_n_m2
+        )
 
     def with_lambda(self, lam: float) -> RobotParams:
         """The same robot with M chosen so that Lambda = ``lam`` at the working field."""
         lam = validate_scalar("lambda", lam, low=0.0, high=1e12)
         per_magnetization = (
-            self.flux_density_t * self.area_m2 * self.free_length_m**2 / self.bending_stiffness_n_m2
+            self.flux_density_t
+            * self.area_m2
+            * self.free_length_m**2
+            / self.bending_stiffness_n_m2
         )
         if per_magnetization == 0.0:
-            raise ModelInputError("field_a_per_m must be > 0 to set lambda through the magnetization")
+            raise ModelInputError(
+                "field_a_per_m must be > 0 to set lambda through the magnetization"
+            )
         return replace(self, magnetization_a_per_m=lam / per_magnetization)
 
     def energy_scale_j(self, n: int) -> float:
@@ -178,9 +204,13 @@ class Robot:
         """(..., n + 1, 2) centreline points (m) of the angles ``theta`` (..., n)."""
         return shape_points(theta, self.params.free_length_m, self.discretization)
 
-    def smooth_shape(self, theta: NDArray[np.float64], *, samples: int = 201) -> NDArray[np.float64]:
+    def smooth_shape(
+        self, theta: NDArray[np.float64], *, samples: int = 201
+    ) -> NDArray[np.float64]:
         """(..., samples, 2) corner-free centreline (m) for drawing, tip tangent theta_n."""
-        return smooth_shape_points(theta, self.params.free_length_m, self.discretization, samples=samples)
+        return smooth_shape_points(
+            theta, self.params.free_length_m, self.discretization, samples=samples
+        )
 
     def with_(self, **changes: object) -> Robot:
         """A copy with some fields changed (``dataclasses.replace``)."""
@@ -200,4 +230,11 @@ def robot_with_lambda(robot: Robot, lam: float) -> Robot:
     return robot.with_(params=robot.params.with_lambda(lam))
 
 
-__all__ = ["MU0", "DEFAULT_MAGNETIZATION_A_PER_M", "RobotParams", "Robot", "robot_with_lambda", "validate_choice"]
+__all__ = [
+    "MU0",
+    "DEFAULT_MAGNETIZATION_A_PER_M",
+    "RobotParams",
+    "Robot",
+    "robot_with_lambda",
+    "validate_choice",
+]

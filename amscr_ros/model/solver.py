@@ -10,6 +10,7 @@ it is fast and reports whether it converged to a positive-definite point.
 
 Numerical outcomes are returned in :class:`SolveResult`, never raised.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -99,11 +100,22 @@ def newton_correct(
     theta = np.array(theta0, dtype=np.float64, copy=True)
     bsz, n = theta.shape
     if bsz >= _COLUMN_BATCH and n >= 2:
-        cols = newton_columns(theta.T, np.broadcast_to(alpha, (bsz, n)).T, np.broadcast_to(mu, (bsz, n)).T,
-                              xtol=xtol, max_iter=max_iter, max_step=max_step)
+        cols = newton_columns(
+            theta.T,
+            np.broadcast_to(alpha, (bsz, n)).T,
+            np.broadcast_to(mu, (bsz, n)).T,
+            xtol=xtol,
+            max_iter=max_iter,
+            max_step=max_step,
+        )
         ok = cols.converged
-        return SolveResult(np.ascontiguousarray(cols.theta.T), ok, ok.copy(), np.full(bsz, max_iter),
-                           np.where(ok, STATUS_CONVERGED, STATUS_MAX_ITER))
+        return SolveResult(
+            np.ascontiguousarray(cols.theta.T),
+            ok,
+            ok.copy(),
+            np.full(bsz, max_iter),
+            np.where(ok, STATUS_CONVERGED, STATUS_MAX_ITER),
+        )
     alpha = _bcast(alpha, (bsz, n))
     mu = _bcast(mu, (bsz, n))
     converged = np.zeros(bsz, dtype=bool)
@@ -126,7 +138,9 @@ def newton_correct(
         if not np.any(keep):
             break
         active, a, m = active[keep], a[keep], m[keep]
-    return SolveResult(theta, converged, stable, iters, np.where(converged, STATUS_CONVERGED, STATUS_MAX_ITER))
+    return SolveResult(
+        theta, converged, stable, iters, np.where(converged, STATUS_CONVERGED, STATUS_MAX_ITER)
+    )
 
 
 def minimize(
@@ -177,7 +191,9 @@ def minimize(
     status = np.full(bsz, STATUS_MAX_ITER, dtype=np.int64)
     iters = np.zeros(bsz, dtype=np.int64)
     if k == 0:  # nothing free (n = 1 with the tip held): the state is what it is
-        return SolveResult(theta, np.ones(bsz, bool), np.ones(bsz, bool), iters, np.zeros(bsz, np.int64))
+        return SolveResult(
+            theta, np.ones(bsz, bool), np.ones(bsz, bool), iters, np.zeros(bsz, np.int64)
+        )
     active = np.arange(bsz)
     for it in range(max_iter):
         if active.size == 0:
@@ -200,7 +216,16 @@ def minimize(
         if not np.any(go):
             active = active[:0]
             break
-        active, th, a, m, g, h, p, pd = active[go], th[go], a[go], m[go], g[go], h[go], p[go], pd[go]
+        active, th, a, m, g, h, p, pd = (
+            active[go],
+            th[go],
+            a[go],
+            m[go],
+            g[go],
+            h[go],
+            p[go],
+            pd[go],
+        )
         nonpd = ~pd
         if np.any(nonpd):
             p[nonpd] = _modified_step(h[nonpd], g[nonpd])
@@ -251,7 +276,15 @@ def _modified_step(h: Array, g: Array) -> Array:
 
 
 def _line_search(
-    th: Array, a: Array, m: Array, g: Array, p: Array, k: int, *, c1: float = 1e-4, max_halvings: int = 40
+    th: Array,
+    a: Array,
+    m: Array,
+    g: Array,
+    p: Array,
+    k: int,
+    *,
+    c1: float = 1e-4,
+    max_halvings: int = 40,
 ) -> tuple[Array, NDArray[np.bool_]]:
     """Armijo backtracking, batched; returns the new states and which members moved."""
     e0 = E.total_energy(th, a, m)
@@ -332,7 +365,9 @@ def newton_columns(
     k = n if n_free is None else int(n_free)
     at_all = np.ascontiguousarray(np.broadcast_to(np.asarray(alpha_t, dtype=np.float64), (n, bsz)))
     mu_in = np.asarray(mu_t, dtype=np.float64)
-    mu_all = mu_in if mu_in.shape == (n, 1) else np.ascontiguousarray(np.broadcast_to(mu_in, (n, bsz)))
+    mu_all = (
+        mu_in if mu_in.shape == (n, 1) else np.ascontiguousarray(np.broadcast_to(mu_in, (n, bsz)))
+    )
     kdiag = E.stiffness_diagonal(n)[:k, None]
     converged = np.zeros(bsz, dtype=bool)
     d_all = np.zeros((k, bsz))

@@ -13,6 +13,7 @@ Extremes between samples start from the parabola through the three samples aroun
 largest one and are then solved exactly (Newton on d tip / d phi = 0, see
 :func:`refine_peaks`).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -68,6 +69,7 @@ class Workspace:
 
     def as_dict(self) -> dict[str, float | None]:
         """JSON-friendly, in degrees (None where a side never snaps)."""
+
         def deg(x: float) -> float | None:
             return None if not np.isfinite(x) else float(np.degrees(x))
 
@@ -87,8 +89,16 @@ class Workspace:
 
 
 def refine_peaks(
-    theta: Array, phi: Array, lo: Array, hi: Array, psi: Array, weights: Array, lam: Array, *,
-    max_iter: int = 10, tol: float = 1e-12,
+    theta: Array,
+    phi: Array,
+    lo: Array,
+    hi: Array,
+    psi: Array,
+    weights: Array,
+    lam: Array,
+    *,
+    max_iter: int = 10,
+    tol: float = 1e-12,
 ) -> tuple[Array, Array, NDArray[np.bool_]]:
     """Exact extremes of the tip angle along branches: Newton on d tip / d phi = 0.
 
@@ -180,8 +190,15 @@ def workspace(
     peaks: list[tuple[int, Array, float, float, float]] = []  # side, theta, vertex, lo, hi
     for side, sign in enumerate((1.0, -1.0)):
         phis = sign * grid
-        res = follow(start, robot.psi, robot.weights, phis, np.full(phis.size, robot.lam),
-                     stop_at_fold=True, options=options)
+        res = follow(
+            start,
+            robot.psi,
+            robot.weights,
+            phis,
+            np.full(phis.size, robot.lam),
+            stop_at_fold=True,
+            options=options,
+        )
         tips = res.theta[: res.reached, -1]
         ph = phis[: res.reached]
         folds = [ev for ev in res.events if ev.kind == "fold"]
@@ -194,14 +211,21 @@ def workspace(
         x_ext, y_ext = refine_extreme(ph, tips, maximum=sign > 0)
         k = int(np.argmax(tips if sign > 0 else -tips))
         if 0 < k < res.reached - 1:
-            peaks.append((side, res.theta[k], x_ext, min(ph[k - 1], ph[k + 1]), max(ph[k - 1], ph[k + 1])))
+            peaks.append(
+                (side, res.theta[k], x_ext, min(ph[k - 1], ph[k + 1]), max(ph[k - 1], ph[k + 1]))
+            )
         sides.append([x_ext, y_ext, snap_phi, snap_tip])
     if peaks:
         # both sides' interior extremes solved exactly in one batch
-        px, py, good = refine_peaks(np.array([p[1] for p in peaks]), np.array([p[2] for p in peaks]),
-                                    np.array([p[3] for p in peaks]), np.array([p[4] for p in peaks]),
-                                    np.tile(robot.psi, (len(peaks), 1)), robot.weights,
-                                    np.full(len(peaks), robot.lam))
+        px, py, good = refine_peaks(
+            np.array([p[1] for p in peaks]),
+            np.array([p[2] for p in peaks]),
+            np.array([p[3] for p in peaks]),
+            np.array([p[4] for p in peaks]),
+            np.tile(robot.psi, (len(peaks), 1)),
+            robot.weights,
+            np.full(len(peaks), robot.lam),
+        )
         for (side, *_), x, y, ok in zip(peaks, px, py, good):
             if ok:
                 sides[side][0], sides[side][1] = float(x), float(y)
@@ -224,9 +248,18 @@ class WorkspaceBatch:
 
     def member(self, b: int) -> Workspace:
         """Member ``b`` as a :class:`Workspace` (phi of the extremes not kept: nan)."""
-        return Workspace(float(self.lam[b]), float(self.tip_at_zero[b]), float(self.max_plus[b]),
-                         float(self.max_minus[b]), float("nan"), float("nan"), float(self.snap_plus_phi[b]),
-                         float(self.snap_plus_tip[b]), float(self.snap_minus_phi[b]), float(self.snap_minus_tip[b]))
+        return Workspace(
+            float(self.lam[b]),
+            float(self.tip_at_zero[b]),
+            float(self.max_plus[b]),
+            float(self.max_minus[b]),
+            float("nan"),
+            float("nan"),
+            float(self.snap_plus_phi[b]),
+            float(self.snap_plus_tip[b]),
+            float(self.snap_minus_phi[b]),
+            float(self.snap_minus_tip[b]),
+        )
 
 
 def workspace_batch(
@@ -242,15 +275,27 @@ def workspace_batch(
     psi = np.atleast_2d(np.asarray(psi, dtype=np.float64))
     bsz, n = psi.shape
     lam_b = np.broadcast_to(np.asarray(lam, dtype=np.float64), (bsz,)).copy()
-    ramp = advance(np.zeros((bsz, n)), psi, weights, phi0=0.0, lam0=0.0, phi1=0.0, lam1=lam_b, options=options)
+    ramp = advance(
+        np.zeros((bsz, n)), psi, weights, phi0=0.0, lam0=0.0, phi1=0.0, lam1=lam_b, options=options
+    )
     start = ramp.theta
     nside = len(sides)
     theta0 = np.tile(start, (nside, 1))
     psi2 = np.tile(psi, (nside, 1))
     lam2 = np.tile(lam_b, nside)
     phi_end = np.concatenate([np.full(bsz, s * phi_limit_rad) for s in sides])
-    res = advance(theta0, psi2, weights, phi0=0.0, lam0=lam2, phi1=phi_end, lam1=lam2,
-                  stop_at_fold=True, record=True, options=options)
+    res = advance(
+        theta0,
+        psi2,
+        weights,
+        phi0=0.0,
+        lam0=lam2,
+        phi1=phi_end,
+        lam1=lam2,
+        stop_at_fold=True,
+        record=True,
+        options=options,
+    )
     smp = res.samples
     ext = np.full(nside * bsz, np.nan)
     snap_phi = np.full(nside * bsz, np.nan)
@@ -260,19 +305,26 @@ def workspace_batch(
             snap_phi[ev.member] = ev.phi
             snap_tip[ev.member] = ev.tip_before
     order = np.lexsort((smp["t"], smp["member"]))
-    mem, ph, tip, ths = smp["member"][order], smp["phi"][order], smp["tip"][order], smp["theta"][order]
+    mem, ph, tip, ths = (
+        smp["member"][order],
+        smp["phi"][order],
+        smp["tip"][order],
+        smp["theta"][order],
+    )
     bounds = np.searchsorted(mem, np.arange(nside * bsz + 1))
     # interior extremes: parabola vertex first, then Newton on d tip / d phi = 0 (batched)
     peak = {"m": [], "theta": [], "x": [], "lo": [], "hi": []}
     for m in range(nside * bsz):
-        x = ph[bounds[m]:bounds[m + 1]]
-        y = tip[bounds[m]:bounds[m + 1]]
+        x = ph[bounds[m] : bounds[m + 1]]
+        y = tip[bounds[m] : bounds[m + 1]]
         maximum = sides[m // bsz] > 0
         k = int(np.argmax(y if maximum else -y))
         if np.isfinite(snap_phi[m]):
             x, y = np.append(x, snap_phi[m]), np.append(y, snap_tip[m])
         xv, ext[m] = refine_extreme(x, y, maximum=maximum)
-        if 0 < k < bounds[m + 1] - bounds[m] - 1 and (y[k] >= y.max() if maximum else y[k] <= y.min()):
+        if 0 < k < bounds[m + 1] - bounds[m] - 1 and (
+            y[k] >= y.max() if maximum else y[k] <= y.min()
+        ):
             peak["m"].append(m)
             peak["theta"].append(ths[bounds[m] + k])
             peak["x"].append(xv)
@@ -280,8 +332,15 @@ def workspace_batch(
             peak["hi"].append(max(x[k - 1], x[k + 1]))
     if peak["m"]:
         idx = np.asarray(peak["m"])
-        _, ptip, good = refine_peaks(np.asarray(peak["theta"]), np.asarray(peak["x"]), np.asarray(peak["lo"]),
-                                     np.asarray(peak["hi"]), psi2[idx], weights, lam2[idx])
+        _, ptip, good = refine_peaks(
+            np.asarray(peak["theta"]),
+            np.asarray(peak["x"]),
+            np.asarray(peak["lo"]),
+            np.asarray(peak["hi"]),
+            psi2[idx],
+            weights,
+            lam2[idx],
+        )
         ext[idx[good]] = ptip[good]
     by_side = {s: slice(i * bsz, (i + 1) * bsz) for i, s in enumerate(sides)}
     nan = np.full(bsz, np.nan)
@@ -289,5 +348,13 @@ def workspace_batch(
     def pick(arr: Array, s: int) -> Array:
         return arr[by_side[s]] if s in by_side else nan
 
-    return WorkspaceBatch(lam_b, start[:, -1].copy(), pick(ext, 1), pick(ext, -1), pick(snap_phi, 1),
-                          pick(snap_tip, 1), pick(snap_phi, -1), pick(snap_tip, -1))
+    return WorkspaceBatch(
+        lam_b,
+        start[:, -1].copy(),
+        pick(ext, 1),
+        pick(ext, -1),
+        pick(snap_phi, 1),
+        pick(snap_tip, 1),
+        pick(snap_phi, -1),
+        pick(snap_tip, -1),
+    )

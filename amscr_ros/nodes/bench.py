@@ -39,6 +39,7 @@ a part that fails gives a row saying so (met "no") and the others still run.
 Timing depends on the machine and its load; the rows carry the load average, and
 no test asserts a time.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -52,19 +53,33 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import Any, Callable, Iterator, Sequence
+from typing import Any
 
 import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-__all__ = ["ECHO_NODE", "NodeProcess", "assign_latencies", "bag_root", "bench_domain_id", "bench_nodes", "cpu_seconds",
-           "decode_direction_index", "latency_summary", "paced", "row"]
+__all__ = [
+    "ECHO_NODE",
+    "NodeProcess",
+    "assign_latencies",
+    "bag_root",
+    "bench_domain_id",
+    "bench_nodes",
+    "cpu_seconds",
+    "decode_direction_index",
+    "latency_summary",
+    "paced",
+    "row",
+]
 
 FIELD_A_PER_M = 30_000.0
-START_TIMEOUT_S = 20.0  # node start + discovery (Fast DDS sometimes needs one 3 s announcement period)
+START_TIMEOUT_S = (
+    20.0  # node start + discovery (Fast DDS sometimes needs one 3 s announcement period)
+)
 STOP_TIMEOUT_S = 10.0
 SETTLE_S = 0.5  # what may still arrive after a window counts for it
 DOMAIN_ENV = "AMSCR_BENCH_ROS_DOMAIN_ID"
@@ -84,16 +99,24 @@ def row(what: str, value: str, target: str = "-", met: str | bool | None = None)
 
 def latency_summary(samples_ns: Sequence[float]) -> dict[str, float]:
     """``n``, ``median_ms``, ``p95_ms``, ``max_ms`` of latencies in ns (NaN when empty)."""
-    a = np.asarray([s for s in samples_ns if s is not None and math.isfinite(s)], dtype=np.float64) * 1e-6
+    a = (
+        np.asarray([s for s in samples_ns if s is not None and math.isfinite(s)], dtype=np.float64)
+        * 1e-6
+    )
     if a.size == 0:
         return {"n": 0, "median_ms": math.nan, "p95_ms": math.nan, "max_ms": math.nan}
-    return {"n": int(a.size), "median_ms": float(np.median(a)), "p95_ms": float(np.percentile(a, 95)),
-            "max_ms": float(a.max())}
+    return {
+        "n": int(a.size),
+        "median_ms": float(np.median(a)),
+        "p95_ms": float(np.percentile(a, 95)),
+        "max_ms": float(a.max()),
+    }
 
 
 def bench_domain_id(pid: int | None = None, environ: dict[str, str] | None = None) -> int:
     """``$AMSCR_BENCH_ROS_DOMAIN_ID``, else ``1 + pid % 101`` moved off ``$ROS_DOMAIN_ID``
-    (so a rig running in the shell's domain does not share the benchmark's)."""
+    (so a rig running in the shell's domain does not share the benchmark's).
+    """
     env = os.environ if environ is None else environ
     chosen = env.get(DOMAIN_ENV)
     if chosen:
@@ -107,8 +130,9 @@ def bench_domain_id(pid: int | None = None, environ: dict[str, str] | None = Non
     return dom
 
 
-def decode_direction_index(requested_a: Any, matrix: Any, step_rad: float, modulus: int,
-                           min_field_a_per_m: float = 1e3) -> int | None:
+def decode_direction_index(
+    requested_a: Any, matrix: Any, step_rad: float, modulus: int, min_field_a_per_m: float = 1e3
+) -> int | None:
     """Index k of a request at direction ``k * step_rad`` from the currents the driver targets.
 
     The driver's ``requested_a`` is ``K^-1 H`` (limited as a whole vector, direction kept),
@@ -122,7 +146,9 @@ def decode_direction_index(requested_a: Any, matrix: Any, step_rad: float, modul
     return int(round(phi / step_rad)) % int(modulus)
 
 
-def assign_latencies(send_ns: Sequence[int], receipts: Sequence[tuple[int, int]]) -> list[int | None]:
+def assign_latencies(
+    send_ns: Sequence[int], receipts: Sequence[tuple[int, int]]
+) -> list[int | None]:
     """Latency of each command: first receipt reflecting it or a later command.
 
     ``send_ns[i]``: send time of command i (sent in order); ``receipts``: (receipt time,
@@ -138,9 +164,12 @@ def assign_latencies(send_ns: Sequence[int], receipts: Sequence[tuple[int, int]]
     return out
 
 
-def paced(rate_hz: float, count: int, action: Callable[[int], None], stop: threading.Event | None = None) -> list[int]:
+def paced(
+    rate_hz: float, count: int, action: Callable[[int], None], stop: threading.Event | None = None
+) -> list[int]:
     """Call ``action(k)`` for k < count on a fixed schedule (absolute deadlines, no drift;
-    late calls run at once). Returns the monotonic ns of each call."""
+    late calls run at once). Returns the monotonic ns of each call.
+    """
     period_ns = int(round(1e9 / rate_hz))
     t0 = time.monotonic_ns()
     times: list[int] = []
@@ -192,14 +221,25 @@ def cpu_seconds(pid: int) -> float:
 class NodeProcess:
     """A node of the package in its own process: ``main()`` with its params file."""
 
-    def __init__(self, name: str, env: dict[str, str], overrides: dict[str, Any] | None = None,
-                 script: str | None = None) -> None:
+    def __init__(
+        self,
+        name: str,
+        env: dict[str, str],
+        overrides: dict[str, Any] | None = None,
+        script: str | None = None,
+    ) -> None:
         from amscr_ros.config_paths import config_path
 
         self.name = name
         if script is None:
-            self.cmd = [sys.executable, "-c", f"import sys; from amscr_ros.nodes.{name} import main; sys.exit(main())",
-                        "--ros-args", "--params-file", str(config_path("nodes", f"{name}.yaml"))]
+            self.cmd = [
+                sys.executable,
+                "-c",
+                f"import sys; from amscr_ros.nodes.{name} import main; sys.exit(main())",
+                "--ros-args",
+                "--params-file",
+                str(config_path("nodes", f"{name}.yaml")),
+            ]
         else:
             self.cmd = [sys.executable, "-c", script, "--ros-args"]
         for key, value in (overrides or {}).items():
@@ -211,8 +251,14 @@ class NodeProcess:
         self.returncode: int | None = None
 
     def start(self) -> NodeProcess:
-        self.proc = subprocess.Popen(self.cmd, env=self.env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                     stderr=subprocess.STDOUT, text=True)
+        self.proc = subprocess.Popen(
+            self.cmd,
+            env=self.env,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
         stream = self.proc.stdout
         self._reader = threading.Thread(target=lambda: self.lines.extend(stream), daemon=True)  # type: ignore[arg-type]
         self._reader.start()
@@ -247,13 +293,19 @@ class NodeProcess:
 
     def failure(self, what: str) -> RuntimeError:
         tail = " | ".join(line.strip() for line in self.lines[-3:])
-        status = "running" if self.alive() else f"exited {self.proc.returncode if self.proc else '?'}"
+        status = (
+            "running" if self.alive() else f"exited {self.proc.returncode if self.proc else '?'}"
+        )
         return RuntimeError(f"{self.name}: {what} ({status}; {tail or 'no output'})")
 
 
 @contextlib.contextmanager
-def _node_process(name: str, env: dict[str, str], overrides: dict[str, Any] | None = None,
-                  script: str | None = None) -> Iterator[NodeProcess]:
+def _node_process(
+    name: str,
+    env: dict[str, str],
+    overrides: dict[str, Any] | None = None,
+    script: str | None = None,
+) -> Iterator[NodeProcess]:
     proc = NodeProcess(name, env, overrides, script).start()
     try:
         yield proc
@@ -306,13 +358,20 @@ def _wait(condition: Callable[[], Any], timeout: float, poll: float = 0.005) -> 
     return True
 
 
-def _wait_connected(proc: NodeProcess, pubs: Sequence[Any] = (), subs: Sequence[Any] = (),
-                    extra: Callable[[], bool] | None = None) -> None:
+def _wait_connected(
+    proc: NodeProcess,
+    pubs: Sequence[Any] = (),
+    subs: Sequence[Any] = (),
+    extra: Callable[[], bool] | None = None,
+) -> None:
     def ready() -> bool:
         if not proc.alive():
             raise proc.failure("exited during start")
-        return (all(p.get_subscription_count() >= 1 for p in pubs)
-                and all(s.get_publisher_count() >= 1 for s in subs) and (extra is None or extra()))
+        return (
+            all(p.get_subscription_count() >= 1 for p in pubs)
+            and all(s.get_publisher_count() >= 1 for s in subs)
+            and (extra is None or extra())
+        )
 
     if not _wait(ready, START_TIMEOUT_S, poll=0.01):
         raise proc.failure(f"not connected after {START_TIMEOUT_S:g} s")
@@ -377,7 +436,7 @@ def _field_state(phi: float, stamp: Any) -> Any:
 
 
 def _sweep(n: int) -> np.ndarray:
-    """n field directions (rad) along the reference sweep 0 -> 360 -> -360 -> 0 deg."""
+    """N field directions (rad) along the reference sweep 0 -> 360 -> -360 -> 0 deg."""
     from amscr_ros.model import sweep_path
 
     span = sum(abs(b - a) for a, b in zip(REFERENCE_SWEEP_DEG[:-1], REFERENCE_SWEEP_DEG[1:]))
@@ -404,8 +463,9 @@ def _image_messages(count: int = 30) -> list[Any]:
     return [image_mono8(img, stamp_from_ns(0)) for img in _frames(count)]
 
 
-def _one_at_a_time(pub: Any, rec: _Receipts, stamps: _Stamps, phis: Sequence[float],
-                   timeout_s: float = 1.0) -> tuple[dict[str, float], int]:
+def _one_at_a_time(
+    pub: Any, rec: _Receipts, stamps: _Stamps, phis: Sequence[float], timeout_s: float = 1.0
+) -> tuple[dict[str, float], int]:
     """FieldStates one at a time, each after the reply to the previous; (latency summary, timeouts)."""
     sent: list[tuple[int, int]] = []
     timeouts = 0
@@ -421,8 +481,9 @@ def _one_at_a_time(pub: Any, rec: _Receipts, stamps: _Stamps, phis: Sequence[flo
     return latency_summary([got[k] - t for k, t in sent if k in got]), timeouts
 
 
-def _frames_at(fps: float, n: int, pub: Any, rec: _Receipts, stamps: _Stamps,
-               images: Sequence[Any]) -> tuple[dict[str, float], list[int]]:
+def _frames_at(
+    fps: float, n: int, pub: Any, rec: _Receipts, stamps: _Stamps, images: Sequence[Any]
+) -> tuple[dict[str, float], list[int]]:
     """``n`` frames at ``fps``; (latency summary frame -> reply, keys of the frames sent)."""
     sent: list[tuple[int, int]] = []
 
@@ -481,33 +542,43 @@ rclpy (``rclpy.spin``, SingleThreadedExecutor) and DDS on loopback cost by thems
 
 def _bench_floor(b: _Bench, quick: bool) -> list[Row]:
     from amscr_msgs.msg import FieldState, Posture, TipMeasurement
+
     from amscr_ros.bags import topics
     from amscr_ros.nodes.common import SENSOR_QOS, qos_for
 
     n, n_frames = (50, 30) if quick else (100, 30)
     with _node_process("echo", b.env, script=ECHO_NODE) as proc, b.node("bench_floor") as node:
         images = _image_messages()
-        pub = node.create_publisher(FieldState, topics.FIELD_APPLIED, qos_for(topics.FIELD_APPLIED))
+        pub = node.create_publisher(
+            FieldState, topics.FIELD_APPLIED, qos_for(topics.FIELD_APPLIED)
+        )
         pub_img = node.create_publisher(type(images[0]), topics.CAMERA_IMAGE, SENSOR_QOS)
         rec, rec_img = _Receipts(), _Receipts()
-        sub = node.create_subscription(Posture, topics.PREDICTED_POSTURE, rec.callback(),
-                                       qos_for(topics.PREDICTED_POSTURE))
-        sub_img = node.create_subscription(TipMeasurement, topics.TRACKER_TIP, rec_img.callback(),
-                                           qos_for(topics.TRACKER_TIP))
+        sub = node.create_subscription(
+            Posture, topics.PREDICTED_POSTURE, rec.callback(), qos_for(topics.PREDICTED_POSTURE)
+        )
+        sub_img = node.create_subscription(
+            TipMeasurement, topics.TRACKER_TIP, rec_img.callback(), qos_for(topics.TRACKER_TIP)
+        )
         _wait_connected(proc, [pub, pub_img], [sub, sub_img])
         stamps = _Stamps()
         _one_at_a_time(pub, rec, stamps, [0.0] * 10)
         lat, _ = _one_at_a_time(pub, rec, stamps, np.linspace(0.0, 1.0, n))
         lat_img, _ = _frames_at(30.0, n_frames, pub_img, rec_img, stamps, images)
-    return [row("loopback floor: echo node (header copy, rclpy.spin) round trip, median",
-                f"FieldState -> Posture {_ms(lat['median_ms'])} (p95 {_ms(lat['p95_ms'])}, N = {lat['n']}); "
-                f"640x480 Image -> TipMeasurement {_ms(lat_img['median_ms'])} (p95 {_ms(lat_img['p95_ms'])}, "
-                f"{lat_img['n']} of {n_frames})")]
+    return [
+        row(
+            "loopback floor: echo node (header copy, rclpy.spin) round trip, median",
+            f"FieldState -> Posture {_ms(lat['median_ms'])} (p95 {_ms(lat['p95_ms'])}, N = {lat['n']}); "
+            f"640x480 Image -> TipMeasurement {_ms(lat_img['median_ms'])} (p95 {_ms(lat_img['p95_ms'])}, "
+            f"{lat_img['n']} of {n_frames})",
+        )
+    ]
 
 
 # --------------------------------------------------------------------------- 1 + 2: predictor
 def _bench_predictor(b: _Bench, quick: bool) -> list[Row]:
     from amscr_msgs.msg import FieldState, Posture
+
     from amscr_ros.bags import topics
     from amscr_ros.nodes.common import qos_for
 
@@ -518,21 +589,37 @@ def _bench_predictor(b: _Bench, quick: bool) -> list[Row]:
     warm = 10
     rows: list[Row] = []
     with _node_process("predictor", b.env) as proc, b.node("bench_predictor") as node:
-        pub = node.create_publisher(FieldState, topics.FIELD_APPLIED, qos_for(topics.FIELD_APPLIED))
+        pub = node.create_publisher(
+            FieldState, topics.FIELD_APPLIED, qos_for(topics.FIELD_APPLIED)
+        )
         rec = _Receipts()
-        sub = node.create_subscription(Posture, topics.PREDICTED_POSTURE, rec.callback(),
-                                       qos_for(topics.PREDICTED_POSTURE))
+        sub = node.create_subscription(
+            Posture, topics.PREDICTED_POSTURE, rec.callback(), qos_for(topics.PREDICTED_POSTURE)
+        )
         _wait_connected(proc, [pub], [sub])
         stamps = _Stamps()
         _one_at_a_time(pub, rec, stamps, [0.0] * warm)  # warm-up at the start direction
         lat, timeouts = _one_at_a_time(pub, rec, stamps, _sweep(n_lat))
-        rows.append(row(f"predictor latency field -> posture, median (N = {n_lat}, sweep at 30 kA/m)",
-                        _ms(lat["median_ms"]), "<= 2 ms", lat["median_ms"] <= 2.0 and timeouts == 0))
-        rows.append(row("predictor latency, p95", f"{_ms(lat['p95_ms'])} (max {_ms(lat['max_ms'])}; "
-                        f"{timeouts} of {n_lat} timed out)"))
+        rows.append(
+            row(
+                f"predictor latency field -> posture, median (N = {n_lat}, sweep at 30 kA/m)",
+                _ms(lat["median_ms"]),
+                "<= 2 ms",
+                lat["median_ms"] <= 2.0 and timeouts == 0,
+            )
+        )
+        rows.append(
+            row(
+                "predictor latency, p95",
+                f"{_ms(lat['p95_ms'])} (max {_ms(lat['max_ms'])}; "
+                f"{timeouts} of {n_lat} timed out)",
+            )
+        )
 
         # throughput: the same sweep, finer (1 kHz x 3 s ~ the 0.5 deg reference sweep), at 1 kHz
-        msgs = [_field_state(float(p), stamps.next()[0]) for p in _sweep(n_tp)]  # built before the window
+        msgs = [
+            _field_state(float(p), stamps.next()[0]) for p in _sweep(n_tp)
+        ]  # built before the window
         keys = [_key(m.header.stamp) for m in msgs]
         cpu0, own0 = proc.cpu(), time.process_time()
         send = paced(rate, n_tp, lambda k: pub.publish(msgs[k]))
@@ -548,22 +635,29 @@ def _bench_predictor(b: _Bench, quick: bool) -> list[Row]:
     out = proc.output()
     m = re.search(r"predictor shut down: (\d+) fields", out)
     handled = f"; the node handled {int(m.group(1)) - warm - n_lat} of them" if m else ""
-    rows.append(row(
-        f"predictor throughput, fields at 1 kHz for {window_s:g} s",
-        f"{received / window:.0f} postures/s, {_pct(1 - frac)} lost (sent {n_tp} at {_rate(send):.0f} Hz{handled}; "
-        f"latency median {_ms(under_load['median_ms'])}, p95 {_ms(under_load['p95_ms'])}; CPU: node "
-        f"{_pct((cpu1 - cpu0) / (window + SETTLE_S))}, measuring process {_pct((own1 - own0) / (window + SETTLE_S))}"
-        " of a core)",
-        ">= 99 % of 1 kHz within window + 0.5 s", frac >= 0.99 and _rate(send) >= 990.0))
+    rows.append(
+        row(
+            f"predictor throughput, fields at 1 kHz for {window_s:g} s",
+            f"{received / window:.0f} postures/s, {_pct(1 - frac)} lost (sent {n_tp} at {_rate(send):.0f} Hz{handled}; "
+            f"latency median {_ms(under_load['median_ms'])}, p95 {_ms(under_load['p95_ms'])}; CPU: node "
+            f"{_pct((cpu1 - cpu0) / (window + SETTLE_S))}, measuring process {_pct((own1 - own0) / (window + SETTLE_S))}"
+            " of a core)",
+            ">= 99 % of 1 kHz within window + 0.5 s",
+            frac >= 0.99 and _rate(send) >= 990.0,
+        )
+    )
     m = re.search(r"compute median (\d+) us, max (\d+) us", out)
     if m:
-        rows[1]["value"] += f"; node compute (update + margin) median {m.group(1)} us, max {m.group(2)} us"
+        rows[1]["value"] += (
+            f"; node compute (update + margin) median {m.group(1)} us, max {m.group(2)} us"
+        )
     return rows
 
 
 # --------------------------------------------------------------------------- 3: coil driver
 def _bench_coil_driver(b: _Bench, quick: bool) -> list[Row]:
     from amscr_msgs.msg import CoilCurrents, FieldRequest
+
     from amscr_ros.bags import topics
     from amscr_ros.nodes.common import qos_for
     from amscr_ros.nodes.convert import field_request
@@ -585,13 +679,21 @@ def _bench_coil_driver(b: _Bench, quick: bool) -> list[Row]:
         with lock:
             receipts.append((t, req))
 
-    with _node_process("coil_driver", b.env, {"rate_hz": rate}) as proc, b.node("bench_coil_driver") as node:
-        pub = node.create_publisher(FieldRequest, topics.FIELD_REQUEST, qos_for(topics.FIELD_REQUEST))
-        sub = node.create_subscription(CoilCurrents, topics.COIL_CURRENTS, on_currents,
-                                       qos_for(topics.COIL_CURRENTS))
+    with (
+        _node_process("coil_driver", b.env, {"rate_hz": rate}) as proc,
+        b.node("bench_coil_driver") as node,
+    ):
+        pub = node.create_publisher(
+            FieldRequest, topics.FIELD_REQUEST, qos_for(topics.FIELD_REQUEST)
+        )
+        sub = node.create_subscription(
+            CoilCurrents, topics.COIL_CURRENTS, on_currents, qos_for(topics.COIL_CURRENTS)
+        )
         _wait_connected(proc, [pub], [sub])
         stamps = _Stamps()
-        msgs = [field_request(FIELD_A_PER_M, (k + 1) * step, stamps.next()[0]) for k in range(warm + n)]
+        msgs = [
+            field_request(FIELD_A_PER_M, (k + 1) * step, stamps.next()[0]) for k in range(warm + n)
+        ]
         paced(rate, warm, lambda k: pub.publish(msgs[k]))
         cpu0 = proc.cpu()
         send = paced(rate, n, lambda k: pub.publish(msgs[warm + k]))
@@ -612,21 +714,32 @@ def _bench_coil_driver(b: _Bench, quick: bool) -> list[Row]:
     currents_rate = in_window / ((send[-1] - send[0]) * 1e-9)
     individually = len({j for _, j in decoded if 0 <= j < n}) / n
     return [
-        row("coil driver latency request -> /coils/currents reflecting it, median (requests at 1 kHz, rate_hz 1000)",
-            _ms(lat["median_ms"]), "<= 2 ms at 1 kHz", lat["median_ms"] <= 2.0 and unreflected == 0),
-        row("coil driver latency, p95", f"{_ms(lat['p95_ms'])} (max {_ms(lat['max_ms'])}; {unreflected} of {n} "
-            "requests never reflected)"),
-        row(f"coil driver keeps up (requests at {_rate(send):.0f} Hz for {window_s:g} s)",
+        row(
+            "coil driver latency request -> /coils/currents reflecting it, median (requests at 1 kHz, rate_hz 1000)",
+            _ms(lat["median_ms"]),
+            "<= 2 ms at 1 kHz",
+            lat["median_ms"] <= 2.0 and unreflected == 0,
+        ),
+        row(
+            "coil driver latency, p95",
+            f"{_ms(lat['p95_ms'])} (max {_ms(lat['max_ms'])}; {unreflected} of {n} "
+            "requests never reflected)",
+        ),
+        row(
+            f"coil driver keeps up (requests at {_rate(send):.0f} Hz for {window_s:g} s)",
             f"/coils/currents at {currents_rate:.0f} Hz; {_pct(individually)} of the requests appear in some "
             f"currents message (the others were superseded within one step); node CPU "
-            f"{_pct((cpu1 - cpu0) / (window_s + SETTLE_S))} of a core", "currents >= 99 % of 1 kHz",
-            currents_rate >= 990.0),
+            f"{_pct((cpu1 - cpu0) / (window_s + SETTLE_S))} of a core",
+            "currents >= 99 % of 1 kHz",
+            currents_rate >= 990.0,
+        ),
     ]
 
 
 # --------------------------------------------------------------------------- 4: tracker
 def _bench_tracker(b: _Bench, quick: bool) -> list[Row]:
     from amscr_msgs.msg import TipMeasurement
+
     from amscr_ros.bags import topics
     from amscr_ros.nodes.common import SENSOR_QOS, qos_for
     from amscr_ros.rig.tracker_bench import bench_tracker
@@ -637,8 +750,12 @@ def _bench_tracker(b: _Bench, quick: bool) -> list[Row]:
         images = _image_messages()  # rendered while the tracker starts
         pub = node.create_publisher(type(images[0]), topics.CAMERA_IMAGE, SENSOR_QOS)
         rec = _Receipts()
-        sub = node.create_subscription(TipMeasurement, topics.TRACKER_TIP, rec.callback(lambda m: bool(m.valid)),
-                                       qos_for(topics.TRACKER_TIP))
+        sub = node.create_subscription(
+            TipMeasurement,
+            topics.TRACKER_TIP,
+            rec.callback(lambda m: bool(m.valid)),
+            qos_for(topics.TRACKER_TIP),
+        )
         _wait_connected(proc, [pub], [sub])
         stamps = _Stamps()
         _frames_at(fps, 5, pub, rec, stamps, images)  # warm-up (first-call costs), not counted
@@ -648,15 +765,23 @@ def _bench_tracker(b: _Bench, quick: bool) -> list[Row]:
         valid = sum(bool(rec.extra.get(k)) for k in keys)
         proc.stop()
     node_cpu = (cpu1 - cpu0) / (n / fps + SETTLE_S)
-    tb = bench_tracker(n_frames=50 if quick else 200)  # alone: nothing else of the benchmark runs now
+    tb = bench_tracker(
+        n_frames=50 if quick else 200
+    )  # alone: nothing else of the benchmark runs now
     return [
-        row(f"tracker measure_tip per 640x480 frame, median (bench_tracker, {tb['n_frames']} frames)",
+        row(
+            f"tracker measure_tip per 640x480 frame, median (bench_tracker, {tb['n_frames']} frames)",
             f"{_ms(tb['median_ms'])} (p95 {_ms(tb['p95_ms'])}; {_pct(tb['valid_fraction'])} valid)",
-            "<= 5 ms per frame", tb["median_ms"] <= 5.0),
-        row(f"tracker node frame -> /tracker/tip, median (640x480 mono8 at 30 fps, {n} frames)",
+            "<= 5 ms per frame",
+            tb["median_ms"] <= 5.0,
+        ),
+        row(
+            f"tracker node frame -> /tracker/tip, median (640x480 mono8 at 30 fps, {n} frames)",
             f"{_ms(lat['median_ms'])} (p95 {_ms(lat['p95_ms'])}; {lat['n']} of {n} tips, {valid} valid; "
-            f"node CPU {_pct(node_cpu)} of a core)", "<= 5 ms per frame",
-            lat["median_ms"] <= 5.0 and lat["n"] == n),
+            f"node CPU {_pct(node_cpu)} of a core)",
+            "<= 5 ms per frame",
+            lat["median_ms"] <= 5.0 and lat["n"] == n,
+        ),
     ]
 
 
@@ -669,9 +794,9 @@ def bag_root() -> Path:
 
 
 def _bench_recorder(b: _Bench, quick: bool, compression: str) -> list[Row]:
+    from amscr_msgs.msg import CoilCurrents, FieldState
     from rclpy.serialization import serialize_message
 
-    from amscr_msgs.msg import CoilCurrents, FieldState
     from amscr_ros.bags import topics
     from amscr_ros.bags.reader import open_bag
     from amscr_ros.nodes.common import SENSOR_QOS, qos_for
@@ -686,20 +811,40 @@ def _bench_recorder(b: _Bench, quick: bool, compression: str) -> list[Row]:
     name = f"bench_{compression}"
     label = f"recorder ({compression})"
     try:
-        overrides = {"output_dir": str(tmp), "bag_name": name, "compression": compression, "autostart": True,
-                     "topics": list(RECORDED_TOPICS)}
+        overrides = {
+            "output_dir": str(tmp),
+            "bag_name": name,
+            "compression": compression,
+            "autostart": True,
+            "topics": list(RECORDED_TOPICS),
+        }
         images = _image_messages(30)
         currents = CoilCurrents()
         currents.requested_a = currents.commanded_a = currents.measured_a = [12.0, 0.0, 0.0]
-        field = field_state(np.array([0.0, FIELD_A_PER_M, 0.0]), FIELD_A_PER_M, 0.0, images[0].header.stamp)
-        sizes = {topics.CAMERA_IMAGE: len(serialize_message(images[0])),
-                 topics.COIL_CURRENTS: len(serialize_message(currents)),
-                 topics.FIELD_APPLIED: len(serialize_message(field))}
-        with _node_process("recorder", b.env, overrides) as proc, b.node(f"bench_recorder_{compression}") as node:
+        field = field_state(
+            np.array([0.0, FIELD_A_PER_M, 0.0]), FIELD_A_PER_M, 0.0, images[0].header.stamp
+        )
+        sizes = {
+            topics.CAMERA_IMAGE: len(serialize_message(images[0])),
+            topics.COIL_CURRENTS: len(serialize_message(currents)),
+            topics.FIELD_APPLIED: len(serialize_message(field)),
+        }
+        with (
+            _node_process("recorder", b.env, overrides) as proc,
+            b.node(f"bench_recorder_{compression}") as node,
+        ):
             pub_img = node.create_publisher(type(images[0]), topics.CAMERA_IMAGE, SENSOR_QOS)
-            pub_cur = node.create_publisher(CoilCurrents, topics.COIL_CURRENTS, qos_for(topics.COIL_CURRENTS))
-            pub_fld = node.create_publisher(FieldState, topics.FIELD_APPLIED, qos_for(topics.FIELD_APPLIED))
-            _wait_connected(proc, [pub_img, pub_cur, pub_fld], extra=lambda: (tmp / name / f"{name}.mcap").exists())
+            pub_cur = node.create_publisher(
+                CoilCurrents, topics.COIL_CURRENTS, qos_for(topics.COIL_CURRENTS)
+            )
+            pub_fld = node.create_publisher(
+                FieldState, topics.FIELD_APPLIED, qos_for(topics.FIELD_APPLIED)
+            )
+            _wait_connected(
+                proc,
+                [pub_img, pub_cur, pub_fld],
+                extra=lambda: (tmp / name / f"{name}.mcap").exists(),
+            )
             stamps = _Stamps()
             lock = threading.Lock()  # one stamp source for both threads
 
@@ -742,19 +887,31 @@ def _bench_recorder(b: _Bench, quick: bool, compression: str) -> list[Row]:
         recorded = {t: bag.count(t) for t in RECORDED_TOPICS}
         bag.close()
         disk = sum(p.stat().st_size for p in bag_dir.rglob("*") if p.is_file())
-        published = {topics.CAMERA_IMAGE: counts.get("frames", 0), topics.COIL_CURRENTS: counts.get("small", 0),
-                     topics.FIELD_APPLIED: counts.get("small", 0)}
+        published = {
+            topics.CAMERA_IMAGE: counts.get("frames", 0),
+            topics.COIL_CURRENTS: counts.get("small", 0),
+            topics.FIELD_APPLIED: counts.get("small", 0),
+        }
         drops = {t: published[t] - recorded[t] for t in RECORDED_TOPICS}
         in_bytes = sum(published[t] * sizes[t] for t in RECORDED_TOPICS)
         return [
-            row(f"{label}: frames published / recorded ({duration_s:g} s at 30 fps, + 2 x 200 Hz)",
-                f"{published[topics.CAMERA_IMAGE]} / {recorded[topics.CAMERA_IMAGE]}"),
-            row(f"{label}: drops", f"{drops[topics.CAMERA_IMAGE]} frames, {drops[topics.COIL_CURRENTS]} of "
+            row(
+                f"{label}: frames published / recorded ({duration_s:g} s at 30 fps, + 2 x 200 Hz)",
+                f"{published[topics.CAMERA_IMAGE]} / {recorded[topics.CAMERA_IMAGE]}",
+            ),
+            row(
+                f"{label}: drops",
+                f"{drops[topics.CAMERA_IMAGE]} frames, {drops[topics.COIL_CURRENTS]} of "
                 f"{published[topics.COIL_CURRENTS]} currents, {drops[topics.FIELD_APPLIED]} of "
-                f"{published[topics.FIELD_APPLIED]} fields", "0", all(d == 0 for d in drops.values())),
-            row(f"{label}: throughput",
+                f"{published[topics.FIELD_APPLIED]} fields",
+                "0",
+                all(d == 0 for d in drops.values()),
+            ),
+            row(
+                f"{label}: throughput",
                 f"{in_bytes / elapsed / 1e6:.1f} MB/s in, {disk / elapsed / 1e6:.2f} MB/s to disk "
-                f"(bag {disk / 1e6:.1f} MB); node CPU {_pct((cpu1 - cpu0) / (elapsed + SETTLE_S))} of a core"),
+                f"(bag {disk / 1e6:.1f} MB); node CPU {_pct((cpu1 - cpu0) / (elapsed + SETTLE_S))} of a core",
+            ),
         ]
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -768,7 +925,10 @@ def _ros_environment(domain_id: int) -> Iterator[dict[str, str]]:
     """Loopback discovery in the benchmark's domain, for this process and the nodes it starts."""
     from amscr_ros.config_paths import repo_root
 
-    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")}
+    saved = {
+        k: os.environ.get(k)
+        for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")
+    }
     os.environ["ROS_DOMAIN_ID"] = str(domain_id)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     root = repo_root()
@@ -811,10 +971,18 @@ def bench_nodes(*, quick: bool = False) -> list[dict[str, str]]:
                 try:
                     rows += part(bench, quick)
                 except Exception as err:  # noqa: BLE001 - one broken part must not hide the others
-                    rows.append(row(f"{name}: failed", f"{type(err).__name__}: {err}"[:300], "runs", False))
+                    rows.append(
+                        row(f"{name}: failed", f"{type(err).__name__}: {err}"[:300], "runs", False)
+                    )
         finally:
             bench.close()
     load1 = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
-    rows.insert(0, row("load average (1 min)", f"{load0:.2f} before, {load1:.2f} after ({os.cpu_count()} cores; "
-                       f"ROS domain {domain}, loopback; {time.monotonic() - t0:.0f} s)"))
+    rows.insert(
+        0,
+        row(
+            "load average (1 min)",
+            f"{load0:.2f} before, {load1:.2f} after ({os.cpu_count()} cores; "
+            f"ROS domain {domain}, loopback; {time.monotonic() - t0:.0f} s)",
+        ),
+    )
     return rows

@@ -36,19 +36,21 @@ Time: the driver runs on the node clock, in seconds since the node started (mono
 even if the clock jumps back, e.g. a restarted sim time). On shutdown (:meth:`close`,
 called by :func:`amscr_ros.nodes.common.run_node`) the coils are driven to 0 A.
 """
+
 from __future__ import annotations
 
 import dataclasses
 import math
 import threading
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
+from amscr_msgs.msg import CoilCurrents, FieldRequest, FieldState
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
-from amscr_msgs.msg import CoilCurrents, FieldRequest, FieldState
 from amscr_ros.bags import topics
 from amscr_ros.errors import AmscrError
 from amscr_ros.nodes import common, convert
@@ -84,13 +86,21 @@ class CoilDriverNode(Node):
     def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         # -- structure (read-only) ------------------------------------------------------
-        rig_path = common.str_param(self, "rig_config", "",
-                                    "rig calibration and limits (YAML); empty: the package's config/rig.yaml")
+        rig_path = common.str_param(
+            self,
+            "rig_config",
+            "",
+            "rig calibration and limits (YAML); empty: the package's config/rig.yaml",
+        )
         rig = load_rig_config(rig_path or None)
         limit = common.float_param(
-            self, "current_limit_a", rig.current_limit_a,
+            self,
+            "current_limit_a",
+            rig.current_limit_a,
             "per-coil current limit, A (from rig.yaml; an override may only lower it)",
-            low=0.0, high=rig.current_limit_a, read_only=True,
+            low=0.0,
+            high=rig.current_limit_a,
+            read_only=True,
         )
         if not 0.0 < limit <= rig.current_limit_a:
             raise RigConfigError(
@@ -98,20 +108,43 @@ class CoilDriverNode(Node):
                 "(the rig's limit in rig.yaml)"
             )
         backend_name = common.str_param(self, "backend", "simulated", "coil hardware backend")
-        scene_name = common.str_param(self, "scene", "ideal", "scene of the simulated rig (name or YAML path)")
+        scene_name = common.str_param(
+            self, "scene", "ideal", "scene of the simulated rig (name or YAML path)"
+        )
         # -- tuning -------------------------------------------------------------------
-        rate = common.float_param(self, "rate_hz", 200.0, "driver step and publish rate, Hz", low=1.0, high=2000.0)
-        ramp = common.float_param(self, "ramp_tau_s", rig.ramp_tau_s,
-                                  "first-order ramp of the commanded currents, s (0 = immediate)", low=0.0, high=60.0)
-        timeout = common.float_param(self, "command_timeout_s", rig.command_timeout_s,
-                                     "watchdog: no request for this long ramps to 0 A, s",
-                                     low=1e-3, high=3600.0)
-        auto_enable = common.bool_param(self, "auto_enable", True,
-                                        "enable the driver at start (simulated rig; false on real hardware)",
-                                        read_only=True)
-        config = dataclasses.replace(rig, current_limit_a=limit, ramp_tau_s=ramp, command_timeout_s=timeout)
+        rate = common.float_param(
+            self, "rate_hz", 200.0, "driver step and publish rate, Hz", low=1.0, high=2000.0
+        )
+        ramp = common.float_param(
+            self,
+            "ramp_tau_s",
+            rig.ramp_tau_s,
+            "first-order ramp of the commanded currents, s (0 = immediate)",
+            low=0.0,
+            high=60.0,
+        )
+        timeout = common.float_param(
+            self,
+            "command_timeout_s",
+            rig.command_timeout_s,
+            "watchdog: no request for this long ramps to 0 A, s",
+            low=1e-3,
+            high=3600.0,
+        )
+        auto_enable = common.bool_param(
+            self,
+            "auto_enable",
+            True,
+            "enable the driver at start (simulated rig; false on real hardware)",
+            read_only=True,
+        )
+        config = dataclasses.replace(
+            rig, current_limit_a=limit, ramp_tau_s=ramp, command_timeout_s=timeout
+        )
 
-        backend = make_backend(backend_name, scene=load_scene(scene_name), calibration=config.calibration)
+        backend = make_backend(
+            backend_name, scene=load_scene(scene_name), calibration=config.calibration
+        )
         self.driver = CoilDriver(backend, config=config)
         self._rate_hz = rate
         self._closed = False
@@ -122,16 +155,32 @@ class CoilDriverNode(Node):
         self._t0_ns = self.get_clock().now().nanoseconds
         self._t_last = 0.0
 
-        self.add_on_set_parameters_callback(common.reject_parameters({
-            "rate_hz": _finite_positive, "ramp_tau_s": _finite, "command_timeout_s": _finite_positive,
-        }))
+        self.add_on_set_parameters_callback(
+            common.reject_parameters(
+                {
+                    "rate_hz": _finite_positive,
+                    "ramp_tau_s": _finite,
+                    "command_timeout_s": _finite_positive,
+                }
+            )
+        )
         self.add_post_set_parameters_callback(self._on_parameters_set)
 
-        self._pub_currents = self.create_publisher(CoilCurrents, topics.COIL_CURRENTS, common.qos_for(topics.COIL_CURRENTS))
-        self._pub_field = self.create_publisher(FieldState, topics.FIELD_APPLIED, common.qos_for(topics.FIELD_APPLIED))
-        self._pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, common.qos_for(topics.DIAGNOSTICS))
-        self.create_subscription(FieldRequest, topics.FIELD_REQUEST, self._on_request,
-                                 common.qos_for(topics.FIELD_REQUEST))
+        self._pub_currents = self.create_publisher(
+            CoilCurrents, topics.COIL_CURRENTS, common.qos_for(topics.COIL_CURRENTS)
+        )
+        self._pub_field = self.create_publisher(
+            FieldState, topics.FIELD_APPLIED, common.qos_for(topics.FIELD_APPLIED)
+        )
+        self._pub_diag = self.create_publisher(
+            DiagnosticArray, topics.DIAGNOSTICS, common.qos_for(topics.DIAGNOSTICS)
+        )
+        self.create_subscription(
+            FieldRequest,
+            topics.FIELD_REQUEST,
+            self._on_request,
+            common.qos_for(topics.FIELD_REQUEST),
+        )
         self._driver_services = [
             self.create_service(Trigger, f"~/{name}", self._trigger(action))
             for name, action in (
@@ -207,9 +256,17 @@ class CoilDriverNode(Node):
                 return
             self._last_state = state
         stamp = self.get_clock().now().to_msg()
-        common.publish(self, self._pub_currents, convert.coil_currents(state, stamp, STATE_CODES[state.state]))
-        mag, phi = field_magnitude_direction(state.field_a_per_m, reference_rad=self._direction_ref)
-        common.publish(self, self._pub_field, convert.field_state(state.field_a_per_m, float(mag), float(phi), stamp))
+        common.publish(
+            self, self._pub_currents, convert.coil_currents(state, stamp, STATE_CODES[state.state])
+        )
+        mag, phi = field_magnitude_direction(
+            state.field_a_per_m, reference_rad=self._direction_ref
+        )
+        common.publish(
+            self,
+            self._pub_field,
+            convert.field_state(state.field_a_per_m, float(mag), float(phi), stamp),
+        )
 
     def _on_diagnostics(self) -> None:
         state = self._last_state
@@ -217,8 +274,14 @@ class CoilDriverNode(Node):
             return
         msg = DiagnosticArray()
         msg.header.stamp = self.get_clock().now().to_msg()
-        msg.status = [diagnostic_status(state, name=f"{self.get_name()}: coils", rejected=self._rejected,
-                                        hardware_id=self.get_parameter("backend").value)]
+        msg.status = [
+            diagnostic_status(
+                state,
+                name=f"{self.get_name()}: coils",
+                rejected=self._rejected,
+                hardware_id=self.get_parameter("backend").value,
+            )
+        ]
         common.publish(self, self._pub_diag, msg)
 
     def _trigger(self, action: Any) -> Any:
@@ -228,7 +291,10 @@ class CoilDriverNode(Node):
                     response.success, response.message = False, "coil driver is shut down"
                     return response
                 result: Transition = action()
-            response.success, response.message = bool(result.ok), f"{result.message} (state: {result.state.value})"
+            response.success, response.message = (
+                bool(result.ok),
+                f"{result.message} (state: {result.state.value})",
+            )
             if result.ok:
                 self.get_logger().info(f"service: {response.message}")
             else:
@@ -265,7 +331,9 @@ class CoilDriverNode(Node):
         self.get_logger().info("coil driver shut down: 0 A")
 
 
-def diagnostic_status(state: DriverState, *, name: str, rejected: int = 0, hardware_id: str = "") -> DiagnosticStatus:
+def diagnostic_status(
+    state: DriverState, *, name: str, rejected: int = 0, hardware_id: str = ""
+) -> DiagnosticStatus:
     """A DiagnosticStatus of the driver: OK, WARN (saturated, watchdog), ERROR (fault, e-stop)."""
     st = DiagnosticStatus()
     st.name, st.hardware_id = name, str(hardware_id)
@@ -304,7 +372,11 @@ def diagnostic_status(state: DriverState, *, name: str, rejected: int = 0, hardw
 
 
 def _finite(value: Any) -> str | None:
-    return None if isinstance(value, (int, float)) and math.isfinite(value) else "must be a finite number"
+    return (
+        None
+        if isinstance(value, (int, float)) and math.isfinite(value)
+        else "must be a finite number"
+    )
 
 
 def _finite_positive(value: Any) -> str | None:

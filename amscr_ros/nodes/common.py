@@ -3,13 +3,20 @@
 Nodes are thin adapters: message -> arrays -> core -> message. This module and
 :mod:`amscr_ros.nodes.convert` are the only places that know rclpy idioms shared by all.
 """
+
 from __future__ import annotations
 
 import os
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
@@ -34,41 +41,64 @@ def qos_for(topic: str) -> QoSProfile:
 
 
 def float_param(
-    node: Node, name: str, default: float, description: str, *, low: float, high: float, read_only: bool = False
+    node: Node,
+    name: str,
+    default: float,
+    description: str,
+    *,
+    low: float,
+    high: float,
+    read_only: bool = False,
 ) -> float:
     """Declare a double parameter with a range and a description; return its value."""
     desc = ParameterDescriptor(
         description=description,
         read_only=read_only,
-        floating_point_range=[FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)],
+        floating_point_range=[
+            FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)
+        ],
     )
     return float(node.declare_parameter(name, float(default), desc).value)
 
 
 def int_param(
-    node: Node, name: str, default: int, description: str, *, low: int, high: int, read_only: bool = False
+    node: Node,
+    name: str,
+    default: int,
+    description: str,
+    *,
+    low: int,
+    high: int,
+    read_only: bool = False,
 ) -> int:
     """Declare an integer parameter with a range and a description; return its value."""
     desc = ParameterDescriptor(
-        description=description, read_only=read_only,
+        description=description,
+        read_only=read_only,
         integer_range=[IntegerRange(from_value=int(low), to_value=int(high), step=1)],
     )
     return int(node.declare_parameter(name, int(default), desc).value)
 
 
-def str_param(node: Node, name: str, default: str, description: str, *, read_only: bool = True) -> str:
+def str_param(
+    node: Node, name: str, default: str, description: str, *, read_only: bool = True
+) -> str:
     """Declare a string parameter (read-only by default: structure, not tuning)."""
     desc = ParameterDescriptor(description=description, read_only=read_only)
     return str(node.declare_parameter(name, str(default), desc).value)
 
 
-def bool_param(node: Node, name: str, default: bool, description: str, *, read_only: bool = False) -> bool:
+def bool_param(
+    node: Node, name: str, default: bool, description: str, *, read_only: bool = False
+) -> bool:
     """Declare a boolean parameter."""
     desc = ParameterDescriptor(description=description, read_only=read_only)
     return bool(node.declare_parameter(name, bool(default), desc).value)
 
 
-def reject_parameters(validators: dict[str, Callable[[Any], str | None]]) -> Callable[[list[Any]], SetParametersResult]:
+def reject_parameters(
+    validators: dict[str, Callable[[Any], str | None]],
+) -> Callable[[list[Any]], SetParametersResult]:
     """A set-parameters callback running ``validators[name](value)`` -> error text or None."""
 
     def callback(params: list[Any]) -> SetParametersResult:
@@ -154,28 +184,106 @@ def camera_parameters(node: Node, *, robot_width_mm: float = 1.0, fps: float = 3
     d = DEFAULT_CAMERA
     f, i = float_param, int_param
     return CameraSpec(
-        width_px=i(node, "width_px", d.width_px, "image width, px", low=16, high=10000, read_only=True),
-        height_px=i(node, "height_px", d.height_px, "image height, px", low=16, high=10000, read_only=True),
+        width_px=i(
+            node, "width_px", d.width_px, "image width, px", low=16, high=10000, read_only=True
+        ),
+        height_px=i(
+            node, "height_px", d.height_px, "image height, px", low=16, high=10000, read_only=True
+        ),
         fps=fps,
-        px_per_mm=f(node, "px_per_mm", d.px_per_mm, "scale in the robot plane, px/mm", low=1e-3, high=1000.0,
-                    read_only=True),
-        base_u_px=f(node, "base_u_px", d.base_u_px, "column of the clamp exit, px", low=0.0, high=10000.0,
-                    read_only=True),
-        base_v_px=f(node, "base_v_px", d.base_v_px, "row of the clamp exit, px", low=0.0, high=10000.0,
-                    read_only=True),
-        focal_px=f(node, "focal_px", d.focal_px, "pinhole focal length, px", low=1e-3, high=1e6, read_only=True),
-        robot_width_mm=f(node, "robot_width_mm", robot_width_mm, "in-plane width of the robot, mm",
-                         low=1e-3, high=10.0, read_only=True),
-        clamp_length_mm=f(node, "clamp_length_mm", d.clamp_length_mm, "clamped length drawn below the exit, mm",
-                          low=0.0, high=100.0, read_only=True),
-        clamp_block_width_mm=f(node, "clamp_block_width_mm", d.clamp_block_width_mm, "clamp block width, mm",
-                               low=1e-3, high=100.0, read_only=True),
-        clamp_block_length_mm=f(node, "clamp_block_length_mm", d.clamp_block_length_mm, "clamp block length, mm",
-                                low=1e-3, high=100.0, read_only=True),
-        background_grey=i(node, "background_grey", d.background_grey, "background grey level", low=0, high=255,
-                          read_only=True),
-        robot_grey=i(node, "robot_grey", d.robot_grey, "robot grey level", low=0, high=255, read_only=True),
-        clamp_grey=i(node, "clamp_grey", d.clamp_grey, "clamp block grey level", low=0, high=255, read_only=True),
+        px_per_mm=f(
+            node,
+            "px_per_mm",
+            d.px_per_mm,
+            "scale in the robot plane, px/mm",
+            low=1e-3,
+            high=1000.0,
+            read_only=True,
+        ),
+        base_u_px=f(
+            node,
+            "base_u_px",
+            d.base_u_px,
+            "column of the clamp exit, px",
+            low=0.0,
+            high=10000.0,
+            read_only=True,
+        ),
+        base_v_px=f(
+            node,
+            "base_v_px",
+            d.base_v_px,
+            "row of the clamp exit, px",
+            low=0.0,
+            high=10000.0,
+            read_only=True,
+        ),
+        focal_px=f(
+            node,
+            "focal_px",
+            d.focal_px,
+            "pinhole focal length, px",
+            low=1e-3,
+            high=1e6,
+            read_only=True,
+        ),
+        robot_width_mm=f(
+            node,
+            "robot_width_mm",
+            robot_width_mm,
+            "in-plane width of the robot, mm",
+            low=1e-3,
+            high=10.0,
+            read_only=True,
+        ),
+        clamp_length_mm=f(
+            node,
+            "clamp_length_mm",
+            d.clamp_length_mm,
+            "clamped length drawn below the exit, mm",
+            low=0.0,
+            high=100.0,
+            read_only=True,
+        ),
+        clamp_block_width_mm=f(
+            node,
+            "clamp_block_width_mm",
+            d.clamp_block_width_mm,
+            "clamp block width, mm",
+            low=1e-3,
+            high=100.0,
+            read_only=True,
+        ),
+        clamp_block_length_mm=f(
+            node,
+            "clamp_block_length_mm",
+            d.clamp_block_length_mm,
+            "clamp block length, mm",
+            low=1e-3,
+            high=100.0,
+            read_only=True,
+        ),
+        background_grey=i(
+            node,
+            "background_grey",
+            d.background_grey,
+            "background grey level",
+            low=0,
+            high=255,
+            read_only=True,
+        ),
+        robot_grey=i(
+            node, "robot_grey", d.robot_grey, "robot grey level", low=0, high=255, read_only=True
+        ),
+        clamp_grey=i(
+            node,
+            "clamp_grey",
+            d.clamp_grey,
+            "clamp block grey level",
+            low=0,
+            high=255,
+            read_only=True,
+        ),
     )
 
 

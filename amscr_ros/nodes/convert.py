@@ -3,15 +3,15 @@
 Angles in rad, fields in A/m, currents in A, positions in m (Posture) or mm
 (TipMeasurement), as the .msg files say.
 """
+
 from __future__ import annotations
 
 from typing import Any
 
 import numpy as np
+from amscr_msgs.msg import CoilCurrents, FieldRequest, FieldState, Posture, TipMeasurement
 from builtin_interfaces.msg import Time
 from numpy.typing import NDArray
-
-from amscr_msgs.msg import CoilCurrents, FieldRequest, FieldState, Posture, TipMeasurement
 
 Array = NDArray[np.float64]
 
@@ -26,7 +26,9 @@ def ns_from_stamp(stamp: Time) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
-def field_request(magnitude_a_per_m: float, direction_rad: float, stamp: Time, frame_id: str = "rig") -> FieldRequest:
+def field_request(
+    magnitude_a_per_m: float, direction_rad: float, stamp: Time, frame_id: str = "rig"
+) -> FieldRequest:
     msg = FieldRequest()
     msg.header.stamp = stamp
     msg.header.frame_id = frame_id
@@ -35,12 +37,19 @@ def field_request(magnitude_a_per_m: float, direction_rad: float, stamp: Time, f
     return msg
 
 
-def field_state(field_a_per_m: Array, magnitude: float, direction_rad: float, stamp: Time,
-                frame_id: str = "rig") -> FieldState:
+def field_state(
+    field_a_per_m: Array,
+    magnitude: float,
+    direction_rad: float,
+    stamp: Time,
+    frame_id: str = "rig",
+) -> FieldState:
     msg = FieldState()
     msg.header.stamp = stamp
     msg.header.frame_id = frame_id
-    msg.field_a_per_m.x, msg.field_a_per_m.y, msg.field_a_per_m.z = (float(v) for v in field_a_per_m)
+    msg.field_a_per_m.x, msg.field_a_per_m.y, msg.field_a_per_m.z = (
+        float(v) for v in field_a_per_m
+    )
     msg.magnitude_a_per_m = float(magnitude)
     msg.direction_rad = float(direction_rad)
     return msg
@@ -94,7 +103,9 @@ def posture(
 
 def posture_shape(msg: Posture) -> Array:
     """(k, 2) centreline points (m) of a Posture."""
-    return np.column_stack([np.asarray(msg.shape_x_m, dtype=np.float64), np.asarray(msg.shape_y_m, dtype=np.float64)])
+    return np.column_stack(
+        [np.asarray(msg.shape_x_m, dtype=np.float64), np.asarray(msg.shape_y_m, dtype=np.float64)]
+    )
 
 
 def line_strip_marker(
@@ -160,7 +171,16 @@ def tip_measurement(result: Any, header: Any) -> TipMeasurement:
 
 
 # ------------------------------------------------------------------------ camera
-_IMAGE_CHANNELS = {"mono8": 1, "8UC1": 1, "bgr8": 3, "rgb8": 3, "8UC3": 3, "bgra8": 4, "rgba8": 4, "8UC4": 4}
+_IMAGE_CHANNELS = {
+    "mono8": 1,
+    "8UC1": 1,
+    "bgr8": 3,
+    "rgb8": 3,
+    "8UC3": 3,
+    "bgra8": 4,
+    "rgba8": 4,
+    "8UC4": 4,
+}
 """8-bit encodings the tracker can read, with their channel counts (sensor_msgs/image_encodings)."""
 
 
@@ -220,9 +240,15 @@ def compressed_image_array(msg: Any) -> tuple[NDArray[np.uint8] | None, str]:
     try:
         img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
     except cv2.error as err:  # corrupt headers can raise instead of returning None
-        return None, f"compressed image (format {str(msg.format)!r}) failed to decode: {str(err).strip()}"
+        return (
+            None,
+            f"compressed image (format {str(msg.format)!r}) failed to decode: {str(err).strip()}",
+        )
     if img is None:
-        return None, f"compressed image (format {str(msg.format)!r}, {buf.size} B) failed to decode"
+        return (
+            None,
+            f"compressed image (format {str(msg.format)!r}, {buf.size} B) failed to decode",
+        )
     if img.dtype != np.uint8:
         return None, f"compressed image decodes to {img.dtype}, expected 8-bit"
     return img, ""

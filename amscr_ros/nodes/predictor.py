@@ -33,19 +33,21 @@ field_topic (read-only, ``/field/applied``; ``/field/request`` also allowed).
 publish_margin (false; may change at run time): compute the stability margin (one
 eigen-solve per message).
 """
+
 from __future__ import annotations
 
 import math
 import threading
 import time
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
+from amscr_msgs.msg import FieldRequest, FieldState, Posture
 from rclpy.node import Node
 from visualization_msgs.msg import Marker
 
-from amscr_msgs.msg import FieldRequest, FieldState, Posture
 from amscr_ros.bags import topics
 from amscr_ros.errors import InputError
 from amscr_ros.model import branches
@@ -56,7 +58,10 @@ from amscr_ros.rig.robot_config import load_robot
 NODE_NAME = "predictor"
 FRAME_ID = "rig"
 
-FIELD_TOPICS: dict[str, type] = {topics.FIELD_APPLIED: FieldState, topics.FIELD_REQUEST: FieldRequest}
+FIELD_TOPICS: dict[str, type] = {
+    topics.FIELD_APPLIED: FieldState,
+    topics.FIELD_REQUEST: FieldRequest,
+}
 """Topics the predictor may follow, with their message types."""
 
 MARKER_WIDTH_M = 1e-3
@@ -83,17 +88,27 @@ class PredictorNode(Node):
     def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         log = self.get_logger()
-        robot_name = common.str_param(self, "robot", "conventional", "robot: a name in config/robots or a YAML path")
+        robot_name = common.str_param(
+            self, "robot", "conventional", "robot: a name in config/robots or a YAML path"
+        )
         self.robot = load_robot(robot_name)
         magnitude = common.float_param(
-            self, "table_magnitude_a_per_m", self.robot.params.field_a_per_m,
+            self,
+            "table_magnitude_a_per_m",
+            self.robot.params.field_a_per_m,
             "field magnitude of the branch table, A/m (default: the robot's working field)",
-            low=0.0, high=1e6, read_only=True,
+            low=0.0,
+            high=1e6,
+            read_only=True,
         )
         if not (math.isfinite(magnitude) and magnitude > 0.0):
-            raise PredictorConfigError(f"parameter table_magnitude_a_per_m must be > 0 A/m, got {magnitude!r}")
+            raise PredictorConfigError(
+                f"parameter table_magnitude_a_per_m must be > 0 A/m, got {magnitude!r}"
+            )
         field_topic = common.str_param(
-            self, "field_topic", topics.FIELD_APPLIED,
+            self,
+            "field_topic",
+            topics.FIELD_APPLIED,
             f"field to follow: {topics.FIELD_APPLIED} (FieldState) or {topics.FIELD_REQUEST} (FieldRequest)",
         )
         if field_topic not in FIELD_TOPICS:
@@ -101,7 +116,10 @@ class PredictorNode(Node):
                 f"parameter field_topic must be one of {', '.join(FIELD_TOPICS)}, got {field_topic!r}"
             )
         self._publish_margin = common.bool_param(
-            self, "publish_margin", False, "compute the stability margin of each posture (one eigen-solve)",
+            self,
+            "publish_margin",
+            False,
+            "compute the stability margin of each posture (one eigen-solve)",
         )
         self.add_on_set_parameters_callback(common.reject_parameters({"publish_margin": _boolean}))
         self.add_post_set_parameters_callback(self._on_parameters_set)
@@ -121,10 +139,15 @@ class PredictorNode(Node):
             source = f"computed (not cached: {path.parent} is not writable)"
         self.table = table
         self.predictor = branches.BranchPredictor(self.robot, table=table)
-        folds = ("periodic, no folds" if table.periodic else
-                 f"folds at {math.degrees(table.fold_minus_rad):.2f} / {math.degrees(table.fold_plus_rad):.2f} deg")
-        log.info(f"branch table of {self.robot.name} at {magnitude:g} A/m {source} in {elapsed * 1e3:.1f} ms "
-                 f"({table.phi_rad.size} points, {folds})")
+        folds = (
+            "periodic, no folds"
+            if table.periodic
+            else f"folds at {math.degrees(table.fold_minus_rad):.2f} / {math.degrees(table.fold_plus_rad):.2f} deg"
+        )
+        log.info(
+            f"branch table of {self.robot.name} at {magnitude:g} A/m {source} in {elapsed * 1e3:.1f} ms "
+            f"({table.phi_rad.size} points, {folds})"
+        )
 
         self._lock = threading.Lock()  # the predictor is stateful: one update at a time
         self._closed = False
@@ -134,11 +157,15 @@ class PredictorNode(Node):
         self._compute_ns = np.zeros(_TIMING_WINDOW, dtype=np.int64)
         self._marker: Marker | None = None
 
-        self._pub_posture = self.create_publisher(Posture, topics.PREDICTED_POSTURE,
-                                                  common.qos_for(topics.PREDICTED_POSTURE))
-        self._pub_marker = self.create_publisher(Marker, topics.PREDICTOR_MARKER,
-                                                 common.qos_for(topics.PREDICTOR_MARKER))
-        self.create_subscription(FIELD_TOPICS[field_topic], field_topic, self._on_field, common.INPUT_QOS)
+        self._pub_posture = self.create_publisher(
+            Posture, topics.PREDICTED_POSTURE, common.qos_for(topics.PREDICTED_POSTURE)
+        )
+        self._pub_marker = self.create_publisher(
+            Marker, topics.PREDICTOR_MARKER, common.qos_for(topics.PREDICTOR_MARKER)
+        )
+        self.create_subscription(
+            FIELD_TOPICS[field_topic], field_topic, self._on_field, common.INPUT_QOS
+        )
         log.info(f"predicting {self.robot.describe()} from {field_topic}")
 
     # -- callbacks --------------------------------------------------------------------
@@ -172,15 +199,28 @@ class PredictorNode(Node):
             stamp = self.get_clock().now().to_msg()
         shape = self.robot.shape(pred.theta)
         posture = convert.posture(
-            pred.theta, shape, stamp=stamp, branch=pred.branch, stable=pred.stable, margin=margin,
-            magnitude_a_per_m=magnitude, direction_rad=direction, snapped=snapped, frame_id=FRAME_ID,
+            pred.theta,
+            shape,
+            stamp=stamp,
+            branch=pred.branch,
+            stable=pred.stable,
+            margin=margin,
+            magnitude_a_per_m=magnitude,
+            direction_rad=direction,
+            snapped=snapped,
+            frame_id=FRAME_ID,
         )
         common.publish(self, self._pub_posture, posture)
         # one Marker reused (publish serializes it at once; the subscription's callback
         # group is mutually exclusive, so this never runs twice at a time)
         self._marker = convert.line_strip_marker(
-            shape, stamp=stamp, frame_id=FRAME_ID, ns=NODE_NAME, width_m=MARKER_WIDTH_M,
-            rgba=MARKER_SNAPPED_RGBA if snapped else MARKER_RGBA, out=self._marker,
+            shape,
+            stamp=stamp,
+            frame_id=FRAME_ID,
+            ns=NODE_NAME,
+            width_m=MARKER_WIDTH_M,
+            rgba=MARKER_SNAPPED_RGBA if snapped else MARKER_RGBA,
+            out=self._marker,
         )
         common.publish(self, self._pub_marker, self._marker)
 
@@ -203,8 +243,11 @@ class PredictorNode(Node):
                 return
             self._closed = True
         times = self.compute_times_us()
-        timing = (f", compute median {np.median(times):.0f} us, max {np.max(times):.0f} us"
-                  if times.size else "")
+        timing = (
+            f", compute median {np.median(times):.0f} us, max {np.max(times):.0f} us"
+            if times.size
+            else ""
+        )
         self.get_logger().info(
             f"predictor shut down: {self._count} fields, {self._snaps} snaps, {self._rejected} rejected{timing}"
         )

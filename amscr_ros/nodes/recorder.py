@@ -40,6 +40,7 @@ true); output_dir ("bags/"), bag_name (""), compression ("none" or "zstd") and
 flush_period_s (1.0 s) may change at run time and apply to the next bag (flush_period_s
 at once).
 """
+
 from __future__ import annotations
 
 import importlib
@@ -47,10 +48,11 @@ import math
 import signal
 import threading
 import time
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from types import FrameType
-from typing import Any, Iterator, Sequence
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor
@@ -113,28 +115,59 @@ class RecorderNode(Node):
     def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         names = self.declare_parameter(
-            "topics", [spec.name for spec in DEFAULT_TOPICS],
-            ParameterDescriptor(description="topics to record (names from amscr_ros.bags.topics)", read_only=True),
+            "topics",
+            [spec.name for spec in DEFAULT_TOPICS],
+            ParameterDescriptor(
+                description="topics to record (names from amscr_ros.bags.topics)", read_only=True
+            ),
         ).value
         self.specs = resolve_topics(list(names))
-        self._autostart = common.bool_param(self, "autostart", True, "open a bag at start (else call ~/start)",
-                                            read_only=True)
-        common.str_param(self, "output_dir", "bags/", "folder of the bags (relative: to the working directory)",
-                         read_only=False)
-        common.str_param(self, "bag_name", "", "bag folder name; empty: amscr_<YYYYmmdd_HHMMSS>", read_only=False)
-        common.str_param(self, "compression", "none", "MCAP chunk compression: none or zstd", read_only=False)
-        for name, check in (("compression", _check_compression), ("output_dir", _check_nonempty),
-                            ("bag_name", _check_bag_name)):
+        self._autostart = common.bool_param(
+            self, "autostart", True, "open a bag at start (else call ~/start)", read_only=True
+        )
+        common.str_param(
+            self,
+            "output_dir",
+            "bags/",
+            "folder of the bags (relative: to the working directory)",
+            read_only=False,
+        )
+        common.str_param(
+            self,
+            "bag_name",
+            "",
+            "bag folder name; empty: amscr_<YYYYmmdd_HHMMSS>",
+            read_only=False,
+        )
+        common.str_param(
+            self, "compression", "none", "MCAP chunk compression: none or zstd", read_only=False
+        )
+        for name, check in (
+            ("compression", _check_compression),
+            ("output_dir", _check_nonempty),
+            ("bag_name", _check_bag_name),
+        ):
             err = check(self.get_parameter(name).value)
             if err:
                 raise RecorderConfigError(f"parameter {name}: {err}")
-        flush = common.float_param(self, "flush_period_s", 1.0,
-                                   "write the open chunk to disk this often (bounds what a crash loses), s",
-                                   low=0.01, high=3600.0)
-        self.add_on_set_parameters_callback(common.reject_parameters({
-            "compression": _check_compression, "flush_period_s": _check_period,
-            "output_dir": _check_nonempty, "bag_name": _check_bag_name,
-        }))
+        flush = common.float_param(
+            self,
+            "flush_period_s",
+            1.0,
+            "write the open chunk to disk this often (bounds what a crash loses), s",
+            low=0.01,
+            high=3600.0,
+        )
+        self.add_on_set_parameters_callback(
+            common.reject_parameters(
+                {
+                    "compression": _check_compression,
+                    "flush_period_s": _check_period,
+                    "output_dir": _check_nonempty,
+                    "bag_name": _check_bag_name,
+                }
+            )
+        )
         self.add_post_set_parameters_callback(self._on_parameters_set)
 
         self._lock = threading.Lock()  # the writer swap vs. the subscription callbacks
@@ -144,19 +177,31 @@ class RecorderNode(Node):
         self._last_bag: Path | None = None
         self._last_counts: dict[str, int] = {}
         clock = self.get_clock()
-        for spec in self.specs:  # (the node keeps its entities; rclpy's Node owns _subscriptions, _services)
-            self.create_subscription(message_class(spec.msgtype), spec.name, self._writer_callback(spec.name, clock),
-                                     common.qos_for(spec.name), raw=True)
+        for spec in (
+            self.specs
+        ):  # (the node keeps its entities; rclpy's Node owns _subscriptions, _services)
+            self.create_subscription(
+                message_class(spec.msgtype),
+                spec.name,
+                self._writer_callback(spec.name, clock),
+                common.qos_for(spec.name),
+                raw=True,
+            )
         self.create_service(Trigger, "~/start", self._on_start)
         self.create_service(Trigger, "~/stop", self._on_stop)
-        self._pub_diag = self.create_publisher(DiagnosticArray, topic_table.DIAGNOSTICS,
-                                               common.qos_for(topic_table.DIAGNOSTICS))
+        self._pub_diag = self.create_publisher(
+            DiagnosticArray, topic_table.DIAGNOSTICS, common.qos_for(topic_table.DIAGNOSTICS)
+        )
         self._flush_timer = self.create_timer(flush, self._on_flush)
         self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._on_diagnostics)
-        self.get_logger().info(f"recorder on {len(self.specs)} topics: {', '.join(s.name for s in self.specs)}")
+        self.get_logger().info(
+            f"recorder on {len(self.specs)} topics: {', '.join(s.name for s in self.specs)}"
+        )
         # autostart from the first spin, not here: a bag is only ever open while the node
         # spins, so a signal during construction cannot leave it unfinished
-        self._autostart_timer = self.create_timer(0.0, self._on_autostart) if self._autostart else None
+        self._autostart_timer = (
+            self.create_timer(0.0, self._on_autostart) if self._autostart else None
+        )
 
     # -- recording --------------------------------------------------------------------
     @property
@@ -194,7 +239,9 @@ class RecorderNode(Node):
             compression = self.get_parameter("compression").value
             with INTERRUPTS.held():  # a signal now would lose the writer before it is stored
                 self._writer = BagWriter(
-                    path, topics=self.specs, compression=None if compression == "none" else compression,
+                    path,
+                    topics=self.specs,
+                    compression=None if compression == "none" else compression,
                     custom_data={"recorded_by": f"amscr_ros {self.get_fully_qualified_name()}"},
                 )
             self._started_ns = self.get_clock().now().nanoseconds
@@ -271,7 +318,9 @@ class RecorderNode(Node):
             self.get_logger().warning(f"service ~/stop refused: {response.message}")
         else:
             response.success = True
-            response.message = f"bag {path}: {sum(counts.values())} messages on {len(counts)} topics"
+            response.message = (
+                f"bag {path}: {sum(counts.values())} messages on {len(counts)} topics"
+            )
         return response
 
     def _on_autostart(self) -> None:
@@ -300,8 +349,10 @@ class RecorderNode(Node):
         path, counts = self.bag_path, self.counts()
         st.level = DiagnosticStatus.OK
         st.message = f"recording to {path}" if self.recording else "idle"
-        st.values = [KeyValue(key="bag", value=str(path or "")),
-                     KeyValue(key="messages", value=str(sum(counts.values())))]
+        st.values = [
+            KeyValue(key="bag", value=str(path or "")),
+            KeyValue(key="messages", value=str(sum(counts.values()))),
+        ]
         st.values += [KeyValue(key=name, value=str(n)) for name, n in counts.items()]
         msg = DiagnosticArray(status=[st])
         msg.header.stamp = self.get_clock().now().to_msg()
@@ -324,7 +375,11 @@ class RecorderNode(Node):
 
 
 def _check_compression(value: Any) -> str | None:
-    return None if value in COMPRESSIONS else f"must be one of {', '.join(COMPRESSIONS)}, got {value!r}"
+    return (
+        None
+        if value in COMPRESSIONS
+        else f"must be one of {', '.join(COMPRESSIONS)}, got {value!r}"
+    )
 
 
 def _check_period(value: Any) -> str | None:
@@ -389,7 +444,15 @@ def main(args: Sequence[str] | None = None) -> int:
     return common.run_node(RecorderNode, args)
 
 
-__all__ = ["DeferredInterrupt", "INTERRUPTS", "RecorderConfigError", "RecorderNode", "main", "message_class", "resolve_topics"]
+__all__ = [
+    "DeferredInterrupt",
+    "INTERRUPTS",
+    "RecorderConfigError",
+    "RecorderNode",
+    "main",
+    "message_class",
+    "resolve_topics",
+]
 
 if __name__ == "__main__":
     raise SystemExit(main())

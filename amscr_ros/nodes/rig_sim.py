@@ -34,16 +34,18 @@ thickness), clamp_length_mm, clamp_block_width_mm, clamp_block_length_mm,
 background_grey, robot_grey, clamp_grey (see :class:`amscr_ros.rig.camera.CameraSpec`;
 the tracker's geometry parameters must match). At run time: fps, plant_rate_hz.
 """
+
 from __future__ import annotations
 
 import math
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
+from amscr_msgs.msg import CoilCurrents, Posture
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 
-from amscr_msgs.msg import CoilCurrents, Posture
 from amscr_ros.bags import topics
 from amscr_ros.nodes import common, convert
 from amscr_ros.rig.backend import SimulatedCoilBackend
@@ -73,17 +75,35 @@ class RigSimNode(Node):
 
     def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        robot_name = common.str_param(self, "robot", "conventional", "robot: a name in config/robots or a YAML path")
-        scene_name = common.str_param(self, "scene", "ideal", "scene of the simulated rig (name or YAML path)")
-        rig_path = common.str_param(self, "rig_config", "",
-                                    "rig calibration (YAML) for the model K; empty: the package's config/rig.yaml")
-        fps = common.float_param(self, "fps", DEFAULT_CAMERA.fps, "camera frame rate, 1/s", low=0.1, high=1000.0)
-        plant_rate = common.float_param(self, "plant_rate_hz", 100.0,
-                                        "rate of robot updates and /rig/true_posture, Hz", low=1.0, high=2000.0)
+        robot_name = common.str_param(
+            self, "robot", "conventional", "robot: a name in config/robots or a YAML path"
+        )
+        scene_name = common.str_param(
+            self, "scene", "ideal", "scene of the simulated rig (name or YAML path)"
+        )
+        rig_path = common.str_param(
+            self,
+            "rig_config",
+            "",
+            "rig calibration (YAML) for the model K; empty: the package's config/rig.yaml",
+        )
+        fps = common.float_param(
+            self, "fps", DEFAULT_CAMERA.fps, "camera frame rate, 1/s", low=0.1, high=1000.0
+        )
+        plant_rate = common.float_param(
+            self,
+            "plant_rate_hz",
+            100.0,
+            "rate of robot updates and /rig/true_posture, Hz",
+            low=1.0,
+            high=2000.0,
+        )
         robot = load_robot(robot_name)
         self.scene = load_scene(scene_name)
         rig = load_rig_config(rig_path or None)
-        self.camera = common.camera_parameters(self, robot_width_mm=robot.params.thickness_m * 1e3, fps=fps)
+        self.camera = common.camera_parameters(
+            self, robot_width_mm=robot.params.thickness_m * 1e3, fps=fps
+        )
 
         coils = SimulatedCoilBackend(scene=self.scene, calibration=rig.calibration)
         self.k_true = np.array(coils.k_true, dtype=np.float64)
@@ -91,20 +111,34 @@ class RigSimNode(Node):
         self.plant = RobotPlant(robot, scene=self.scene)
         self._camera_effects = self.scene.effects_in("camera")
         self._camera_rng = self.scene.rng(CAMERA_RNG_STREAM)
-        self._info = camera_info(self.camera, distortion=distortion_coefficients(self._camera_effects))
+        self._info = camera_info(
+            self.camera, distortion=distortion_coefficients(self._camera_effects)
+        )
         self._field = np.zeros(3)
         self._currents_seen = 0
         self._closed = False
         self._t0_ns = self.get_clock().now().nanoseconds
 
-        self.add_on_set_parameters_callback(common.reject_parameters({"fps": _positive, "plant_rate_hz": _positive}))
+        self.add_on_set_parameters_callback(
+            common.reject_parameters({"fps": _positive, "plant_rate_hz": _positive})
+        )
         self.add_post_set_parameters_callback(self._on_parameters_set)
 
-        self._pub_posture = self.create_publisher(Posture, topics.TRUE_POSTURE, common.qos_for(topics.TRUE_POSTURE))
-        self._pub_image = self.create_publisher(Image, topics.CAMERA_IMAGE, common.qos_for(topics.CAMERA_IMAGE))
-        self._pub_info = self.create_publisher(CameraInfo, topics.CAMERA_INFO, common.qos_for(topics.CAMERA_INFO))
-        self.create_subscription(CoilCurrents, topics.COIL_CURRENTS, self._on_currents,
-                                 common.qos_for(topics.COIL_CURRENTS))
+        self._pub_posture = self.create_publisher(
+            Posture, topics.TRUE_POSTURE, common.qos_for(topics.TRUE_POSTURE)
+        )
+        self._pub_image = self.create_publisher(
+            Image, topics.CAMERA_IMAGE, common.qos_for(topics.CAMERA_IMAGE)
+        )
+        self._pub_info = self.create_publisher(
+            CameraInfo, topics.CAMERA_INFO, common.qos_for(topics.CAMERA_INFO)
+        )
+        self.create_subscription(
+            CoilCurrents,
+            topics.COIL_CURRENTS,
+            self._on_currents,
+            common.qos_for(topics.COIL_CURRENTS),
+        )
         self._plant_timer = self.create_timer(1.0 / plant_rate, self._on_plant)
         self._camera_timer = self.create_timer(1.0 / fps, self._on_camera)
         self.get_logger().info(
@@ -124,8 +158,10 @@ class RigSimNode(Node):
             return
         currents = np.asarray(msg.measured_a, dtype=np.float64)
         if currents.shape != (3,) or not np.all(np.isfinite(currents)):
-            self.get_logger().warning(f"ignoring coil currents {currents.tolist()}: not 3 finite numbers",
-                                      throttle_duration_sec=1.0)
+            self.get_logger().warning(
+                f"ignoring coil currents {currents.tolist()}: not 3 finite numbers",
+                throttle_duration_sec=1.0,
+            )
             return
         self._field = self.k_true @ currents
         self._currents_seen += 1
@@ -139,13 +175,24 @@ class RigSimNode(Node):
         except Exception as err:  # noqa: BLE001 - keep the last posture, keep the rig running
             self.get_logger().error(
                 f"plant update failed for the field {self._field.tolist()} A/m: {type(err).__name__}: {err}",
-                throttle_duration_sec=1.0)
+                throttle_duration_sec=1.0,
+            )
             return
-        common.publish(self, self._pub_posture, convert.posture(
-            state.theta, state.shape_xy_m, stamp=now.to_msg(), branch=state.branch,
-            stable=state.stable, margin=state.margin, magnitude_a_per_m=state.magnitude,
-            direction_rad=state.phi, snapped=state.snapped,
-        ))
+        common.publish(
+            self,
+            self._pub_posture,
+            convert.posture(
+                state.theta,
+                state.shape_xy_m,
+                stamp=now.to_msg(),
+                branch=state.branch,
+                stable=state.stable,
+                margin=state.margin,
+                magnitude_a_per_m=state.magnitude,
+                direction_rad=state.phi,
+                snapped=state.snapped,
+            ),
+        )
 
     def _on_camera(self) -> None:
         if self._closed:
@@ -156,10 +203,17 @@ class RigSimNode(Node):
         shape = self.plant.rod.smooth_shape(self.plant.state.theta)
         try:
             frame = render_robot(shape, self.camera)
-            frame = apply_camera_effects(frame, self._camera_effects, self._camera_rng,
-                                         (now.nanoseconds - self._t0_ns) * 1e-9, camera=self.camera)
+            frame = apply_camera_effects(
+                frame,
+                self._camera_effects,
+                self._camera_rng,
+                (now.nanoseconds - self._t0_ns) * 1e-9,
+                camera=self.camera,
+            )
         except Exception as err:  # noqa: BLE001 - a failed frame must not stop the simulated rig
-            self.get_logger().error(f"camera frame failed: {type(err).__name__}: {err}", throttle_duration_sec=1.0)
+            self.get_logger().error(
+                f"camera frame failed: {type(err).__name__}: {err}", throttle_duration_sec=1.0
+            )
             return
         if frame is None:  # dropped
             return

@@ -25,22 +25,24 @@ experiment (required): a name in config/experiments or a YAML path. rate_hz (100
 record (true), start_delay_s (1.0), enable_driver (true), service_timeout_s (5.0),
 stop_delay_s (0.5).
 """
+
 from __future__ import annotations
 
 import math
 import signal
 import threading
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from types import FrameType
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import rclpy.signals
+from amscr_msgs.msg import ExperimentEvent, FieldRequest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
-from amscr_msgs.msg import ExperimentEvent, FieldRequest
 from amscr_ros.bags import topics
 from amscr_ros.errors import InputError
 from amscr_ros.nodes import common, convert
@@ -72,8 +74,10 @@ class SweepSummary:
     def describe(self) -> str:
         state = "completed" if self.completed else "ABORTED"
         rate = self.requests / self.elapsed_s if self.elapsed_s > 0 else 0.0
-        return (f"sweep {self.experiment!r} {state}: {self.elapsed_s:.2f} s of {self.planned_s:.2f} s planned, "
-                f"{self.phases} phases, {self.requests} field requests ({rate:.0f} Hz); recording: {self.recording}")
+        return (
+            f"sweep {self.experiment!r} {state}: {self.elapsed_s:.2f} s of {self.planned_s:.2f} s planned, "
+            f"{self.phases} phases, {self.requests} field requests ({rate:.0f} Hz); recording: {self.recording}"
+        )
 
 
 class _Call:
@@ -122,31 +126,74 @@ class SweepNode(Node):
         Passed to :class:`rclpy.node.Node` (e.g. ``parameter_overrides``, ``context``).
     """
 
-    def __init__(self, node_name: str = NODE_NAME, *, on_finished: Callable[[SweepNode], None] | None = None,
-                 **kwargs: Any) -> None:
+    def __init__(
+        self,
+        node_name: str = NODE_NAME,
+        *,
+        on_finished: Callable[[SweepNode], None] | None = None,
+        **kwargs: Any,
+    ) -> None:
         super().__init__(node_name, **kwargs)
-        name = common.str_param(self, "experiment", "", "experiment: a name in config/experiments or a YAML path")
+        name = common.str_param(
+            self, "experiment", "", "experiment: a name in config/experiments or a YAML path"
+        )
         if not name:
-            raise SweepConfigError("parameter experiment is required (a name in config/experiments or a YAML path)")
+            raise SweepConfigError(
+                "parameter experiment is required (a name in config/experiments or a YAML path)"
+            )
         self.experiment: Experiment = load_experiment(name)
-        self._rate_hz = common.float_param(self, "rate_hz", 100.0, "field requests per second along the plan, Hz",
-                                           low=1.0, high=1000.0, read_only=True)
-        self._record = common.bool_param(self, "record", True, "start and stop the recorder", read_only=True)
-        self._start_delay_s = common.float_param(self, "start_delay_s", 1.0, "wait before starting (graph), s",
-                                                 low=0.0, high=600.0, read_only=True)
-        self._enable_driver = common.bool_param(self, "enable_driver", True, f"call {DRIVER_ENABLE} at start",
-                                                read_only=True)
-        self._service_timeout_s = common.float_param(self, "service_timeout_s", 5.0,
-                                                     "how long to wait for each service, s",
-                                                     low=0.0, high=600.0, read_only=True)
-        self._stop_delay_s = common.float_param(self, "stop_delay_s", 0.5,
-                                                "hold after the end before stopping the recording, s",
-                                                low=0.0, high=60.0, read_only=True)
-        for pname, value, low in (("rate_hz", self._rate_hz, 1.0), ("start_delay_s", self._start_delay_s, 0.0),
-                                  ("service_timeout_s", self._service_timeout_s, 0.0),
-                                  ("stop_delay_s", self._stop_delay_s, 0.0)):
+        self._rate_hz = common.float_param(
+            self,
+            "rate_hz",
+            100.0,
+            "field requests per second along the plan, Hz",
+            low=1.0,
+            high=1000.0,
+            read_only=True,
+        )
+        self._record = common.bool_param(
+            self, "record", True, "start and stop the recorder", read_only=True
+        )
+        self._start_delay_s = common.float_param(
+            self,
+            "start_delay_s",
+            1.0,
+            "wait before starting (graph), s",
+            low=0.0,
+            high=600.0,
+            read_only=True,
+        )
+        self._enable_driver = common.bool_param(
+            self, "enable_driver", True, f"call {DRIVER_ENABLE} at start", read_only=True
+        )
+        self._service_timeout_s = common.float_param(
+            self,
+            "service_timeout_s",
+            5.0,
+            "how long to wait for each service, s",
+            low=0.0,
+            high=600.0,
+            read_only=True,
+        )
+        self._stop_delay_s = common.float_param(
+            self,
+            "stop_delay_s",
+            0.5,
+            "hold after the end before stopping the recording, s",
+            low=0.0,
+            high=60.0,
+            read_only=True,
+        )
+        for pname, value, low in (
+            ("rate_hz", self._rate_hz, 1.0),
+            ("start_delay_s", self._start_delay_s, 0.0),
+            ("service_timeout_s", self._service_timeout_s, 0.0),
+            ("stop_delay_s", self._stop_delay_s, 0.0),
+        ):
             if not (math.isfinite(value) and value >= low):
-                raise SweepConfigError(f"parameter {pname} must be a finite number >= {low:g}, got {value!r}")
+                raise SweepConfigError(
+                    f"parameter {pname} must be a finite number >= {low:g}, got {value!r}"
+                )
 
         self.segments: list[Segment] = self.experiment.segments()
         self._steps_per_repeat = len(self.experiment.steps)
@@ -165,10 +212,12 @@ class SweepNode(Node):
         self.summary: SweepSummary | None = None
         self.finished = threading.Event()
 
-        self._pub_request = self.create_publisher(FieldRequest, topics.FIELD_REQUEST,
-                                                  common.qos_for(topics.FIELD_REQUEST))
-        self._pub_event = self.create_publisher(ExperimentEvent, topics.EXPERIMENT_EVENTS,
-                                                common.qos_for(topics.EXPERIMENT_EVENTS))
+        self._pub_request = self.create_publisher(
+            FieldRequest, topics.FIELD_REQUEST, common.qos_for(topics.FIELD_REQUEST)
+        )
+        self._pub_event = self.create_publisher(
+            ExperimentEvent, topics.EXPERIMENT_EVENTS, common.qos_for(topics.EXPERIMENT_EVENTS)
+        )
         # clients now, so that the services are discovered during the start delay
         wanted = [RECORDER_START, RECORDER_STOP] if self._record else []
         wanted += [DRIVER_ENABLE] if self._enable_driver else []
@@ -207,10 +256,17 @@ class SweepNode(Node):
                 if now >= self._t_end_ns + self._stop_delay_s * 1e9:
                     self._state = "stopping"
                     if self._recording:
-                        self._calls = [_Call(self._clients_by_name[RECORDER_STOP], now + self._timeout_ns(),
-                                             self._on_recorder_stopped)]
+                        self._calls = [
+                            _Call(
+                                self._clients_by_name[RECORDER_STOP],
+                                now + self._timeout_ns(),
+                                self._on_recorder_stopped,
+                            )
+                        ]
                 elif now > self._t_end_ns:
-                    self._request(*self._last_field)  # hold the final field (the driver's watchdog)
+                    self._request(
+                        *self._last_field
+                    )  # hold the final field (the driver's watchdog)
             if self._state == "stopping":
                 self._calls = [c for c in self._calls if not c.poll(now, self.get_logger())]
                 if not self._calls:
@@ -226,9 +282,13 @@ class SweepNode(Node):
         self._state = "prepare"
         deadline = now + self._timeout_ns()
         if self._record:
-            self._calls.append(_Call(self._clients_by_name[RECORDER_START], deadline, self._on_recorder_started))
+            self._calls.append(
+                _Call(self._clients_by_name[RECORDER_START], deadline, self._on_recorder_started)
+            )
         if self._enable_driver:
-            self._calls.append(_Call(self._clients_by_name[DRIVER_ENABLE], deadline, self._on_driver_enabled))
+            self._calls.append(
+                _Call(self._clients_by_name[DRIVER_ENABLE], deadline, self._on_driver_enabled)
+            )
 
     def _on_recorder_started(self, response: Any) -> None:
         if response is None:
@@ -253,14 +313,21 @@ class SweepNode(Node):
     def _on_driver_enabled(self, response: Any) -> None:
         if response is not None:
             (self.get_logger().info if response.success else self.get_logger().warning)(
-                f"coil driver: {response.message}")
+                f"coil driver: {response.message}"
+            )
 
     def _begin(self, now: int) -> None:
         self._state = "run"
         self._t0_ns = now
         first = self.segments[0]
-        self._event(ExperimentEvent.KIND_START, "start", first, detail=(
-            f"{len(self.segments)} phases, {self.experiment.duration_s:.3f} s planned, {self._rate_hz:g} Hz"))
+        self._event(
+            ExperimentEvent.KIND_START,
+            "start",
+            first,
+            detail=(
+                f"{len(self.segments)} phases, {self.experiment.duration_s:.3f} s planned, {self._rate_hz:g} Hz"
+            ),
+        )
 
     def _run(self, now: int) -> None:
         duration = self.experiment.duration_s
@@ -277,16 +344,29 @@ class SweepNode(Node):
         self._request(magnitude, direction)
         if final:
             self._t_end_ns = now
-            self._event(ExperimentEvent.KIND_END, "end", self.segments[-1],
-                        detail=f"{self._requests} field requests in {t:.3f} s")
+            self._event(
+                ExperimentEvent.KIND_END,
+                "end",
+                self.segments[-1],
+                detail=f"{self._requests} field requests in {t:.3f} s",
+            )
             self._state = "linger"
 
     def _finish(self, *, completed: bool) -> None:
         elapsed = ((self._t_end_ns or self._now_ns()) - self._t0_ns) * 1e-9 if self._t0_ns else 0.0
-        self.summary = SweepSummary(self.experiment.name, completed, self.experiment.duration_s, elapsed,
-                                    self._requests, self._next_segment, self._recording_note)
+        self.summary = SweepSummary(
+            self.experiment.name,
+            completed,
+            self.experiment.duration_s,
+            elapsed,
+            self._requests,
+            self._next_segment,
+            self._recording_note,
+        )
         self._state = "done" if completed else "aborted"
-        (self.get_logger().info if completed else self.get_logger().warning)(self.summary.describe())
+        (self.get_logger().info if completed else self.get_logger().warning)(
+            self.summary.describe()
+        )
         self.finished.set()
 
     # -- publishing -------------------------------------------------------------------
@@ -296,8 +376,15 @@ class SweepNode(Node):
             self._requests += 1
             self._last_field = (float(magnitude), float(direction))
 
-    def _event(self, kind: int, phase: str, seg: Segment, *, detail: str = "",
-               target: tuple[float, float] | None = None) -> None:
+    def _event(
+        self,
+        kind: int,
+        phase: str,
+        seg: Segment,
+        *,
+        detail: str = "",
+        target: tuple[float, float] | None = None,
+    ) -> None:
         msg = ExperimentEvent()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.header.frame_id = "rig"
@@ -306,7 +393,9 @@ class SweepNode(Node):
         msg.phase = phase
         msg.step_index = int(seg.step_index)
         msg.repeat_index = int(seg.repeat_index)
-        msg.target_magnitude_a_per_m, msg.target_direction_rad = (float(v) for v in (target or seg.end))
+        msg.target_magnitude_a_per_m, msg.target_direction_rad = (
+            float(v) for v in (target or seg.end)
+        )
         msg.detail = detail
         common.publish(self, self._pub_event, msg)
 
@@ -321,8 +410,13 @@ class SweepNode(Node):
                 return
             t = (self._now_ns() - self._t0_ns) * 1e-9 if self._t0_ns else 0.0
             seg = self.segments[max(self._next_segment - 1, 0)]
-            self._event(ExperimentEvent.KIND_ABORT, "abort", seg, target=(0.0, self._last_field[1]),
-                        detail=f"interrupted in state {self._state} at t = {t:.3f} s; field off")
+            self._event(
+                ExperimentEvent.KIND_ABORT,
+                "abort",
+                seg,
+                target=(0.0, self._last_field[1]),
+                detail=f"interrupted in state {self._state} at t = {t:.3f} s; field off",
+            )
             if self._state != "delay":
                 self._request(0.0, self._last_field[1])
             self._t_end_ns = self._now_ns()
@@ -358,8 +452,10 @@ class SweepNode(Node):
 def _describe_segment(seg: Segment) -> str:
     (m0, d0), (m1, d1) = seg.start, seg.end
     how = "set" if seg.duration_s == 0 else f"ramp over {seg.duration_s:.3f} s"
-    return (f"{how}: {m0:g} A/m, {math.degrees(d0):.2f} deg -> {m1:g} A/m, {math.degrees(d1):.2f} deg; "
-            f"hold {seg.dwell_s:.3f} s")
+    return (
+        f"{how}: {m0:g} A/m, {math.degrees(d0):.2f} deg -> {m1:g} A/m, {math.degrees(d1):.2f} deg; "
+        f"hold {seg.dwell_s:.3f} s"
+    )
 
 
 def _shutdown_context(node: SweepNode) -> None:

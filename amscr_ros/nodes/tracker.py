@@ -27,17 +27,19 @@ use_camera_info (true), compressed (false). At run time (validated as
 :class:`amscr_ros.vision.tip.TrackerOptions`): expected_length_mm (25; 0 = no check),
 length_tolerance_mm (2), min_contrast (0.25), fit_window_mm (3), step_mm (1).
 """
+
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
+from amscr_msgs.msg import TipMeasurement
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 
-from amscr_msgs.msg import TipMeasurement
 from amscr_ros.bags import topics
 from amscr_ros.errors import AmscrError
 from amscr_ros.nodes import common, convert
@@ -49,8 +51,11 @@ COMPRESSED_IMAGE = topics.CAMERA_IMAGE + "/compressed"
 
 _DEFAULT_OPTIONS = TrackerOptions()
 OPTION_PARAMETERS: dict[str, tuple[str, float, float]] = {
-    "expected_length_mm": ("free length of the robot, mm; a different visible length is refused (0: no check)",
-                           0.0, 1000.0),
+    "expected_length_mm": (
+        "free length of the robot, mm; a different visible length is refused (0: no check)",
+        0.0,
+        1000.0,
+    ),
     "length_tolerance_mm": ("allowed difference from expected_length_mm, mm", 1e-3, 1000.0),
     "min_contrast": ("least darkness 1 - robot/background of a usable robot", 1e-3, 0.999),
     "fit_window_mm": ("length of the tip end over which the tip angle is fitted, mm", 0.5, 20.0),
@@ -74,15 +79,26 @@ class TrackerNode(Node):
         super().__init__(node_name, **kwargs)
         self._base_camera = common.camera_parameters(self)
         self.camera = self._base_camera
-        use_info = common.bool_param(self, "use_camera_info", True,
-                                     "take size, focal length and distortion from /camera/camera_info",
-                                     read_only=True)
-        compressed = common.bool_param(self, "compressed", False,
-                                       f"also measure frames from {COMPRESSED_IMAGE}", read_only=True)
+        use_info = common.bool_param(
+            self,
+            "use_camera_info",
+            True,
+            "take size, focal length and distortion from /camera/camera_info",
+            read_only=True,
+        )
+        compressed = common.bool_param(
+            self,
+            "compressed",
+            False,
+            f"also measure frames from {COMPRESSED_IMAGE}",
+            read_only=True,
+        )
         values = {}
         for name, (text, low, high) in OPTION_PARAMETERS.items():
             default = getattr(_DEFAULT_OPTIONS, name)
-            values[name] = common.float_param(self, name, 0.0 if default is None else default, text, low=low, high=high)
+            values[name] = common.float_param(
+                self, name, 0.0 if default is None else default, text, low=low, high=high
+            )
         self._option_values = values
         self._distortion: tuple[float, ...] | None = None
         self.options = self._make_options(values)  # TrackerOptionsError at start if invalid
@@ -94,14 +110,26 @@ class TrackerNode(Node):
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._on_parameters_set)
 
-        self._pub = self.create_publisher(TipMeasurement, topics.TRACKER_TIP, common.qos_for(topics.TRACKER_TIP))
-        self.create_subscription(Image, topics.CAMERA_IMAGE, self._on_image, common.qos_for(topics.CAMERA_IMAGE))
+        self._pub = self.create_publisher(
+            TipMeasurement, topics.TRACKER_TIP, common.qos_for(topics.TRACKER_TIP)
+        )
+        self.create_subscription(
+            Image, topics.CAMERA_IMAGE, self._on_image, common.qos_for(topics.CAMERA_IMAGE)
+        )
         if compressed:
-            self.create_subscription(CompressedImage, COMPRESSED_IMAGE, self._on_compressed,
-                                     common.qos_for(topics.CAMERA_IMAGE))
+            self.create_subscription(
+                CompressedImage,
+                COMPRESSED_IMAGE,
+                self._on_compressed,
+                common.qos_for(topics.CAMERA_IMAGE),
+            )
         if use_info:
-            self.create_subscription(CameraInfo, topics.CAMERA_INFO, self._on_camera_info,
-                                     common.qos_for(topics.CAMERA_INFO))
+            self.create_subscription(
+                CameraInfo,
+                topics.CAMERA_INFO,
+                self._on_camera_info,
+                common.qos_for(topics.CAMERA_INFO),
+            )
         self.get_logger().info(
             f"tracker: {self.camera.width_px} x {self.camera.height_px} px at {self.camera.px_per_mm:g} px/mm"
             f"{', camera_info' if use_info else ''}{', compressed frames too' if compressed else ''}"
@@ -142,13 +170,17 @@ class TrackerNode(Node):
             return
         self._info_key = key
         try:
-            camera = dataclasses.replace(self._base_camera, width_px=key[0], height_px=key[1], focal_px=key[2])
+            camera = dataclasses.replace(
+                self._base_camera, width_px=key[0], height_px=key[1], focal_px=key[2]
+            )
             distortion = d[:5] if len(d) >= 4 and any(d) else None
             self._distortion = distortion
             options = self._make_options(self._option_values)
         except (AmscrError, TypeError, ValueError) as err:
             self._distortion = self.options.distortion
-            self.get_logger().warning(f"ignoring camera_info ({key[0]} x {key[1]} px, f {key[2]:g} px, D {d}): {err}")
+            self.get_logger().warning(
+                f"ignoring camera_info ({key[0]} x {key[1]} px, f {key[2]:g} px, D {d}): {err}"
+            )
             return
         self.camera, self.options = camera, options
         self.get_logger().info(
@@ -170,8 +202,12 @@ class TrackerNode(Node):
             result = TipResult(False, why)
         else:
             try:
-                result = measure_tip(image, self.camera, previous_tip_angle_rad=self._previous_tip,
-                                     options=self.options)
+                result = measure_tip(
+                    image,
+                    self.camera,
+                    previous_tip_angle_rad=self._previous_tip,
+                    options=self.options,
+                )
             except Exception as err:  # noqa: BLE001 - a frame must never stop the tracker
                 result = TipResult(False, f"tracker error: {type(err).__name__}: {err}")
         if result.valid:

@@ -20,6 +20,7 @@ voltage limit, integrated exactly). Time ``t`` (s, monotonic) is passed in expli
 a call stamped before the previous one is taken at the previous time (simulated time
 never goes back, and a late zero command still takes effect).
 """
+
 from __future__ import annotations
 
 import collections
@@ -115,8 +116,14 @@ class _Plant:
 
 
 def lr_current_step(
-    i0: float, command: float, dt: float, *, inductance_h: float, resistance_ohm: float,
-    supply_voltage_v: float, controller_gain_ohm: float,
+    i0: float,
+    command: float,
+    dt: float,
+    *,
+    inductance_h: float,
+    resistance_ohm: float,
+    supply_voltage_v: float,
+    controller_gain_ohm: float,
 ) -> float:
     """Exact current of one coil after ``dt`` seconds of a constant command.
 
@@ -186,7 +193,9 @@ class _LRPlant(_Plant):
 
     def _integrate(self, i0: FloatArray, dt: float) -> FloatArray:
         p = self._params
-        return np.array([lr_current_step(float(i0[k]), float(self.target[k]), dt, **p) for k in range(3)])
+        return np.array(
+            [lr_current_step(float(i0[k]), float(self.target[k]), dt, **p) for k in range(3)]
+        )
 
     def report(self, info: dict[str, object]) -> None:
         info.setdefault("power_w", float(self.resistance_ohm * np.sum(self.current**2)))
@@ -271,7 +280,9 @@ class BackendBuilder:
     command_filters: list[Callable[[FloatArray], FloatArray]] = field(default_factory=list)
     plant: _Plant = field(default_factory=_Plant)
     delay_s: float | None = None
-    observers: list[Callable[[float, float, FloatArray, FloatArray], None]] = field(default_factory=list)
+    observers: list[Callable[[float, float, FloatArray, FloatArray], None]] = field(
+        default_factory=list
+    )
     sensors: list[Callable[[FloatArray], FloatArray]] = field(default_factory=list)
     reporters: list[Callable[[dict[str, object]], None]] = field(default_factory=list)
     k_true: FloatArray | None = None
@@ -369,7 +380,11 @@ class DacQuantization:
     full_scale_a: float = 20.0
 
     def __post_init__(self) -> None:
-        ok = isinstance(self.bits, (int, np.integer)) and not isinstance(self.bits, bool) and 2 <= self.bits <= 32
+        ok = (
+            isinstance(self.bits, (int, np.integer))
+            and not isinstance(self.bits, bool)
+            and 2 <= self.bits <= 32
+        )
         check_parameter(self, "bits", ok, "whole number in [2, 32]")
         check_number(self, "full_scale_a", low=0.0, low_open=True, high=1000.0, unit="A")
 
@@ -414,9 +429,13 @@ class Thermal:
     def __post_init__(self) -> None:
         check_number(self, "resistance_ohm", low=0.0, low_open=True, high=100.0, unit="ohm")
         check_number(self, "heat_capacity_j_per_k", low=0.0, low_open=True, high=1e7, unit="J/K")
-        check_number(self, "thermal_resistance_k_per_w", low=0.0, low_open=True, high=100.0, unit="K/W")
+        check_number(
+            self, "thermal_resistance_k_per_w", low=0.0, low_open=True, high=100.0, unit="K/W"
+        )
         check_number(self, "ambient_c", low=-40.0, high=60.0, unit="degC")
-        check_number(self, "trip_c", low=float(self.ambient_c), low_open=True, high=300.0, unit="degC")
+        check_number(
+            self, "trip_c", low=float(self.ambient_c), low_open=True, high=300.0, unit="degC"
+        )
 
     def install_on_backend(self, builder: BackendBuilder) -> None:
         """Heat the coils with the actual currents; report temperature, power, trip."""
@@ -478,20 +497,30 @@ class CalibrationMismatch:
     def __post_init__(self) -> None:
         gain = np.asarray(self.gain_error, dtype=float) if _is_numeric(self.gain_error) else None
         check_parameter(
-            self, "gain_error",
+            self,
+            "gain_error",
             gain is not None and gain.shape == (3,) and bool(np.all(np.abs(gain) < 0.5)),
             "3 numbers, each in (-0.5, 0.5)",
         )
-        coupling = np.asarray(self.cross_coupling, dtype=float) if _is_numeric(self.cross_coupling) else None
+        coupling = (
+            np.asarray(self.cross_coupling, dtype=float)
+            if _is_numeric(self.cross_coupling)
+            else None
+        )
         check_parameter(
-            self, "cross_coupling",
-            coupling is not None and coupling.shape == (3, 3) and bool(np.all(np.abs(coupling) < 0.5))
+            self,
+            "cross_coupling",
+            coupling is not None
+            and coupling.shape == (3, 3)
+            and bool(np.all(np.abs(coupling) < 0.5))
             and bool(np.all(np.diag(coupling) == 0.0)),
             "3 rows of 3 numbers, off-diagonal in (-0.5, 0.5), diagonal 0",
         )
         check_number(self, "rotation_z_rad", low=-math.pi, high=math.pi, unit="rad")
         object.__setattr__(self, "gain_error", tuple(float(g) for g in gain))  # type: ignore[union-attr]
-        object.__setattr__(self, "cross_coupling", tuple(tuple(float(c) for c in row) for row in coupling))  # type: ignore[union-attr]
+        object.__setattr__(
+            self, "cross_coupling", tuple(tuple(float(c) for c in row) for row in coupling)
+        )  # type: ignore[union-attr]
 
     def true_matrix(self, k_model: ArrayLike) -> FloatArray:
         """K_true ((A/m)/A, shape (3, 3)) for a model K."""
@@ -504,7 +533,8 @@ class CalibrationMismatch:
         """Make the true field use K_true."""
         try:
             builder.k_true = validate_calibration_matrix(
-                self.true_matrix(builder.calibration.matrix), name="true coil calibration K_true ((A/m)/A)"
+                self.true_matrix(builder.calibration.matrix),
+                name="true coil calibration K_true ((A/m)/A)",
             )
         except CoilError as err:
             raise BackendError(f"effect coils.calibration_mismatch: {err}") from err
@@ -540,7 +570,9 @@ class SimulatedCoilBackend:
         The rig's true K, (A/m)/A.
     """
 
-    def __init__(self, *, scene: Scene | None = None, calibration: CoilCalibration | None = None) -> None:
+    def __init__(
+        self, *, scene: Scene | None = None, calibration: CoilCalibration | None = None
+    ) -> None:
         self.scene = scene if scene is not None else Scene.ideal()
         self.calibration = calibration if calibration is not None else CoilCalibration()
         builder = BackendBuilder(calibration=self.calibration, scene=self.scene)
@@ -549,14 +581,17 @@ class SimulatedCoilBackend:
             if install is not None:
                 install(builder)
         self.parts: tuple[str, ...] = tuple(builder.parts)
-        self.k_true: FloatArray = builder.k_true if builder.k_true is not None else self.calibration.matrix
+        self.k_true: FloatArray = (
+            builder.k_true if builder.k_true is not None else self.calibration.matrix
+        )
         self._plant = builder.plant
         self._plant.observers = list(builder.observers)
         self._filters = tuple(builder.command_filters)
         self._sensors = tuple(builder.sensors)
         self._reporters = tuple(builder.reporters)
         self._transport: _DirectTransport | _DelayedTransport = (
-            _DelayedTransport(self._plant, builder.delay_s) if builder.delay_s is not None
+            _DelayedTransport(self._plant, builder.delay_s)
+            if builder.delay_s is not None
             else _DirectTransport(self._plant)
         )
         self._t: float | None = None
@@ -566,7 +601,11 @@ class SimulatedCoilBackend:
     def _advance(self, t: float, what: str) -> None:
         if self._closed:
             raise BackendError(f"{what}: the backend is closed")
-        if isinstance(t, bool) or not isinstance(t, (int, float, np.integer, np.floating)) or not math.isfinite(t):
+        if (
+            isinstance(t, bool)
+            or not isinstance(t, (int, float, np.integer, np.floating))
+            or not math.isfinite(t)
+        ):
             raise BackendError(f"{what}: time t must be a finite number of seconds, got {t!r}")
         # Simulated time never goes back: a call stamped before the last one (another
         # consumer's clock read a moment earlier, or a stale e-stop stamp) acts at the
@@ -584,7 +623,9 @@ class SimulatedCoilBackend:
         """
         currents = validate_array("commanded coil currents (A)", currents_a, error=BackendError)
         if currents.shape != (3,):
-            raise BackendError(f"commanded coil currents (A) must have shape (3,), got {currents.shape}")
+            raise BackendError(
+                f"commanded coil currents (A) must have shape (3,), got {currents.shape}"
+            )
         self._advance(t, "command")
         for apply in self._filters:
             currents = apply(currents)
@@ -643,5 +684,7 @@ def make_backend(name: str, **kwargs: object) -> CoilBackend:
     try:
         cls = BACKENDS[name]
     except (KeyError, TypeError):
-        raise BackendError(f"unknown coil backend {name!r}; known backends: {', '.join(sorted(BACKENDS))}") from None
+        raise BackendError(
+            f"unknown coil backend {name!r}; known backends: {', '.join(sorted(BACKENDS))}"
+        ) from None
     return cls(**kwargs)

@@ -39,6 +39,7 @@ centre to the centreline). The clamp is a block of mid grey (``clamp_grey``) spa
 ``y in [-clamp_block_length_mm, 0]``; the clamped part of the robot (``clamp_length_mm``,
 from y = -clamp_length_mm to the origin) is drawn on top of it, straight along +y.
 """
+
 from __future__ import annotations
 
 import functools
@@ -124,20 +125,77 @@ class CameraSpec:
         e = CameraError
         validate_int("CameraSpec.width_px", self.width_px, low=16, high=10000, error=e)
         validate_int("CameraSpec.height_px", self.height_px, low=16, high=10000, error=e)
-        validate_scalar("CameraSpec.fps", self.fps, low=0.0, high=1000.0, low_open=True, unit="1/s", error=e)
-        validate_scalar("CameraSpec.px_per_mm", self.px_per_mm, low=0.0, high=1000.0, low_open=True, unit="px/mm", error=e)
-        validate_scalar("CameraSpec.base_u_px", self.base_u_px, low=0.0, high=self.width_px - 1.0, unit="px", error=e)
-        validate_scalar("CameraSpec.base_v_px", self.base_v_px, low=0.0, high=self.height_px - 1.0, unit="px", error=e)
-        validate_scalar("CameraSpec.focal_px", self.focal_px, low=0.0, high=1e6, low_open=True, unit="px", error=e)
-        validate_scalar("CameraSpec.robot_width_mm", self.robot_width_mm, low=0.0, high=10.0, low_open=True, unit="mm", error=e)
-        validate_scalar("CameraSpec.clamp_block_length_mm", self.clamp_block_length_mm, low=0.0, high=100.0, low_open=True, unit="mm", error=e)
         validate_scalar(
-            "CameraSpec.clamp_block_width_mm", self.clamp_block_width_mm,
-            low=self.robot_width_mm, high=100.0, low_open=True, unit="mm (wider than the robot)", error=e,
+            "CameraSpec.fps", self.fps, low=0.0, high=1000.0, low_open=True, unit="1/s", error=e
         )
         validate_scalar(
-            "CameraSpec.clamp_length_mm", self.clamp_length_mm,
-            low=0.0, high=self.clamp_block_length_mm, unit="mm (within the clamp block)", error=e,
+            "CameraSpec.px_per_mm",
+            self.px_per_mm,
+            low=0.0,
+            high=1000.0,
+            low_open=True,
+            unit="px/mm",
+            error=e,
+        )
+        validate_scalar(
+            "CameraSpec.base_u_px",
+            self.base_u_px,
+            low=0.0,
+            high=self.width_px - 1.0,
+            unit="px",
+            error=e,
+        )
+        validate_scalar(
+            "CameraSpec.base_v_px",
+            self.base_v_px,
+            low=0.0,
+            high=self.height_px - 1.0,
+            unit="px",
+            error=e,
+        )
+        validate_scalar(
+            "CameraSpec.focal_px",
+            self.focal_px,
+            low=0.0,
+            high=1e6,
+            low_open=True,
+            unit="px",
+            error=e,
+        )
+        validate_scalar(
+            "CameraSpec.robot_width_mm",
+            self.robot_width_mm,
+            low=0.0,
+            high=10.0,
+            low_open=True,
+            unit="mm",
+            error=e,
+        )
+        validate_scalar(
+            "CameraSpec.clamp_block_length_mm",
+            self.clamp_block_length_mm,
+            low=0.0,
+            high=100.0,
+            low_open=True,
+            unit="mm",
+            error=e,
+        )
+        validate_scalar(
+            "CameraSpec.clamp_block_width_mm",
+            self.clamp_block_width_mm,
+            low=self.robot_width_mm,
+            high=100.0,
+            low_open=True,
+            unit="mm (wider than the robot)",
+            error=e,
+        )
+        validate_scalar(
+            "CameraSpec.clamp_length_mm",
+            self.clamp_length_mm,
+            low=0.0,
+            high=self.clamp_block_length_mm,
+            unit="mm (within the clamp block)",
+            error=e,
         )
         for name in ("background_grey", "robot_grey", "clamp_grey"):
             validate_int(f"CameraSpec.{name}", getattr(self, name), low=0, high=255, error=e)
@@ -227,7 +285,9 @@ def camera_matrix(spec: CameraSpec | None = None) -> NDArray[np.float64]:
     return np.array([[f, 0.0, cx], [0.0, f, cy], [0.0, 0.0, 1.0]])
 
 
-def camera_info(spec: CameraSpec | None = None, *, distortion: ArrayLike | None = None) -> dict[str, Any]:
+def camera_info(
+    spec: CameraSpec | None = None, *, distortion: ArrayLike | None = None
+) -> dict[str, Any]:
     """Calibration of the simulated camera, laid out as ``sensor_msgs/CameraInfo``.
 
     Parameters
@@ -251,7 +311,9 @@ def camera_info(spec: CameraSpec | None = None, *, distortion: ArrayLike | None 
     if distortion is not None:
         given = validate_array("distortion (k1, k2, p1, p2[, k3])", distortion, error=CameraError)
         if given.ndim != 1 or given.size not in (4, 5):
-            raise CameraError(f"distortion must be 4 or 5 plumb_bob coefficients, got shape {given.shape}")
+            raise CameraError(
+                f"distortion must be 4 or 5 plumb_bob coefficients, got shape {given.shape}"
+            )
         d[: given.size] = given
     k = camera_matrix(spec)
     return {
@@ -284,7 +346,9 @@ def arc_shape(tip_angle_rad: float, length_m: float = 0.025, n: int = 200) -> ND
         (x, y) in metres from the clamp exit (0, 0) to the tip.
     """
     tip = validate_scalar("tip_angle_rad", tip_angle_rad, unit="rad", error=CameraError)
-    length = validate_scalar("length_m", length_m, low=0.0, high=1.0, low_open=True, unit="m", error=CameraError)
+    length = validate_scalar(
+        "length_m", length_m, low=0.0, high=1.0, low_open=True, unit="m", error=CameraError
+    )
     n = validate_int("n", n, low=2, high=10**7, error=CameraError)
     s = np.linspace(0.0, length, n)
     th = tip * s / length
@@ -312,15 +376,24 @@ def shape_from_angles(theta_profile: ArrayLike, length_m: float = 0.025) -> NDAr
     """
     theta = validate_array("theta_profile (rad)", theta_profile, error=CameraError)
     if theta.ndim != 1 or theta.size < 1:
-        raise CameraError(f"theta_profile must be a 1-D array of at least one angle, got shape {theta.shape}")
-    length = validate_scalar("length_m", length_m, low=0.0, high=1.0, low_open=True, unit="m", error=CameraError)
+        raise CameraError(
+            f"theta_profile must be a 1-D array of at least one angle, got shape {theta.shape}"
+        )
+    length = validate_scalar(
+        "length_m", length_m, low=0.0, high=1.0, low_open=True, unit="m", error=CameraError
+    )
     delta = length / theta.size
     steps = delta * np.stack([-np.sin(theta), np.cos(theta)], axis=-1)
     return np.vstack([np.zeros((1, 2)), np.cumsum(steps, axis=0)])
 
 
-def shape_fits(shape_xy_m: ArrayLike, spec: CameraSpec | None = None, *, margin_mm: float = 1.0,
-               min_gap_mm: float = 2.0) -> bool:
+def shape_fits(
+    shape_xy_m: ArrayLike,
+    spec: CameraSpec | None = None,
+    *,
+    margin_mm: float = 1.0,
+    min_gap_mm: float = 2.0,
+) -> bool:
     """Whether a centreline can be imaged cleanly: inside the frame, clear of the clamp
     block and never closer to itself than ``min_gap_mm`` between the robot's edges.
 
@@ -340,11 +413,17 @@ def shape_fits(shape_xy_m: ArrayLike, spec: CameraSpec | None = None, *, margin_
     half_w = 0.5 * spec.robot_width_mm
     uv = world_to_pixel(pts * 1e-3, spec)
     edge = (half_w + margin_mm) * spec.px_per_mm
-    if (uv < edge).any() or (uv[:, 0] > spec.width_px - 1 - edge).any() or (uv[:, 1] > spec.height_px - 1 - edge).any():
+    if (
+        (uv < edge).any()
+        or (uv[:, 0] > spec.width_px - 1 - edge).any()
+        or (uv[:, 1] > spec.height_px - 1 - edge).any()
+    ):
         return False
     seg = np.hypot(*np.diff(pts, axis=0).T)
     s = np.concatenate([[0.0], np.cumsum(seg)])
-    beside_clamp = (np.abs(pts[:, 0]) < 0.5 * spec.clamp_block_width_mm + half_w + margin_mm) & (pts[:, 1] < half_w + margin_mm)
+    beside_clamp = (np.abs(pts[:, 0]) < 0.5 * spec.clamp_block_width_mm + half_w + margin_mm) & (
+        pts[:, 1] < half_w + margin_mm
+    )
     if (beside_clamp & (s > 2.0 * margin_mm + half_w)).any():
         return False
     keep = np.unique(np.searchsorted(s, np.arange(0.0, s[-1], 0.25)))
@@ -354,9 +433,15 @@ def shape_fits(shape_xy_m: ArrayLike, spec: CameraSpec | None = None, *, margin_
     return bool((dist[apart] >= min_gap_mm + spec.robot_width_mm).all())
 
 
-def random_smooth_shape(rng: np.random.Generator, spec: CameraSpec | None = None, *,
-                        max_tip_angle_rad: float = np.radians(200.0), length_m: float = 0.025,
-                        n: int = 1000, max_tries: int = 1000) -> tuple[NDArray[np.float64], float]:
+def random_smooth_shape(
+    rng: np.random.Generator,
+    spec: CameraSpec | None = None,
+    *,
+    max_tip_angle_rad: float = np.radians(200.0),
+    length_m: float = 0.025,
+    n: int = 1000,
+    max_tries: int = 1000,
+) -> tuple[NDArray[np.float64], float]:
     """A random smooth robot posture that :func:`shape_fits` the frame (tests, benchmarks).
 
     The angle profile is ``theta(s) = tip * (u + a u (1 - u) + b u^2 (1 - u))``, u = s/L,
@@ -396,7 +481,9 @@ def _background(spec: CameraSpec) -> NDArray[np.uint8]:
     s = spec.px_per_mm
     half = 0.5 * spec.clamp_block_width_mm * s
     cu = _interval_coverage(spec.width_px, spec.base_u_px - half, spec.base_u_px + half)
-    cv = _interval_coverage(spec.height_px, spec.base_v_px, spec.base_v_px + spec.clamp_block_length_mm * s)
+    cv = _interval_coverage(
+        spec.height_px, spec.base_v_px, spec.base_v_px + spec.clamp_block_length_mm * s
+    )
     cover = cv[:, None] * cu[None, :]
     img = spec.background_grey + (spec.clamp_grey - spec.background_grey) * cover
     out = np.round(img).astype(np.uint8)
@@ -404,7 +491,9 @@ def _background(spec: CameraSpec) -> NDArray[np.uint8]:
     return out
 
 
-def _edge_coverage(inside: NDArray[np.float64], normal: NDArray[np.float64]) -> NDArray[np.float64]:
+def _edge_coverage(
+    inside: NDArray[np.float64], normal: NDArray[np.float64]
+) -> NDArray[np.float64]:
     """Area of a unit pixel on the inner side of a straight edge.
 
     ``inside`` is the signed distance (px) from the pixel centre to the edge, positive
@@ -426,7 +515,9 @@ def _edge_coverage(inside: NDArray[np.float64], normal: NDArray[np.float64]) -> 
     return np.clip(np.where(t <= 0.0, 0.0, np.where(t >= a + b, 1.0, cover)), 0.0, 1.0)
 
 
-def _draw_rod(image: NDArray[np.uint8], uv: NDArray[np.float64], radius_px: float, grey: int) -> None:
+def _draw_rod(
+    image: NDArray[np.uint8], uv: NDArray[np.float64], radius_px: float, grey: int
+) -> None:
     """Draw a round-capped rod of radius ``radius_px`` along the polyline ``uv`` in place.
 
     Each pixel gets the area fraction of the rod, computed from the distance d of its

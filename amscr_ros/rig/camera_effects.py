@@ -27,6 +27,7 @@ Directions and positions follow the image geometry of :mod:`amscr_ros.rig.camera
 positions in mm are world coordinates (clamp exit at the origin), angles are measured
 from +y (up in the image), counter-clockwise positive, as in model.md.
 """
+
 from __future__ import annotations
 
 import functools
@@ -39,7 +40,13 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from amscr_ros.rig.camera import DEFAULT_CAMERA, CameraError, CameraSpec, camera_matrix, world_to_pixel
+from amscr_ros.rig.camera import (
+    DEFAULT_CAMERA,
+    CameraError,
+    CameraSpec,
+    camera_matrix,
+    world_to_pixel,
+)
 from amscr_ros.rig.scene import check_number, check_parameter, register_effect
 from amscr_ros.vision.cv_compat import undistort_pixels
 
@@ -99,8 +106,14 @@ class SensorNoise:
     def __post_init__(self) -> None:
         check_number(self, "sigma", low=0.0, high=100.0, unit="grey levels")
 
-    def apply(self, image: NDArray[np.uint8], rng: np.random.Generator, t: float,
-              *, camera: CameraSpec | None = None) -> NDArray[np.uint8]:
+    def apply(
+        self,
+        image: NDArray[np.uint8],
+        rng: np.random.Generator,
+        t: float,
+        *,
+        camera: CameraSpec | None = None,
+    ) -> NDArray[np.uint8]:
         """The frame plus noise, clipped to 0..255 (see the module docstring)."""
         noise = rng.standard_normal(image.shape, dtype=np.float32)
         if self.sigma == 0.0:
@@ -124,8 +137,14 @@ class DroppedFrames:
     def __post_init__(self) -> None:
         check_number(self, "probability", low=0.0, high=1.0)
 
-    def apply(self, image: NDArray[np.uint8], rng: np.random.Generator, t: float,
-              *, camera: CameraSpec | None = None) -> NDArray[np.uint8] | None:
+    def apply(
+        self,
+        image: NDArray[np.uint8],
+        rng: np.random.Generator,
+        t: float,
+        *,
+        camera: CameraSpec | None = None,
+    ) -> NDArray[np.uint8] | None:
         """None (dropped) with the given probability, else a copy of the frame."""
         return None if rng.random() < self.probability else image.copy()
 
@@ -160,12 +179,20 @@ class DefocusBlur:
     def __post_init__(self) -> None:
         check_number(self, "radius_px", low=0.0, high=50.0, unit="px")
 
-    def apply(self, image: NDArray[np.uint8], rng: np.random.Generator, t: float,
-              *, camera: CameraSpec | None = None) -> NDArray[np.uint8]:
+    def apply(
+        self,
+        image: NDArray[np.uint8],
+        rng: np.random.Generator,
+        t: float,
+        *,
+        camera: CameraSpec | None = None,
+    ) -> NDArray[np.uint8]:
         """The blurred frame (borders replicated)."""
         if self.radius_px == 0.0:
             return image.copy()
-        return cv2.filter2D(image, -1, _disc_kernel(float(self.radius_px)), borderType=cv2.BORDER_REPLICATE)
+        return cv2.filter2D(
+            image, -1, _disc_kernel(float(self.radius_px)), borderType=cv2.BORDER_REPLICATE
+        )
 
 
 @functools.lru_cache(maxsize=16)
@@ -184,7 +211,12 @@ def _line_kernel(length_px: float, angle_deg: float) -> NDArray[np.float32]:
     v0 = np.floor(v).astype(int)
     fu = u - u0
     fv = v - v0
-    for du_i, dv_i, w in ((0, 0, (1 - fu) * (1 - fv)), (1, 0, fu * (1 - fv)), (0, 1, (1 - fu) * fv), (1, 1, fu * fv)):
+    for du_i, dv_i, w in (
+        (0, 0, (1 - fu) * (1 - fv)),
+        (1, 0, fu * (1 - fv)),
+        (0, 1, (1 - fu) * fv),
+        (1, 1, fu * fv),
+    ):
         np.add.at(k, (v0 + dv_i, u0 + du_i), w)
     return (k / k.sum()).astype(np.float32)
 
@@ -210,8 +242,14 @@ class MotionBlur:
         check_number(self, "length_px", low=0.0, high=200.0, unit="px")
         check_number(self, "angle_deg", unit="deg")
 
-    def apply(self, image: NDArray[np.uint8], rng: np.random.Generator, t: float,
-              *, camera: CameraSpec | None = None) -> NDArray[np.uint8]:
+    def apply(
+        self,
+        image: NDArray[np.uint8],
+        rng: np.random.Generator,
+        t: float,
+        *,
+        camera: CameraSpec | None = None,
+    ) -> NDArray[np.uint8]:
         """The blurred frame (borders replicated)."""
         if self.length_px == 0.0:
             return image.copy()
@@ -255,16 +293,26 @@ class LensDistortion:
         r = np.linspace(0.0, _corner_radius(DEFAULT_CAMERA), 64)
         r2 = r * r
         slope = 1.0 + 3.0 * self.k1 * r2 + 5.0 * self.k2 * r2**2 + 7.0 * self.k3 * r2**3
-        check_parameter(self, "k1", bool(np.all(slope > 0.2)),
-                        "k1, k2, k3 that keep the radial mapping monotonic over the image")
+        check_parameter(
+            self,
+            "k1",
+            bool(np.all(slope > 0.2)),
+            "k1, k2, k3 that keep the radial mapping monotonic over the image",
+        )
 
     @property
     def coefficients(self) -> NDArray[np.float64]:
         """(k1, k2, p1, p2, k3): the plumb_bob D vector."""
         return np.array([self.k1, self.k2, self.p1, self.p2, self.k3], dtype=np.float64)
 
-    def apply(self, image: NDArray[np.uint8], rng: np.random.Generator, t: float,
-              *, camera: CameraSpec | None = None) -> NDArray[np.uint8]:
+    def apply(
+        self,
+        image: NDArray[np.uint8],
+        rng: np.random.Generator,
+        t: float,
+        *,
+        camera: CameraSpec | None = None,
+    ) -> NDArray[np.uint8]:
         """The distorted frame (bilinear resampling, borders replicated)."""
         camera = _camera(camera)
         if not np.any(self.coefficients):
@@ -279,8 +327,10 @@ def _corner_radius(camera: CameraSpec) -> float:
 
 
 @functools.lru_cache(maxsize=4)
-def _distortion_maps(camera: CameraSpec, coeffs: tuple[float, ...], shape: tuple[int, ...]) -> tuple[Any, Any]:
-    """remap tables: for each distorted pixel, where it lies in the ideal image."""
+def _distortion_maps(
+    camera: CameraSpec, coeffs: tuple[float, ...], shape: tuple[int, ...]
+) -> tuple[Any, Any]:
+    """Remap tables: for each distorted pixel, where it lies in the ideal image."""
     h, w = shape[:2]
     k = camera_matrix(camera)
     vv, uu = np.mgrid[0:h, 0:w].astype(np.float64)
@@ -356,8 +406,14 @@ class UnevenLighting:
         check_number(self, "gradient_angle_deg", unit="deg")
         check_number(self, "vignette", low=0.0, high=0.9)
 
-    def apply(self, image: NDArray[np.uint8], rng: np.random.Generator, t: float,
-              *, camera: CameraSpec | None = None) -> NDArray[np.uint8]:
+    def apply(
+        self,
+        image: NDArray[np.uint8],
+        rng: np.random.Generator,
+        t: float,
+        *,
+        camera: CameraSpec | None = None,
+    ) -> NDArray[np.uint8]:
         """The frame times the gain, clipped to 0..255."""
         gain = _lighting_gain(self, image.shape[:2])
         return _to_uint8(image.astype(np.float32) * gain)
@@ -399,8 +455,14 @@ class Glare:
         check_number(self, "radius_mm", low=0.0, high=200.0, low_open=True, unit="mm")
         check_number(self, "intensity", low=0.0, high=255.0, unit="grey levels")
 
-    def apply(self, image: NDArray[np.uint8], rng: np.random.Generator, t: float,
-              *, camera: CameraSpec | None = None) -> NDArray[np.uint8]:
+    def apply(
+        self,
+        image: NDArray[np.uint8],
+        rng: np.random.Generator,
+        t: float,
+        *,
+        camera: CameraSpec | None = None,
+    ) -> NDArray[np.uint8]:
         """The frame plus the spot, clipped to 255."""
         spot = _glare_spot(self, _camera(camera), image.shape[:2])
         return _to_uint8(image.astype(np.float32) + spot)
@@ -408,7 +470,9 @@ class Glare:
 
 # -------------------------------------------------------------------------- scene
 @functools.lru_cache(maxsize=8)
-def _occluder_cover(effect: Occluder, camera: CameraSpec, shape: tuple[int, int]) -> NDArray[np.float32]:
+def _occluder_cover(
+    effect: Occluder, camera: CameraSpec, shape: tuple[int, int]
+) -> NDArray[np.float32]:
     h, w = shape
     u, v = world_to_pixel(np.array([effect.x_mm, effect.y_mm]) * 1e-3, camera)
     a = 0.5 * effect.width_mm * camera.px_per_mm
@@ -461,8 +525,14 @@ class Occluder:
         check_number(self, "height_mm", low=0.0, high=1000.0, low_open=True, unit="mm")
         check_number(self, "grey", low=0.0, high=255.0, unit="grey levels")
 
-    def apply(self, image: NDArray[np.uint8], rng: np.random.Generator, t: float,
-              *, camera: CameraSpec | None = None) -> NDArray[np.uint8]:
+    def apply(
+        self,
+        image: NDArray[np.uint8],
+        rng: np.random.Generator,
+        t: float,
+        *,
+        camera: CameraSpec | None = None,
+    ) -> NDArray[np.uint8]:
         """The frame with the object drawn over it (anti-aliased edges)."""
         cover = _occluder_cover(self, _camera(camera), image.shape[:2])
         img = image.astype(np.float32)
@@ -479,11 +549,19 @@ def _effect_list(effects: object) -> list[Any]:
         return [effects]
     if isinstance(effects, Iterable) and not isinstance(effects, (str, bytes)):
         return list(effects)
-    raise CameraError(f"effects must be a camera effect, a sequence or a mapping of them, got {effects!r}")
+    raise CameraError(
+        f"effects must be a camera effect, a sequence or a mapping of them, got {effects!r}"
+    )
 
 
-def apply_camera_effects(image: NDArray[np.uint8], effects: object, rng: np.random.Generator, t: float,
-                         *, camera: CameraSpec | None = None) -> NDArray[np.uint8] | None:
+def apply_camera_effects(
+    image: NDArray[np.uint8],
+    effects: object,
+    rng: np.random.Generator,
+    t: float,
+    *,
+    camera: CameraSpec | None = None,
+) -> NDArray[np.uint8] | None:
     """Run camera effects on a frame in the physical order :data:`CAMERA_EFFECT_ORDER`.
 
     Parameters
@@ -511,11 +589,18 @@ def apply_camera_effects(image: NDArray[np.uint8], effects: object, rng: np.rand
         An image that is not a 2-D uint8 array, or an object that is not a camera effect.
     """
     if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.ndim != 2:
-        got = f"{image.dtype} array of shape {image.shape}" if isinstance(image, np.ndarray) else type(image).__name__
+        got = (
+            f"{image.dtype} array of shape {image.shape}"
+            if isinstance(image, np.ndarray)
+            else type(image).__name__
+        )
         raise CameraError(f"image must be a 2-D uint8 array (mono8), got {got}")
     chain = _effect_list(effects)
     for effect in chain:
-        if getattr(effect, "effect_group", None) != "camera" or getattr(effect, "effect_name", None) not in CAMERA_EFFECT_ORDER:
+        if (
+            getattr(effect, "effect_group", None) != "camera"
+            or getattr(effect, "effect_name", None) not in CAMERA_EFFECT_ORDER
+        ):
             raise CameraError(
                 f"not a camera effect: {effect!r}; known camera effects: {', '.join(CAMERA_EFFECT_ORDER)}"
             )

@@ -16,6 +16,7 @@ input is an error, never clipped into range.
 
 :func:`load_rig_config` reads ``config/rig.yaml`` into a validated :class:`RigConfig`.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -45,7 +46,9 @@ def _default_matrix() -> FloatArray:
     return np.diag(np.full(3, DEFAULT_COIL_CONSTANT))
 
 
-def validate_calibration_matrix(k: ArrayLike, *, name: str = "coil calibration K ((A/m)/A)") -> FloatArray:
+def validate_calibration_matrix(
+    k: ArrayLike, *, name: str = "coil calibration K ((A/m)/A)"
+) -> FloatArray:
     """Return K as a read-only (3, 3) float array if finite, invertible and well-conditioned.
 
     Raises
@@ -132,7 +135,9 @@ def in_plane_field(magnitude_a_per_m: ArrayLike, direction_rad: ArrayLike) -> Fl
     mag = validate_array("field magnitude (A/m)", magnitude_a_per_m, error=CoilError)
     phi = validate_array("field direction (rad)", direction_rad, error=CoilError)
     if np.any(mag < 0.0):
-        raise CoilError(f"field magnitude (A/m) must be >= 0, got {float(mag[mag < 0.0].ravel()[0]):g}")
+        raise CoilError(
+            f"field magnitude (A/m) must be >= 0, got {float(mag[mag < 0.0].ravel()[0]):g}"
+        )
     mag, phi = np.broadcast_arrays(mag, phi)
     return np.stack((-mag * np.sin(phi), mag * np.cos(phi), np.zeros_like(mag)), axis=-1)
 
@@ -187,7 +192,9 @@ class LimitedCurrents(NamedTuple):
     saturated: NDArray[np.bool_]
 
 
-def limit_currents(currents_a: ArrayLike, limit_a: float = DEFAULT_CURRENT_LIMIT_A) -> LimitedCurrents:
+def limit_currents(
+    currents_a: ArrayLike, limit_a: float = DEFAULT_CURRENT_LIMIT_A
+) -> LimitedCurrents:
     """Scale current vectors down as a whole so that no coil exceeds the limit.
 
     Parameters
@@ -210,7 +217,9 @@ def limit_currents(currents_a: ArrayLike, limit_a: float = DEFAULT_CURRENT_LIMIT
     CoilError
         Non-finite currents or an invalid limit.
     """
-    limit = validate_scalar("current limit", limit_a, low=0.0, low_open=True, unit="A", error=CoilError)
+    limit = validate_scalar(
+        "current limit", limit_a, low=0.0, low_open=True, unit="A", error=CoilError
+    )
     i_arr = validate_array("requested coil currents (A)", currents_a, shape=(3,), error=CoilError)
     peak = np.max(np.abs(i_arr), axis=-1)
     saturated = peak > limit
@@ -317,29 +326,78 @@ class RigConfig:
 
     def __post_init__(self) -> None:
         if not isinstance(self.calibration, CoilCalibration):
-            raise RigConfigError(f"calibration must be a CoilCalibration, got {type(self.calibration).__name__}")
+            raise RigConfigError(
+                f"calibration must be a CoilCalibration, got {type(self.calibration).__name__}"
+            )
         e = RigConfigError
-        limit = validate_scalar("current_limit_a", self.current_limit_a,
-                                low=0.0, low_open=True, high=1e4, unit="A", error=e)
-        max_field = validate_scalar("max_field_a_per_m", self.max_field_a_per_m,
-                                    low=0.0, low_open=True, high=1e7, unit="A/m", error=e)
-        work = validate_scalar("working_field_a_per_m", self.working_field_a_per_m,
-                               low=0.0, high=max_field, unit="A/m", error=e)
+        limit = validate_scalar(
+            "current_limit_a",
+            self.current_limit_a,
+            low=0.0,
+            low_open=True,
+            high=1e4,
+            unit="A",
+            error=e,
+        )
+        max_field = validate_scalar(
+            "max_field_a_per_m",
+            self.max_field_a_per_m,
+            low=0.0,
+            low_open=True,
+            high=1e7,
+            unit="A/m",
+            error=e,
+        )
+        work = validate_scalar(
+            "working_field_a_per_m",
+            self.working_field_a_per_m,
+            low=0.0,
+            high=max_field,
+            unit="A/m",
+            error=e,
+        )
         validate_scalar("ramp_tau_s", self.ramp_tau_s, low=0.0, high=60.0, unit="s", error=e)
-        validate_scalar("command_timeout_s", self.command_timeout_s,
-                        low=0.0, low_open=True, allow_inf=True, unit="s", error=e)
-        validate_scalar("temperature_limit_c", self.temperature_limit_c,
-                        low=-50.0, high=500.0, unit="degC", error=e)
-        validate_scalar("power_limit_w", self.power_limit_w,
-                        low=0.0, low_open=True, allow_inf=True, unit="W", error=e)
+        validate_scalar(
+            "command_timeout_s",
+            self.command_timeout_s,
+            low=0.0,
+            low_open=True,
+            allow_inf=True,
+            unit="s",
+            error=e,
+        )
+        validate_scalar(
+            "temperature_limit_c",
+            self.temperature_limit_c,
+            low=-50.0,
+            high=500.0,
+            unit="degC",
+            error=e,
+        )
+        validate_scalar(
+            "power_limit_w",
+            self.power_limit_w,
+            low=0.0,
+            low_open=True,
+            allow_inf=True,
+            unit="W",
+            error=e,
+        )
         need = work * self.calibration.max_in_plane_current_per_field()
         if need > limit * (1.0 + 1e-12):
             raise RigConfigError(
                 f"working_field_a_per_m={work:g} A/m needs up to {need:.3g} A in some in-plane "
                 f"direction, above current_limit_a={limit:g} A"
             )
-        for name in ("current_limit_a", "working_field_a_per_m", "max_field_a_per_m", "ramp_tau_s",
-                     "command_timeout_s", "temperature_limit_c", "power_limit_w"):
+        for name in (
+            "current_limit_a",
+            "working_field_a_per_m",
+            "max_field_a_per_m",
+            "ramp_tau_s",
+            "command_timeout_s",
+            "temperature_limit_c",
+            "power_limit_w",
+        ):
             object.__setattr__(self, name, float(getattr(self, name)))
 
 
@@ -358,7 +416,9 @@ def rig_config_from_dict(data: Any, *, source: str = "rig config") -> RigConfig:
         raise RigConfigError(f"{source}: must be a mapping with keys {', '.join(RIG_CONFIG_KEYS)}")
     unknown = [k for k in data if k not in RIG_CONFIG_KEYS]
     if unknown:
-        raise RigConfigError(f"{source}: unknown key {unknown[0]!r}; known keys: {', '.join(RIG_CONFIG_KEYS)}")
+        raise RigConfigError(
+            f"{source}: unknown key {unknown[0]!r}; known keys: {', '.join(RIG_CONFIG_KEYS)}"
+        )
     kwargs = {k: v for k, v in data.items() if k != "coil_constant_matrix"}
     try:
         if "coil_constant_matrix" in data:
@@ -401,5 +461,7 @@ def load_rig_config(path: str | Path | None = None) -> RigConfig:
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-        raise RigConfigError(f"{path}: YAML syntax error{at}: {getattr(err, 'problem', None) or err}") from err
+        raise RigConfigError(
+            f"{path}: YAML syntax error{at}: {getattr(err, 'problem', None) or err}"
+        ) from err
     return rig_config_from_dict(data, source=str(path))

@@ -19,6 +19,7 @@ flagged until the next request). A backend fault, a coil temperature above
 ``fault`` text. Every command sent passes a final per-coil clip to the current limit:
 no input can make the driver command more.
 """
+
 from __future__ import annotations
 
 import enum
@@ -129,12 +130,16 @@ class CoilDriver:
         Calibration and limits (``config/rig.yaml``); default :class:`RigConfig`.
     """
 
-    def __init__(self, backend: CoilBackend | None = None, *, config: RigConfig | None = None) -> None:
+    def __init__(
+        self, backend: CoilBackend | None = None, *, config: RigConfig | None = None
+    ) -> None:
         self.config = config if config is not None else RigConfig()
         if not isinstance(self.config, RigConfig):
             raise RigInputError(f"config must be a RigConfig, got {type(self.config).__name__}")
         self.backend: CoilBackend = (
-            backend if backend is not None else SimulatedCoilBackend(calibration=self.config.calibration)
+            backend
+            if backend is not None
+            else SimulatedCoilBackend(calibration=self.config.calibration)
         )
         self._limit = self.config.current_limit_a
         self._mode = DriverMode.DISABLED
@@ -169,7 +174,9 @@ class CoilDriver:
         self._check_open("enable")
         if self._mode is DriverMode.ESTOP:
             why = self._fault or "e-stop"
-            return Transition(False, f"emergency stop latched ({why}); call reset() first", self._mode)
+            return Transition(
+                False, f"emergency stop latched ({why}); call reset() first", self._mode
+            )
         if self._mode is DriverMode.ENABLED:
             return Transition(True, "already enabled", self._mode)
         self._mode = DriverMode.ENABLED
@@ -194,7 +201,9 @@ class CoilDriver:
         """
         self._check_open("emergency_stop")
         self._latch(reason)
-        return Transition(True, "emergency stop latched" + (f": {reason}" if reason else ""), self._mode)
+        return Transition(
+            True, "emergency stop latched" + (f": {reason}" if reason else ""), self._mode
+        )
 
     def reset(self) -> Transition:
         """Leave ESTOP (or any state) to DISABLED; clears the fault and the last request."""
@@ -208,7 +217,9 @@ class CoilDriver:
         return Transition(True, "reset; disabled", self._mode)
 
     # -- requests and stepping -----------------------------------------------------------
-    def request_field(self, magnitude_a_per_m: float, direction_rad: float, t: float) -> LimitedCurrents:
+    def request_field(
+        self, magnitude_a_per_m: float, direction_rad: float, t: float
+    ) -> LimitedCurrents:
         """Ask for an in-plane field ``|H| (-sin phi, cos phi, 0)``; takes effect in :meth:`step`.
 
         Parameters
@@ -232,8 +243,14 @@ class CoilDriver:
             and the previous target kept.
         """
         self._check_open("request_field")
-        mag = validate_scalar("field magnitude", magnitude_a_per_m, low=0.0,
-                              high=self.config.max_field_a_per_m, unit="A/m", error=CoilError)
+        mag = validate_scalar(
+            "field magnitude",
+            magnitude_a_per_m,
+            low=0.0,
+            high=self.config.max_field_a_per_m,
+            unit="A/m",
+            error=CoilError,
+        )
         phi = validate_scalar("field direction", direction_rad, unit="rad", error=CoilError)
         t = self._check_time(t, "request_field")
         currents = self.config.calibration.currents(in_plane_field(mag, phi))
@@ -260,7 +277,8 @@ class CoilDriver:
         self._check_status(status)
 
         watchdog = (
-            self._last_request_t is not None and t - self._last_request_t > self.config.command_timeout_s
+            self._last_request_t is not None
+            and t - self._last_request_t > self.config.command_timeout_s
         )
         if self._mode is DriverMode.ENABLED:
             target = np.zeros(3) if watchdog else self._requested
@@ -309,7 +327,11 @@ class CoilDriver:
             raise DriverError(f"{what}: the coil driver is shut down")
 
     def _check_time(self, t: Any, what: str) -> float:
-        if isinstance(t, bool) or not isinstance(t, (int, float, np.integer, np.floating)) or not math.isfinite(t):
+        if (
+            isinstance(t, bool)
+            or not isinstance(t, (int, float, np.integer, np.floating))
+            or not math.isfinite(t)
+        ):
             raise RigInputError(f"{what}: time t must be a finite number of seconds, got {t!r}")
         if self._t is not None and t < self._t:
             raise RigInputError(f"{what}: time t={t!r} s is before the last step at {self._t!r} s")
@@ -322,7 +344,9 @@ class CoilDriver:
         if status.fault is not None:
             self._latch(f"backend fault: {status.fault}")
         elif status.temperature_c is not None and status.temperature_c > cfg.temperature_limit_c:
-            self._latch(f"over-temperature: {status.temperature_c:.1f} degC > limit {cfg.temperature_limit_c:g} degC")
+            self._latch(
+                f"over-temperature: {status.temperature_c:.1f} degC > limit {cfg.temperature_limit_c:g} degC"
+            )
         elif status.power_w is not None and status.power_w > cfg.power_limit_w:
             self._latch(f"over-power: {status.power_w:.0f} W > limit {cfg.power_limit_w:g} W")
 
@@ -338,6 +362,8 @@ class CoilDriver:
 
     def _send(self, currents: FloatArray, t: float) -> None:
         # The ramp of limited targets stays inside the limit; this clip is the backstop.
-        safe = np.clip(np.nan_to_num(currents, nan=0.0, posinf=0.0, neginf=0.0), -self._limit, self._limit)
+        safe = np.clip(
+            np.nan_to_num(currents, nan=0.0, posinf=0.0, neginf=0.0), -self._limit, self._limit
+        )
         self._commanded = safe
         self.backend.command(safe, t)

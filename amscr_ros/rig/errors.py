@@ -4,6 +4,7 @@ Every message names the culprit (argument, file, parameter), the value and the a
 range, in one line. Validation helpers in the style of scipy's ``validate_tol`` take the
 error class to raise, so the scene loader, the coil kernels and the driver share them.
 """
+
 from __future__ import annotations
 
 from functools import partial

@@ -23,6 +23,7 @@ Directions are unwrapped degrees (720 means two turns, never folded back). The p
 is turned into a timeline (:meth:`Experiment.timeline`) for the sweep node and into
 quasi-static waypoints (:meth:`Experiment.waypoints`) for the model.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -101,7 +102,11 @@ class Experiment:
                     dur = st.duration_s
                 else:
                     dur = abs(np.degrees(new_dir - dirn)) / float(st.rate_deg_per_s)  # type: ignore[arg-type]
-                out.append(Segment(st.name, k, rep, t, dur, st.dwell_s, (mag, dirn), (new_mag, float(new_dir))))
+                out.append(
+                    Segment(
+                        st.name, k, rep, t, dur, st.dwell_s, (mag, dirn), (new_mag, float(new_dir))
+                    )
+                )
                 t += dur + st.dwell_s
                 mag, dirn = new_mag, float(new_dir)
         return out
@@ -119,8 +124,11 @@ class Experiment:
             if t_s < seg.t_end_s or seg is segs[-1]:
                 if seg.duration_s > 0 and t_s < seg.t0_s + seg.duration_s:
                     f = max(0.0, (t_s - seg.t0_s) / seg.duration_s)
-                    return (seg.start[0] + f * (seg.end[0] - seg.start[0]),
-                            seg.start[1] + f * (seg.end[1] - seg.start[1]), seg)
+                    return (
+                        seg.start[0] + f * (seg.end[0] - seg.start[0]),
+                        seg.start[1] + f * (seg.end[1] - seg.start[1]),
+                        seg,
+                    )
                 return seg.end[0], seg.end[1], seg
         raise ExperimentError(f"experiment {self.name!r} has no steps")  # pragma: no cover
 
@@ -168,7 +176,9 @@ class Experiment:
         return np.asarray(phis), np.asarray(mags)
 
 
-def _num(where: str, key: str, value: object, *, low: float | None = None, high: float | None = None) -> float:
+def _num(
+    where: str, key: str, value: object, *, low: float | None = None, high: float | None = None
+) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ExperimentError(f"{where}: {key} must be a number, got {value!r}")
     v = float(value)
@@ -185,11 +195,15 @@ def parse_experiment(data: object, *, source: str = "<experiment>") -> Experimen
         raise ExperimentError(f"{source}: an experiment must be a mapping with 'name' and 'steps'")
     unknown = set(data) - {"name", "description", "repeats", "steps"}
     if unknown:
-        raise ExperimentError(f"{source}: unknown key(s) {sorted(unknown)}; known: description, name, repeats, steps")
+        raise ExperimentError(
+            f"{source}: unknown key(s) {sorted(unknown)}; known: description, name, repeats, steps"
+        )
     name = str(data.get("name", Path(source).stem))
     repeats = data.get("repeats", 1)
     if isinstance(repeats, bool) or not isinstance(repeats, int) or not 1 <= repeats <= 10_000:
-        raise ExperimentError(f"{source}: repeats must be a whole number in [1, 10000], got {repeats!r}")
+        raise ExperimentError(
+            f"{source}: repeats must be a whole number in [1, 10000], got {repeats!r}"
+        )
     raw_steps = data.get("steps")
     if not isinstance(raw_steps, list) or not raw_steps:
         raise ExperimentError(f"{source}: steps must be a non-empty list")
@@ -200,20 +214,30 @@ def parse_experiment(data: object, *, source: str = "<experiment>") -> Experimen
             raise ExperimentError(f"{where}: must be a mapping")
         bad = set(raw) - _STEP_KEYS
         if bad:
-            raise ExperimentError(f"{where}: unknown key(s) {sorted(bad)}; known: {', '.join(sorted(_STEP_KEYS))}")
+            raise ExperimentError(
+                f"{where}: unknown key(s) {sorted(bad)}; known: {', '.join(sorted(_STEP_KEYS))}"
+            )
         kinds = [x for x in ("set", "ramp") if x in raw]
         if len(kinds) > 1:
             raise ExperimentError(f"{where}: give either 'set' or 'ramp', not both")
         kind = kinds[0] if kinds else "set"
         target = raw.get(kind, {}) or {}
         if not isinstance(target, dict):
-            raise ExperimentError(f"{where}: {kind} must be a mapping of {', '.join(sorted(_FIELD_KEYS))}")
+            raise ExperimentError(
+                f"{where}: {kind} must be a mapping of {', '.join(sorted(_FIELD_KEYS))}"
+            )
         bad = set(target) - _FIELD_KEYS
         if bad:
-            raise ExperimentError(f"{where}: unknown field key(s) {sorted(bad)}; known: {', '.join(sorted(_FIELD_KEYS))}")
+            raise ExperimentError(
+                f"{where}: unknown field key(s) {sorted(bad)}; known: {', '.join(sorted(_FIELD_KEYS))}"
+            )
         mag = target.get("magnitude_a_per_m")
         dirn = target.get("direction_deg")
-        mag_v = None if mag is None else _num(where, "magnitude_a_per_m", mag, low=0.0, high=MAX_MAGNITUDE_A_PER_M)
+        mag_v = (
+            None
+            if mag is None
+            else _num(where, "magnitude_a_per_m", mag, low=0.0, high=MAX_MAGNITUDE_A_PER_M)
+        )
         dir_v = None if dirn is None else _num(where, "direction_deg", dirn, low=-1e6, high=1e6)
         dwell = _num(where, "dwell_s", raw.get("dwell_s", 0.0), low=0.0, high=1e6)
         rate = raw.get("rate_deg_per_s")
@@ -227,11 +251,15 @@ def parse_experiment(data: object, *, source: str = "<experiment>") -> Experimen
                 raise ExperimentError(f"{where}: give rate_deg_per_s or duration_s, not both")
             if dur_v is None and dir_v is None:
                 raise ExperimentError(f"{where}: a magnitude-only ramp needs duration_s")
-        steps.append(Step(str(raw.get("name", f"step {k + 1}")), kind, mag_v, dir_v, dur_v, rate_v, dwell))
+        steps.append(
+            Step(str(raw.get("name", f"step {k + 1}")), kind, mag_v, dir_v, dur_v, rate_v, dwell)
+        )
     return Experiment(name, str(data.get("description", "")), int(repeats), tuple(steps), source)
 
 
 def load_experiment(name_or_path: str | Path) -> Experiment:
     """Load ``config/experiments/<name>.yaml`` or a YAML file path."""
-    path, data = read_config_yaml("experiments", name_or_path, what="experiment", error=ExperimentError)
+    path, data = read_config_yaml(
+        "experiments", name_or_path, what="experiment", error=ExperimentError
+    )
     return parse_experiment(data, source=str(path))

@@ -32,6 +32,7 @@ no time elapsed (simulated time never goes back, as in the coil backend).
 
 This module imports numpy and the model only (no ROS).
 """
+
 from __future__ import annotations
 
 import math
@@ -61,7 +62,12 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
-PLANT_EFFECT_ORDER: tuple[str, ...] = ("true_discretization", "psi_spread", "field_nonuniformity", "relaxation")
+PLANT_EFFECT_ORDER: tuple[str, ...] = (
+    "true_discretization",
+    "psi_spread",
+    "field_nonuniformity",
+    "relaxation",
+)
 """The order in which the robot effects are applied (the rod first, then its dynamics)."""
 
 PSI_SPREAD_STREAM = "plant"
@@ -96,7 +102,9 @@ class PlantRod:
         for name in ("psi", "weights"):
             arr = np.array(getattr(self, name), dtype=np.float64)
             if arr.shape != (self.robot.n,):
-                raise RigInputError(f"PlantRod.{name} must have shape ({self.robot.n},), got {arr.shape}")
+                raise RigInputError(
+                    f"PlantRod.{name} must have shape ({self.robot.n},), got {arr.shape}"
+                )
             arr.flags.writeable = False
             object.__setattr__(self, name, arr)
 
@@ -161,7 +169,9 @@ class PlantBuilder:
     def set_robot(self, robot: Robot) -> None:
         """Replace the robot (its psi and weights follow it; only the first effect may)."""
         if self._psi is not None or self._weights is not None:
-            raise SceneError("robot effects: the discretization must change before psi or the weights")
+            raise SceneError(
+                "robot effects: the discretization must change before psi or the weights"
+            )
         self.robot = robot
 
 
@@ -185,14 +195,25 @@ class TrueDiscretization:
 
     def __post_init__(self) -> None:
         ok = isinstance(self.n_true, (int, np.integer)) and not isinstance(self.n_true, bool)
-        check_parameter(self, "n_true", ok and 1 <= int(self.n_true) <= MAX_SEGMENTS, f"whole number in [1, {MAX_SEGMENTS}]")
-        check_parameter(self, "discretization", self.discretization in DISCRETIZATIONS,
-                        "one of " + ", ".join(sorted(DISCRETIZATIONS)))
+        check_parameter(
+            self,
+            "n_true",
+            ok and 1 <= int(self.n_true) <= MAX_SEGMENTS,
+            f"whole number in [1, {MAX_SEGMENTS}]",
+        )
+        check_parameter(
+            self,
+            "discretization",
+            self.discretization in DISCRETIZATIONS,
+            "one of " + ", ".join(sorted(DISCRETIZATIONS)),
+        )
 
     def install_on_plant(self, builder: PlantBuilder) -> None:
         """Swap the robot for the finer one (same parameters and pattern)."""
         get_discretization(self.discretization)
-        builder.set_robot(builder.robot.with_(n=int(self.n_true), discretization=self.discretization))
+        builder.set_robot(
+            builder.robot.with_(n=int(self.n_true), discretization=self.discretization)
+        )
         builder.parts.append("true_discretization")
 
 
@@ -361,7 +382,9 @@ class RobotPlant:
 
     def __init__(self, robot: Robot, *, scene: Scene | None = None) -> None:
         if not isinstance(robot, Robot):
-            raise RigInputError(f"robot must be an amscr_ros.model.Robot, got {type(robot).__name__}")
+            raise RigInputError(
+                f"robot must be an amscr_ros.model.Robot, got {type(robot).__name__}"
+            )
         self.scene = scene if scene is not None else Scene.ideal()
         if not isinstance(self.scene, Scene):
             raise RigInputError(f"scene must be a Scene, got {type(self.scene).__name__}")
@@ -415,8 +438,14 @@ class RobotPlant:
         h = validate_array("field at the robot (A/m)", field_a_per_m, error=RigInputError)
         if h.shape != (3,):
             raise RigInputError(f"field at the robot (A/m) must have shape (3,), got {h.shape}")
-        if isinstance(t, bool) or not isinstance(t, (int, float, np.integer, np.floating)) or not math.isfinite(t):
-            raise RigInputError(f"plant update: time t must be a finite number of seconds, got {t!r}")
+        if (
+            isinstance(t, bool)
+            or not isinstance(t, (int, float, np.integer, np.floating))
+            or not math.isfinite(t)
+        ):
+            raise RigInputError(
+                f"plant update: time t must be a finite number of seconds, got {t!r}"
+            )
         t = float(t)
         dt = 0.0 if self._t is None else max(0.0, t - self._t)
         self._t = t if self._t is None else max(self._t, t)

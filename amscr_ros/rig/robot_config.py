@@ -16,6 +16,7 @@
       magnetization_a_per_m: 45479.64768
       field_a_per_m: 30000.0
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -49,10 +50,14 @@ def known_robots() -> list[str]:
 def pattern_from_dict(data: object, where: str) -> Pattern:
     """A :class:`Pattern` from ``{name, tip_deg}`` or ``{name: custom, samples_deg}``."""
     if not isinstance(data, dict):
-        raise RobotConfigError(f"{where}: pattern must be a mapping like {{name: linear, tip_deg: 90}}")
+        raise RobotConfigError(
+            f"{where}: pattern must be a mapping like {{name: linear, tip_deg: 90}}"
+        )
     bad = set(data) - {"name", "tip_deg", "samples_deg"}
     if bad:
-        raise RobotConfigError(f"{where}: unknown pattern key(s) {sorted(bad)}; known: name, samples_deg, tip_deg")
+        raise RobotConfigError(
+            f"{where}: unknown pattern key(s) {sorted(bad)}; known: name, samples_deg, tip_deg"
+        )
     name = data.get("name", "uniform")
     try:
         if name == "custom":
@@ -76,7 +81,9 @@ def robot_from_dict(data: object, *, source: str = "<robot>") -> Robot:
         raise RobotConfigError(f"{source}: params must be a mapping")
     bad = set(raw) - set(_PARAM_KEYS)
     if bad:
-        raise RobotConfigError(f"{source}: unknown params {sorted(bad)}; known: {', '.join(sorted(_PARAM_KEYS))}")
+        raise RobotConfigError(
+            f"{source}: unknown params {sorted(bad)}; known: {', '.join(sorted(_PARAM_KEYS))}"
+        )
     kwargs = {}
     for key, value in raw.items():
         field_name, scale = _PARAM_KEYS[key]

@@ -23,6 +23,7 @@ is not named costs nothing. Missing ``effects`` means the ideal rig.
 Registering modules are imported by :func:`load_scene` (:data:`EFFECT_MODULES`), so the
 registry is complete whenever a scene is loaded.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -96,7 +97,9 @@ def register_effect(group: str, name: str) -> Callable[[T], T]:
             if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
         ]
         if no_default:
-            raise SceneError(f"{where}: every parameter needs a default; missing for {', '.join(no_default)}")
+            raise SceneError(
+                f"{where}: every parameter needs a default; missing for {', '.join(no_default)}"
+            )
         if name in _REGISTRY[group]:
             old = _REGISTRY[group][name]
             raise SceneError(
@@ -153,7 +156,9 @@ def check_parameter(effect: object, param: str, ok: bool, allowed: str) -> None:
     if not ok:
         key = f"{getattr(effect, 'effect_group', '?')}.{getattr(effect, 'effect_name', type(effect).__name__)}"
         value = getattr(effect, param, None)
-        raise SceneError(f"effect {key}: parameter {param}={value!r} out of range; allowed: {allowed}")
+        raise SceneError(
+            f"effect {key}: parameter {param}={value!r} out of range; allowed: {allowed}"
+        )
 
 
 def check_number(
@@ -184,7 +189,9 @@ def check_number(
 
 def _check_group(group: str, *, where: str) -> None:
     if group not in _REGISTRY:
-        raise SceneError(f"{where}: unknown effect group {group!r}; known groups: {', '.join(GROUPS)}")
+        raise SceneError(
+            f"{where}: unknown effect group {group!r}; known groups: {', '.join(GROUPS)}"
+        )
 
 
 def _unknown_effect_text(group: str, name: str) -> str:
@@ -193,7 +200,9 @@ def _unknown_effect_text(group: str, name: str) -> str:
 
 
 # ----------------------------------------------------------------------------- scene
-def _freeze_effects(effects: Mapping[str, Mapping[str, object]]) -> Mapping[str, Mapping[str, object]]:
+def _freeze_effects(
+    effects: Mapping[str, Mapping[str, object]],
+) -> Mapping[str, Mapping[str, object]]:
     frozen: dict[str, Mapping[str, object]] = {}
     for group, by_name in effects.items():
         _check_group(group, where="Scene")
@@ -239,9 +248,17 @@ class Scene:
         if not isinstance(self.name, str) or not self.name:
             raise SceneError(f"Scene: name must be a non-empty string, got {self.name!r}")
         if not isinstance(self.description, str):
-            raise SceneError(f"Scene {self.name}: description must be a string, got {self.description!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
-            raise SceneError(f"Scene {self.name}: seed must be a whole number >= 0, got {self.seed!r}")
+            raise SceneError(
+                f"Scene {self.name}: description must be a string, got {self.description!r}"
+            )
+        if (
+            isinstance(self.seed, bool)
+            or not isinstance(self.seed, (int, np.integer))
+            or self.seed < 0
+        ):
+            raise SceneError(
+                f"Scene {self.name}: seed must be a whole number >= 0, got {self.seed!r}"
+            )
         object.__setattr__(self, "seed", int(self.seed))
         object.__setattr__(self, "effects", _freeze_effects(self.effects))
 
@@ -308,7 +325,9 @@ def _coerce(value: Any, hint: Any, where: str) -> Any:
     if origin is typing.Literal:
         if value in args:
             return value
-        raise SceneError(f"{where} must be one of {', '.join(repr(a) for a in args)}, got {value!r}")
+        raise SceneError(
+            f"{where} must be one of {', '.join(repr(a) for a in args)}, got {value!r}"
+        )
     if hint is bool:
         if isinstance(value, bool):
             return value
@@ -337,7 +356,10 @@ def _coerce(value: Any, hint: Any, where: str) -> Any:
             raise SceneError(f"{where} must be a list of {len(args)} values, got {len(value)}")
         if not args:
             return tuple(value)
-        return tuple(_coerce(v, a, f"{where}[{i}]") for i, (v, a) in enumerate(zip(value, args, strict=True)))
+        return tuple(
+            _coerce(v, a, f"{where}[{i}]")
+            for i, (v, a) in enumerate(zip(value, args, strict=True))
+        )
     return value
 
 
@@ -345,7 +367,9 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split())
 
 
-def build_effect(group: str, name: str, params: Mapping[str, Any] | None, *, where: str = "") -> object:
+def build_effect(
+    group: str, name: str, params: Mapping[str, Any] | None, *, where: str = ""
+) -> object:
     """Construct the effect ``group``/``name`` from a mapping of parameters (as in YAML).
 
     Unknown parameter names, wrong types and out-of-range values raise
@@ -354,7 +378,9 @@ def build_effect(group: str, name: str, params: Mapping[str, Any] | None, *, whe
     prefix = f"{where}: " if where else ""
     key = f"effects.{group}.{name}"
     if group not in _REGISTRY:
-        raise SceneError(f"{prefix}unknown effect group {group!r}; known groups: {', '.join(GROUPS)}")
+        raise SceneError(
+            f"{prefix}unknown effect group {group!r}; known groups: {', '.join(GROUPS)}"
+        )
     if name not in _REGISTRY[group]:
         raise SceneError(f"{prefix}{key}: {_unknown_effect_text(group, name)}")
     cls = _REGISTRY[group][name]
@@ -382,16 +408,22 @@ def build_effect(group: str, name: str, params: Mapping[str, Any] | None, *, whe
         raise SceneError(f"{prefix}{key}: invalid parameters: {_one_line(str(err))}") from err
 
 
-def scene_from_dict(data: Any, *, source: Path | None = None, default_name: str = "scene") -> Scene:
+def scene_from_dict(
+    data: Any, *, source: Path | None = None, default_name: str = "scene"
+) -> Scene:
     """Build a :class:`Scene` from the parsed YAML mapping (see the module docstring)."""
     where = str(source) if source is not None else "scene"
     if data is None:
         data = {}
     if not isinstance(data, Mapping):
-        raise SceneError(f"{where}: a scene file must be a mapping with keys {', '.join(SCENE_KEYS)}")
+        raise SceneError(
+            f"{where}: a scene file must be a mapping with keys {', '.join(SCENE_KEYS)}"
+        )
     unknown = [k for k in data if k not in SCENE_KEYS]
     if unknown:
-        raise SceneError(f"{where}: unknown key {unknown[0]!r}; known keys: {', '.join(SCENE_KEYS)}")
+        raise SceneError(
+            f"{where}: unknown key {unknown[0]!r}; known keys: {', '.join(SCENE_KEYS)}"
+        )
     name = data.get("name", default_name)
     description = data.get("description", "")
     seed = data.get("seed", 0)
@@ -407,7 +439,9 @@ def scene_from_dict(data: Any, *, source: Path | None = None, default_name: str 
     effects: dict[str, dict[str, object]] = {}
     for group, by_name in raw_effects.items():
         if group not in _REGISTRY:
-            raise SceneError(f"{where}: unknown effect group {group!r}; known groups: {', '.join(GROUPS)}")
+            raise SceneError(
+                f"{where}: unknown effect group {group!r}; known groups: {', '.join(GROUPS)}"
+            )
         if by_name is None:
             continue
         if not isinstance(by_name, Mapping):
@@ -428,7 +462,12 @@ def scene_dirs() -> list[Path]:
 
 def _resolve(name_or_path: str | Path, search_dirs: list[Path] | None) -> Path:
     text = str(name_or_path)
-    looks_like_path = isinstance(name_or_path, Path) or "/" in text or "\\" in text or text.endswith((".yaml", ".yml"))
+    looks_like_path = (
+        isinstance(name_or_path, Path)
+        or "/" in text
+        or "\\" in text
+        or text.endswith((".yaml", ".yml"))
+    )
     if looks_like_path:
         path = Path(name_or_path).expanduser()
         if not path.is_file():

@@ -5,6 +5,7 @@ and its load. The frames come from the simulated camera (:mod:`amscr_ros.rig.cam
 imported inside :func:`bench_tracker` only: the tracker itself (``vision/tip.py``) stays
 independent of the rig, and importing this module imports no rig code.
 """
+
 from __future__ import annotations
 
 import math
@@ -52,8 +53,14 @@ def bench_tracker(
         ideal frame; ``valid_fraction``; ``max_angle_error_deg``, ``rms_angle_error_deg``,
         ``max_position_error_mm`` over the valid frames.
     """
-    if isinstance(n_frames, bool) or not isinstance(n_frames, (int, np.integer)) or not 1 <= n_frames <= 100_000:
-        raise TrackerOptionsError(f"n_frames must be a whole number in [1, 100000], got {n_frames!r}")
+    if (
+        isinstance(n_frames, bool)
+        or not isinstance(n_frames, (int, np.integer))
+        or not 1 <= n_frames <= 100_000
+    ):
+        raise TrackerOptionsError(
+            f"n_frames must be a whole number in [1, 100000], got {n_frames!r}"
+        )
     from amscr_ros.rig.camera import DEFAULT_CAMERA, random_smooth_shape, render_robot
     from amscr_ros.rig.camera_effects import apply_camera_effects
 

@@ -4,6 +4,7 @@
 position, confidence, or the reason the frame is unusable). Its benchmark on rendered
 frames lives with the renderer, in :mod:`amscr_ros.rig.tracker_bench`.
 """
+
 from __future__ import annotations
 
 from amscr_ros.vision.errors import TrackerOptionsError, VisionError

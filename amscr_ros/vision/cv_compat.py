@@ -3,6 +3,7 @@
 Imported by the vision code and by the rig's camera effects, so that both undistort
 points the same way.
 """
+
 from __future__ import annotations
 
 import cv2

@@ -4,6 +4,7 @@ A frame the tracker cannot use is never an exception (``measure_tip`` returns an
 :class:`~amscr_ros.vision.tip.TipResult` with the reason); only invalid configuration
 (tracker options, a camera description without the needed fields) raises.
 """
+
 from __future__ import annotations
 
 from amscr_ros.errors import AmscrError, InputError

@@ -48,6 +48,7 @@ robot are equally close to the predicted path, the one that moves the angle towa
 previous tip angle is taken (and the confidence halved); without it such a frame is
 invalid.
 """
+
 from __future__ import annotations
 
 import math
@@ -79,8 +80,15 @@ class CameraGeometry(Protocol):
 
 
 _GEOMETRY_FIELDS = (
-    "width_px", "height_px", "px_per_mm", "base_u_px", "base_v_px", "focal_px",
-    "robot_width_mm", "clamp_block_width_mm", "clamp_block_length_mm",
+    "width_px",
+    "height_px",
+    "px_per_mm",
+    "base_u_px",
+    "base_v_px",
+    "focal_px",
+    "robot_width_mm",
+    "clamp_block_width_mm",
+    "clamp_block_length_mm",
 )
 
 
@@ -88,8 +96,12 @@ def _option_error(name: str, value: object, allowed: str) -> TrackerOptionsError
     return TrackerOptionsError(f"TrackerOptions.{name}={value!r} out of range; allowed: {allowed}")
 
 
-def _check_number(name: str, value: object, low: float, high: float, *, low_open: bool = False) -> None:
-    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+def _check_number(
+    name: str, value: object, low: float, high: float, *, low_open: bool = False
+) -> None:
+    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, (bool, np.bool_)
+    )
     if ok:
         x = float(value)  # type: ignore[arg-type]
         ok = math.isfinite(x) and (x > low if low_open else x >= low) and x <= high
@@ -150,7 +162,9 @@ class TrackerOptions:
         _check_number("fit_window_mm", self.fit_window_mm, 0.5, 20.0)
         _check_number("chord_mm", self.chord_mm, 0.05, 10.0)
         if self.expected_length_mm is not None:
-            _check_number("expected_length_mm", self.expected_length_mm, 0.0, 1000.0, low_open=True)
+            _check_number(
+                "expected_length_mm", self.expected_length_mm, 0.0, 1000.0, low_open=True
+            )
         _check_number("length_tolerance_mm", self.length_tolerance_mm, 0.0, 1000.0, low_open=True)
         _check_number("min_contrast", self.min_contrast, 0.0, 0.999, low_open=True)
         _check_number("max_width_ratio", self.max_width_ratio, 1.0, 5.0, low_open=True)
@@ -161,7 +175,9 @@ class TrackerOptions:
             try:
                 d = tuple(float(x) for x in self.distortion)
             except (TypeError, ValueError) as err:
-                raise _option_error("distortion", self.distortion, "4 or 5 finite numbers") from err
+                raise _option_error(
+                    "distortion", self.distortion, "4 or 5 finite numbers"
+                ) from err
             if len(d) not in (4, 5) or not all(math.isfinite(x) for x in d):
                 raise _option_error("distortion", self.distortion, "4 or 5 finite numbers")
             object.__setattr__(self, "distortion", d)
@@ -204,11 +220,17 @@ class TipResult:
     tip_y_mm: float = math.nan
     confidence: float = 0.0
     length_mm: float = math.nan
-    centreline_mm: NDArray[np.float64] = field(default_factory=_empty_centreline, compare=False, repr=False)
+    centreline_mm: NDArray[np.float64] = field(
+        default_factory=_empty_centreline, compare=False, repr=False
+    )
 
 
 def _invalid(reason: str, centreline_mm: NDArray[np.float64] | None = None) -> TipResult:
-    return TipResult(False, reason, centreline_mm=_empty_centreline() if centreline_mm is None else centreline_mm)
+    return TipResult(
+        False,
+        reason,
+        centreline_mm=_empty_centreline() if centreline_mm is None else centreline_mm,
+    )
 
 
 # ---------------------------------------------------------------------- kernels
@@ -243,12 +265,19 @@ def _darkness(gray: NDArray[np.uint8], robot_width_px: float) -> tuple[NDArray[n
     bg_level = float(np.median(bg_small))
     bg = cv2.resize(bg_small, (w, h), interpolation=cv2.INTER_LINEAR)
     # (bg - I) / bg in OpenCV (int16 difference, float32 quotient; x / 0 gives 0)
-    dark = cv2.divide(cv2.subtract(bg, gray, dtype=cv2.CV_16S), bg.astype(np.int16), dtype=cv2.CV_32F)
+    dark = cv2.divide(
+        cv2.subtract(bg, gray, dtype=cv2.CV_16S), bg.astype(np.int16), dtype=cv2.CV_32F
+    )
     return dark, bg_level
 
 
-def _remove_clamp(dark: NDArray[np.float32], geom: CameraGeometry, robot_width_px: float,
-                  exit_u: float, exit_v: float) -> None:
+def _remove_clamp(
+    dark: NDArray[np.float32],
+    geom: CameraGeometry,
+    robot_width_px: float,
+    exit_u: float,
+    exit_v: float,
+) -> None:
     """Zero the darkness of the clamp block (and of a band beside the robot above it).
 
     ``(exit_u, exit_v)`` is the clamp exit in this image (the base pixel, moved by the
@@ -262,19 +291,27 @@ def _remove_clamp(dark: NDArray[np.float32], geom: CameraGeometry, robot_width_p
     u_hi = min(w, int(math.ceil(exit_u + half)) + 1)
     v_top = int(math.floor(exit_v)) + 1
     v_bot = min(h, int(math.ceil(exit_v + geom.clamp_block_length_mm * s + margin)) + 1)
-    dark[max(0, v_top):v_bot, u_lo:u_hi] = 0.0
+    dark[max(0, v_top) : v_bot, u_lo:u_hi] = 0.0
     band_top = max(0, int(math.floor(exit_v - margin)))
     corridor = robot_width_px
     left_hi = max(u_lo, int(math.floor(exit_u - corridor)))
     right_lo = min(u_hi, int(math.ceil(exit_u + corridor)) + 1)
-    dark[band_top:max(0, v_top), u_lo:left_hi] = 0.0
-    dark[band_top:max(0, v_top), right_lo:u_hi] = 0.0
+    dark[band_top : max(0, v_top), u_lo:left_hi] = 0.0
+    dark[band_top : max(0, v_top), right_lo:u_hi] = 0.0
 
 
-def _sample(dark: NDArray[np.float32], u: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float32]:
+def _sample(
+    dark: NDArray[np.float32], u: NDArray[np.float64], v: NDArray[np.float64]
+) -> NDArray[np.float32]:
     """Bilinear samples of ``dark`` at (u, v) (any equal shapes, 2-D); 0 outside."""
-    return cv2.remap(dark, u.astype(np.float32), v.astype(np.float32), cv2.INTER_LINEAR,
-                     borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+    return cv2.remap(
+        dark,
+        u.astype(np.float32),
+        v.astype(np.float32),
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=0.0,
+    )
 
 
 def _runs(profile: list[float], level: float) -> list[tuple[float, float, bool]]:
@@ -332,8 +369,13 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def _refine(dark: NDArray[np.float32], coarse: NDArray[np.float64], radius: float, ref: float,
-            spacing: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def _refine(
+    dark: NDArray[np.float32],
+    coarse: NDArray[np.float64],
+    radius: float,
+    ref: float,
+    spacing: float,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Dense sub-pixel centreline from the coarse one, in one vectorized pass.
 
     The coarse polyline (px, clamp exit first, tip last) is resampled every ``spacing``
@@ -361,8 +403,16 @@ def _refine(dark: NDArray[np.float32], coarse: NDArray[np.float64], radius: floa
     half = radius + 2.0
     offs = np.arange(-half, half + 1e-9, 0.5)
     rows = np.array([-1.0, 0.0, 1.0])
-    uu = cu[:, None, None] + rows[None, :, None] * du[:, None, None] + offs[None, None, :] * nu[:, None, None]
-    vv = cv[:, None, None] + rows[None, :, None] * dv[:, None, None] + offs[None, None, :] * nv[:, None, None]
+    uu = (
+        cu[:, None, None]
+        + rows[None, :, None] * du[:, None, None]
+        + offs[None, None, :] * nu[:, None, None]
+    )
+    vv = (
+        cv[:, None, None]
+        + rows[None, :, None] * dv[:, None, None]
+        + offs[None, None, :] * nv[:, None, None]
+    )
     n, m = s_d.size, offs.size
     prof = _sample(dark, uu.reshape(n * 3, m), vv.reshape(n * 3, m)).reshape(n, 3, m).mean(axis=1)
     total = prof.sum(axis=1)  # raw darkness: a linear, phase-unbiased centroid
@@ -372,8 +422,9 @@ def _refine(dark: NDArray[np.float32], coarse: NDArray[np.float64], radius: floa
     return out, np.concatenate([[0.0], s_d, [cum[-1]]])
 
 
-def _fit_tip_angle(xy: NDArray[np.float64], s_nom: NDArray[np.float64], window: float,
-                   chord: float) -> NDArray[np.float64]:
+def _fit_tip_angle(
+    xy: NDArray[np.float64], s_nom: NDArray[np.float64], window: float, chord: float
+) -> NDArray[np.float64]:
     """Angle near the tip as a polynomial in arc length (rad, unwrapped from 0 at the clamp).
 
     Chords between centreline points ``chord`` mm apart (in nominal arc length) have,
@@ -399,7 +450,7 @@ def _fit_tip_angle(xy: NDArray[np.float64], s_nom: NDArray[np.float64], window: 
     sel = mid >= s_tip - window
     if sel.sum() < 3:
         sel = np.zeros_like(sel)
-        sel[-min(3, sel.size):] = True
+        sel[-min(3, sel.size) :] = True
     x = mid[sel] - s_tip
     y = ang[sel]
     deg = 2 if x.size >= 4 else (1 if x.size >= 2 else 0)
@@ -427,8 +478,13 @@ def _smooth_step(x: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.sin(0.5 * np.pi * np.clip(x, 0.0, 1.0)) ** 2
 
 
-def _pixel_tangent(dark: NDArray[np.float32], tip: NDArray[np.float64], theta_poly: NDArray[np.float64],
-                   radius: float, window: float) -> tuple[float, float, float]:
+def _pixel_tangent(
+    dark: NDArray[np.float32],
+    tip: NDArray[np.float64],
+    theta_poly: NDArray[np.float64],
+    radius: float,
+    window: float,
+) -> tuple[float, float, float]:
     """Tip tangent angle (rad, image frame) from all pixels of the last ``window`` px.
 
     ``theta_poly`` (quadratic, highest power first, in px of arc length from the tip,
@@ -471,8 +527,15 @@ def _pixel_tangent(dark: NDArray[np.float32], tip: NDArray[np.float64], theta_po
     # selection does not depend on the grey levels)
     mask = np.zeros((v_hi - v_lo, u_hi - u_lo), np.uint8)
     poly = np.stack([ref_u - u_lo, ref_v - v_lo], axis=-1)
-    cv2.polylines(mask, [np.round(poly * 16.0).astype(np.int32).reshape(-1, 1, 2)], False, 1,
-                  int(2.0 * (radius + BAND_MARGIN_PX + 2.5)), cv2.LINE_8, 4)
+    cv2.polylines(
+        mask,
+        [np.round(poly * 16.0).astype(np.int32).reshape(-1, 1, 2)],
+        False,
+        1,
+        int(2.0 * (radius + BAND_MARGIN_PX + 2.5)),
+        cv2.LINE_8,
+        4,
+    )
     iv, iu = np.nonzero(mask)
     iv += v_lo
     iu += u_lo
@@ -562,7 +625,9 @@ def measure_tip(
     """
     _check_geometry(spec)
     if not isinstance(options, TrackerOptions):
-        raise TrackerOptionsError(f"options must be a TrackerOptions, got {type(options).__name__}")
+        raise TrackerOptionsError(
+            f"options must be a TrackerOptions, got {type(options).__name__}"
+        )
     width, height = int(spec.width_px), int(spec.height_px)
     gray, why = _as_mono(image, (height, width))
     if gray is None:
@@ -575,12 +640,20 @@ def measure_tip(
     if bg_level < 16.0:
         return _invalid(f"image too dark: background {bg_level:.0f} grey levels (no backlight?)")
     u0, v0 = float(spec.base_u_px), float(spec.base_v_px)
-    k_mat = np.array([[spec.focal_px, 0.0, (width - 1) / 2.0], [0.0, spec.focal_px, (height - 1) / 2.0], [0.0, 0.0, 1.0]])
+    k_mat = np.array(
+        [
+            [spec.focal_px, 0.0, (width - 1) / 2.0],
+            [0.0, spec.focal_px, (height - 1) / 2.0],
+            [0.0, 0.0, 1.0],
+        ]
+    )
     start_u, start_v = u0, v0
     if options.distortion is not None:
         # the clamp exit is at the base pixel of the ideal image; find it in the distorted one
         ray = np.array([[(u0 - k_mat[0, 2]) / k_mat[0, 0], (v0 - k_mat[1, 2]) / k_mat[1, 1], 1.0]])
-        seen = cv2.projectPoints(ray, np.zeros(3), np.zeros(3), k_mat, np.asarray(options.distortion))[0]
+        seen = cv2.projectPoints(
+            ray, np.zeros(3), np.zeros(3), k_mat, np.asarray(options.distortion)
+        )[0]
         start_u, start_v = (float(x) for x in seen.reshape(2))
     _remove_clamp(dark, spec, w_px, start_u, start_v)
     h = options.step_mm * s
@@ -590,7 +663,11 @@ def measure_tip(
     rows32 = np.array([[-1.0], [0.0], [1.0]], dtype=np.float32)
     offs32 = offs.astype(np.float32)[None, :]
     max_turn = math.radians(options.max_turn_deg)
-    max_len_px = (1.5 * options.expected_length_mm * s) if options.expected_length_mm else 2.0 * (width + height)
+    max_len_px = (
+        (1.5 * options.expected_length_mm * s)
+        if options.expected_length_mm
+        else 2.0 * (width + height)
+    )
     border = r_px + 1.0
     clamp_half = 0.5 * float(spec.clamp_block_width_mm) * s + r_px
     clamp_u_lo, clamp_u_hi = start_u - clamp_half, start_u + clamp_half
@@ -616,16 +693,29 @@ def measure_tip(
         cu, cv = pts_u[-1] + h * du, pts_v[-1] + h * dv
         if not (border <= cu <= width - 1 - border and border <= cv <= height - 1 - border):
             if not peaks:
-                return _invalid("no robot at the clamp exit (the base pixel is at the image border)")
+                return _invalid(
+                    "no robot at the clamp exit (the base pixel is at the image border)"
+                )
             # is there still robot at the predicted point? then it runs out of the frame
-            probe = _sample(dark, np.array([[min(max(cu, 0.0), width - 1.0)]]),
-                            np.array([[min(max(cv, 0.0), height - 1.0)]]))
+            probe = _sample(
+                dark,
+                np.array([[min(max(cu, 0.0), width - 1.0)]]),
+                np.array([[min(max(cv, 0.0), height - 1.0)]]),
+            )
             if float(probe[0, 0]) > 0.5 * ref:
                 return _invalid(f"robot leaves the frame at s = {s_px / s:.1f} mm", partial())
         if s_px > 2.0 * w_px and clamp_u_lo <= cu <= clamp_u_hi and cv >= start_v - 0.5:
-            return _invalid(f"robot runs into the clamp region at s = {s_px / s:.1f} mm", partial())
-        prof3 = cv2.remap(dark, rows32 * du + offs32 * nu + cu, rows32 * dv + offs32 * nv + cv,
-                          cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+            return _invalid(
+                f"robot runs into the clamp region at s = {s_px / s:.1f} mm", partial()
+            )
+        prof3 = cv2.remap(
+            dark,
+            rows32 * du + offs32 * nu + cu,
+            rows32 * dv + offs32 * nv + cv,
+            cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=0.0,
+        )
         profile = prof3.sum(axis=0) * np.float32(1.0 / 3.0)
         plist = profile.tolist()
         peak = max(plist)
@@ -643,14 +733,20 @@ def measure_tip(
         runs = _runs(plist, level)
         # candidates: runs wide enough to be the robot, nearest to the predicted centre first
         cands = sorted(
-            ((abs(0.5 * (a + b) - centre_idx) * 0.5, a, b, t) for a, b, t in runs if (b - a) * 0.5 >= 0.5 * w_px),
+            (
+                (abs(0.5 * (a + b) - centre_idx) * 0.5, a, b, t)
+                for a, b, t in runs
+                if (b - a) * 0.5 >= 0.5 * w_px
+            ),
             key=lambda c: c[0],
         )
         near = [c for c in cands if c[0] <= 1.5 * w_px]
         if len(near) > 1 and near[1][0] - near[0][0] < 0.5 * w_px:
             # two separate dark runs equally close to the predicted path: a fork
             if previous_tip_angle_rad is None or not math.isfinite(previous_tip_angle_rad):
-                return _invalid(f"centreline ambiguous at s = {s_px / s:.1f} mm: two branches", partial())
+                return _invalid(
+                    f"centreline ambiguous at s = {s_px / s:.1f} mm: two branches", partial()
+                )
             best = None
             for cand in near[:2]:
                 off = (0.5 * (cand[1] + cand[2]) - centre_idx) * 0.5
@@ -740,9 +836,13 @@ def measure_tip(
     xy_img = np.stack([(refined[:, 0] - u0) / s, (v0 - refined[:, 1]) / s], axis=-1)
     theta_poly = _fit_tip_angle(xy_img, s_nom / s, options.fit_window_mm, options.chord_mm)
     theta_poly_px = theta_poly / np.array([s * s, s, 1.0])  # same polynomial, arc length in px
-    tip_angle, correction, rms_px = _pixel_tangent(dark, refined[-1], theta_poly_px, r_px, options.fit_window_mm * s)
+    tip_angle, correction, rms_px = _pixel_tangent(
+        dark, refined[-1], theta_poly_px, r_px, options.fit_window_mm * s
+    )
     fit_ok = math.isfinite(rms_px) and abs(correction) <= MAX_PIXEL_CORRECTION
-    if not fit_ok:  # the pixel fit failed or disagrees with the centreline: keep the chord estimate
+    if (
+        not fit_ok
+    ):  # the pixel fit failed or disagrees with the centreline: keep the chord estimate
         tip_angle = float(theta_poly[-1])
 
     # ---- to the world frame (mm), undistorted

@@ -8,6 +8,7 @@ steps, so it snaps four times and its extremes are +120 deg (phi = 150) and -120
 (phi = -150). The recorded truth is the toy, the measurement the toy + 1 deg, the
 recorded prediction the toy - 0.5 deg.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -26,18 +27,18 @@ from amscr_ros.bags.writer import BagWriter
 class Tolerances:
     """Every tolerance of test/bags in one place."""
 
-    angle_deg: float = 1e-9   # table entries and errors of the exact synthetic run
+    angle_deg: float = 1e-9  # table entries and errors of the exact synthetic run
     rms_deg: float = 1e-9
 
 
 TOL = Tolerances()
 
-FULL_FIELD = 30e3          # A/m
-STEP_NS = 100_000_000      # one field step every 100 ms
+FULL_FIELD = 30e3  # A/m
+STEP_NS = 100_000_000  # one field step every 100 ms
 T0_NS = 1_700_000_000_000_000_000
 MEAS_OFFSET_DEG = 1.0
 PRED_OFFSET_DEG = -0.5
-LATENCY_NS = 5_000_000     # log time = stamp + 5 ms
+LATENCY_NS = 5_000_000  # log time = stamp + 5 ms
 
 
 @pytest.fixture
@@ -85,6 +86,7 @@ def write_synthetic_run(path: Path, *, with_truth: bool = True) -> Path:
     tip = toy_tip_deg(direction)
     topics = [spec for spec in T.DEFAULT_TOPICS if with_truth or spec.name != T.TRUE_POSTURE]
     with BagWriter(path, topics=topics) as bag:
+
         def put(topic: str, stamp: int, msg: object) -> None:
             bag.write(topic, stamp + LATENCY_NS, msg)
 
@@ -95,15 +97,27 @@ def write_synthetic_run(path: Path, *, with_truth: bool = True) -> Path:
             put(T.FIELD_REQUEST, t, M.make_field_request(t, mag, phi))
             put(T.FIELD_APPLIED, t + 1_000_000, M.make_field_state(t + 1_000_000, mag, phi))
             if with_truth:
-                put(T.TRUE_POSTURE, t + 2_000_000,
-                    M.make_posture(t + 2_000_000, [np.radians(tip_deg)]))
-            put(T.PREDICTED_POSTURE, t + 3_000_000,
-                M.make_posture(t + 3_000_000, [np.radians(tip_deg + PRED_OFFSET_DEG)]))
-            put(T.TRACKER_TIP, t + 20_000_000,
-                M.make_tip_measurement(t + 20_000_000, np.radians(tip_deg + MEAS_OFFSET_DEG)))
+                put(
+                    T.TRUE_POSTURE,
+                    t + 2_000_000,
+                    M.make_posture(t + 2_000_000, [np.radians(tip_deg)]),
+                )
+            put(
+                T.PREDICTED_POSTURE,
+                t + 3_000_000,
+                M.make_posture(t + 3_000_000, [np.radians(tip_deg + PRED_OFFSET_DEG)]),
+            )
+            put(
+                T.TRACKER_TIP,
+                t + 20_000_000,
+                M.make_tip_measurement(t + 20_000_000, np.radians(tip_deg + MEAS_OFFSET_DEG)),
+            )
             if k % 7 == 3:  # a frame the tracker could not use: must be ignored
-                put(T.TRACKER_TIP, t + 60_000_000,
-                    M.make_tip_measurement(t + 60_000_000, 3.0, valid=False, reason="glare"))
+                put(
+                    T.TRACKER_TIP,
+                    t + 60_000_000,
+                    M.make_tip_measurement(t + 60_000_000, 3.0, valid=False, reason="glare"),
+                )
         t_end = T0_NS + len(magnitude) * STEP_NS
         put(T.EXPERIMENT_EVENTS, t_end, M.make_experiment_event(t_end, 2, "toy", "end"))
     return path
@@ -116,13 +130,21 @@ def synthetic_run_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="session")
 def synthetic_run_bag_no_truth(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return write_synthetic_run(tmp_path_factory.mktemp("replay") / "toy_run_real_rig",
-                               with_truth=False)
+    return write_synthetic_run(
+        tmp_path_factory.mktemp("replay") / "toy_run_real_rig", with_truth=False
+    )
 
 
 @pytest.fixture
 def toy() -> SimpleNamespace:
     """The toy model and run writer, for tests (test modules cannot import conftest)."""
-    return SimpleNamespace(tip_deg=toy_tip_deg, predict=toy_predict, sweep_deg=sweep_deg,
-                           write=write_synthetic_run, meas_offset_deg=MEAS_OFFSET_DEG,
-                           pred_offset_deg=PRED_OFFSET_DEG, t0_ns=T0_NS, step_ns=STEP_NS)
+    return SimpleNamespace(
+        tip_deg=toy_tip_deg,
+        predict=toy_predict,
+        sweep_deg=sweep_deg,
+        write=write_synthetic_run,
+        meas_offset_deg=MEAS_OFFSET_DEG,
+        pred_offset_deg=PRED_OFFSET_DEG,
+        t0_ns=T0_NS,
+        step_ns=STEP_NS,
+    )

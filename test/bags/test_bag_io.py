@@ -1,4 +1,5 @@
 """BagWriter / open_bag: round trips through our reader, rosbags' and mcap's, and damage."""
+
 from __future__ import annotations
 
 import shutil
@@ -24,28 +25,40 @@ def one_of_each(t: int) -> dict[str, object]:
     return {
         T.FIELD_REQUEST: M.make_field_request(t, 30e3, 0.25),
         T.FIELD_APPLIED: M.make_field_state(t, 29.9e3, 0.2501),
-        T.COIL_CURRENTS: M.make_coil_currents(t, requested=[-3.0, 11.6, 0.0],
-                                              commanded=[-3.0, 11.6, 0.0],
-                                              measured=[-2.98, 11.58, 0.01]),
-        T.TRUE_POSTURE: M.make_posture(t, np.linspace(0.0, 0.5, 10), branch=0,
-                                       shape_x=np.zeros(11), shape_y=np.linspace(0, 0.025, 11),
-                                       field_magnitude=30e3, field_direction=0.25),
+        T.COIL_CURRENTS: M.make_coil_currents(
+            t,
+            requested=[-3.0, 11.6, 0.0],
+            commanded=[-3.0, 11.6, 0.0],
+            measured=[-2.98, 11.58, 0.01],
+        ),
+        T.TRUE_POSTURE: M.make_posture(
+            t,
+            np.linspace(0.0, 0.5, 10),
+            branch=0,
+            shape_x=np.zeros(11),
+            shape_y=np.linspace(0, 0.025, 11),
+            field_magnitude=30e3,
+            field_direction=0.25,
+        ),
         T.CAMERA_IMAGE: M.make_image(t, np.arange(64 * 48, dtype=np.uint8).reshape(48, 64)),
         T.CAMERA_INFO: M.make_camera_info(t, 64, 48, fx=10.0, fy=10.0, cx=32.0, cy=24.0),
-        T.TRACKER_TIP: M.make_tip_measurement(t, 0.49, tip_x_mm=-5.9, tip_y_mm=24.1,
-                                              confidence=0.9),
+        T.TRACKER_TIP: M.make_tip_measurement(
+            t, 0.49, tip_x_mm=-5.9, tip_y_mm=24.1, confidence=0.9
+        ),
         T.PREDICTED_POSTURE: M.make_posture(t, np.linspace(0.0, 0.48, 10)),
         T.PREDICTOR_MARKER: M.make_line_strip_marker(t, [0.0, 0.001], [0.0, 0.025]),
         T.EXPERIMENT_EVENTS: M.make_experiment_event(t, 1, "sweep", "up", step_index=2),
-        T.DIAGNOSTICS: M.make_diagnostic_array(t, [{"name": "coil_driver", "level": 0,
-                                                   "values": {"temperature_c": "31.5"}}]),
+        T.DIAGNOSTICS: M.make_diagnostic_array(
+            t, [{"name": "coil_driver", "level": 0, "values": {"temperature_c": "31.5"}}]
+        ),
     }
 
 
 def write_all_topics(path: Path, compression: str | None = None) -> dict[str, int]:
     """Every default topic; FRAMES frames of each, images 64x48 mono8."""
-    with BagWriter(path, topics=T.DEFAULT_TOPICS, compression=compression,
-                   custom_data={"experiment": "unit"}) as bag:
+    with BagWriter(
+        path, topics=T.DEFAULT_TOPICS, compression=compression, custom_data={"experiment": "unit"}
+    ) as bag:
         for frame in range(FRAMES):
             t = T0 + frame * 33_000_000
             for topic, msg in one_of_each(t).items():
@@ -97,7 +110,8 @@ def test_our_reader(all_topics_bag: Path) -> None:
     assert bag.message_count == FRAMES * len(T.DEFAULT_TOPICS)
     assert (bag.start_ns, bag.end_ns) == (T0, T0 + (FRAMES - 1) * 33_000_000)
     assert {n: (i.msgtype, i.count) for n, i in bag.topics.items()} == {
-        s.name: (s.msgtype, FRAMES) for s in T.DEFAULT_TOPICS}
+        s.name: (s.msgtype, FRAMES) for s in T.DEFAULT_TOPICS
+    }
     assert bag.topics[T.CAMERA_IMAGE].reliability == "best_effort"
     assert bag.topics[T.TRACKER_TIP].reliability == "reliable"
     times = [m.t_ns for m in bag.messages()]
@@ -117,13 +131,14 @@ def test_our_reader(all_topics_bag: Path) -> None:
 
 
 def test_rosbags_own_reader(all_topics_bag: Path) -> None:
-    """rosbags' AnyReader, with only the definitions embedded in the bag (hashes checked)."""
+    """Rosbags' AnyReader, with only the definitions embedded in the bag (hashes checked)."""
     from rosbags.highlevel import AnyReader
 
     with AnyReader([all_topics_bag]) as reader:
         assert reader.message_count == FRAMES * len(T.DEFAULT_TOPICS)
         assert {c.topic: c.msgtype for c in reader.connections} == {
-            s.name: s.msgtype for s in T.DEFAULT_TOPICS}
+            s.name: s.msgtype for s in T.DEFAULT_TOPICS
+        }
         seen = {}
         for conn, t_ns, raw in reader.messages():
             seen[conn.topic] = reader.deserialize(raw, conn.msgtype)
@@ -140,11 +155,12 @@ def test_plain_mcap_reader(all_topics_bag: Path) -> None:
         assert reader.get_header().profile == "ros2"
         summary = reader.get_summary()
         assert summary.statistics.message_count == FRAMES * len(T.DEFAULT_TOPICS)
-        assert {s.name for s in summary.schemas.values()} == {
-            s.msgtype for s in T.DEFAULT_TOPICS}
+        assert {s.name for s in summary.schemas.values()} == {s.msgtype for s in T.DEFAULT_TOPICS}
         assert all(s.encoding == "ros2msg" and s.data for s in summary.schemas.values())
-        assert all(c.message_encoding == "cdr" and "offered_qos_profiles" in c.metadata
-                   for c in summary.channels.values())
+        assert all(
+            c.message_encoding == "cdr" and "offered_qos_profiles" in c.metadata
+            for c in summary.channels.values()
+        )
         messages = list(reader.iter_messages(topics=[T.FIELD_REQUEST]))
         assert len(messages) == FRAMES
         schema, channel, message = messages[0]
@@ -157,8 +173,9 @@ def test_write_serialized_round_trip(tmp_path: Path) -> None:
     msg = M.make_posture(T0, [0.1, 0.2, 0.3], field_direction=1.25, snapped=True)
     cdr = M.serialize(msg)
     assert cdr[:2] == b"\x00\x01"  # CDR little endian encapsulation header
-    with BagWriter(tmp_path / "raw", topics=[(T.PREDICTED_POSTURE, "amscr_msgs/msg/Posture")]) \
-            as bag:
+    with BagWriter(
+        tmp_path / "raw", topics=[(T.PREDICTED_POSTURE, "amscr_msgs/msg/Posture")]
+    ) as bag:
         bag.write_serialized(T.PREDICTED_POSTURE, T0, cdr)
         bag.write_serialized(T.PREDICTED_POSTURE, T0 + 1, memoryview(cdr))
     raws = [m.msg for m in open_bag(tmp_path / "raw").messages(raw=True)]
@@ -193,8 +210,9 @@ def test_refuses_to_overwrite(tmp_path: Path) -> None:
 
 
 def test_writer_errors_name_the_culprit(tmp_path: Path) -> None:
-    with BagWriter(tmp_path / "e", topics=[(T.TRACKER_TIP, "amscr_msgs/msg/TipMeasurement")]) \
-            as bag:
+    with BagWriter(
+        tmp_path / "e", topics=[(T.TRACKER_TIP, "amscr_msgs/msg/TipMeasurement")]
+    ) as bag:
         with pytest.raises(BagWriteError, match="'/nope' was not added"):
             bag.write_serialized("/nope", T0, b"\x00\x01\x00\x00")
         with pytest.raises(BagWriteError, match="is amscr_msgs/msg/TipMeasurement, got a"):
@@ -231,6 +249,7 @@ def test_write_serialized_from_threads(tmp_path: Path) -> None:
     }
     per_thread = 300
     with BagWriter(tmp_path / "mt", topics=T.DEFAULT_TOPICS) as bag:
+
         def work(topic: str) -> None:
             for k in range(per_thread):
                 bag.write_serialized(topic, T0 + k, payload[topic])
@@ -248,6 +267,7 @@ def test_write_serialized_from_threads(tmp_path: Path) -> None:
 
 
 # --------------------------------------------------------------------------- damage
+
 
 def chunked_bag(path: Path, groups: int = 4, per_group: int = 5) -> None:
     """A bag with one MCAP chunk per group of messages (flush after each group)."""
@@ -320,8 +340,7 @@ def test_unfinished_recording_is_read_partially(tmp_path: Path) -> None:
 
 def test_garbage_and_missing_files(tmp_path: Path) -> None:
     garbage = tmp_path / "garbage.mcap"
-    garbage.write_bytes(np.random.default_rng(7).integers(0, 256, 4096, dtype=np.uint8)
-                        .tobytes())
+    garbage.write_bytes(np.random.default_rng(7).integers(0, 256, 4096, dtype=np.uint8).tobytes())
     for allow_partial in (False, True):
         with pytest.raises(BagReadError, match=r"garbage\.mcap is not an MCAP file"):
             open_bag(garbage, allow_partial=allow_partial)
@@ -344,13 +363,14 @@ def test_garbage_and_missing_files(tmp_path: Path) -> None:
 def test_damaged_chunk_in_the_middle(tmp_path: Path) -> None:
     """Garbage over the third of four chunks: the index is intact, so the bag opens, and
     reading the damaged chunk raises a BagReadError (allow_partial only covers files that
-    cannot be opened)."""
+    cannot be opened).
+    """
     chunked_bag(tmp_path / "d")
     mcap = tmp_path / "d" / "d.mcap"
     start, length = chunk_offsets(mcap)[2]
     data = bytearray(mcap.read_bytes())
     noise = np.random.default_rng(3).integers(0, 256, length - 1, dtype=np.uint8)
-    data[start + 1:start + length] = noise.tobytes()
+    data[start + 1 : start + length] = noise.tobytes()
     mcap.write_bytes(bytes(data))
     bag = open_bag(tmp_path / "d")
     assert bag.message_count == 20

@@ -1,4 +1,5 @@
 """load_run / compare / format_table / plot_hysteresis on the synthetic run of conftest.py."""
+
 from __future__ import annotations
 
 import math
@@ -10,8 +11,18 @@ import numpy as np
 import pytest
 
 from amscr_ros.bags import topics as T
-from amscr_ros.bags.replay import (PAIRS, ROW_MEASUREMENT, ROW_PREDICTION, ROW_TRUTH, compare,
-                                   detect_snaps, format_table, load_run, plot_hysteresis, zoh)
+from amscr_ros.bags.replay import (
+    PAIRS,
+    ROW_MEASUREMENT,
+    ROW_PREDICTION,
+    ROW_TRUTH,
+    compare,
+    detect_snaps,
+    format_table,
+    load_run,
+    plot_hysteresis,
+    zoh,
+)
 
 TRUTH = [-120.0, -72.0, 0.0, 72.0, 120.0]
 PHI = [-150.0, -90.0, 0.0, 90.0, 150.0]
@@ -37,8 +48,9 @@ def test_detect_snaps_kernel() -> None:
         detect_snaps(np.arange(6), phi, tip, threshold_rad=0.0)
 
 
-def test_load_run_aligns_on_valid_measurements(synthetic_run_bag: Path,
-                                               toy: SimpleNamespace) -> None:
+def test_load_run_aligns_on_valid_measurements(
+    synthetic_run_bag: Path, toy: SimpleNamespace
+) -> None:
     run = load_run(synthetic_run_bag)
     magnitude, direction = toy.sweep_deg()
     assert run.sample_source == T.TRACKER_TIP and run.field_source == T.FIELD_APPLIED
@@ -70,8 +82,11 @@ def test_table_with_recorded_predictions(synthetic_run_bag: Path, tol: Any) -> N
     assert np.allclose(c.errors_deg["prediction - measurement"], -1.5, atol=tol.angle_deg)
     assert np.allclose(c.errors_deg["prediction - truth"], -0.5, atol=tol.angle_deg)
     assert np.allclose(c.errors_deg["measurement - truth"], 1.0, atol=tol.angle_deg)
-    expected = {"prediction - measurement": 1.5, "prediction - truth": 0.5,
-                "measurement - truth": 1.0}
+    expected = {
+        "prediction - measurement": 1.5,
+        "prediction - truth": 0.5,
+        "measurement - truth": 1.0,
+    }
     for name, _, _ in PAIRS:
         assert math.isclose(c.sweep[name].rms_deg, expected[name], abs_tol=tol.rms_deg)
         assert math.isclose(c.sweep[name].max_deg, expected[name], abs_tol=tol.rms_deg)
@@ -79,14 +94,23 @@ def test_table_with_recorded_predictions(synthetic_run_bag: Path, tol: Any) -> N
         assert c.sweep[name].n == c.n_samples - c.transition_samples
     # theta_3 is the first sample at full field, after the 10 ramp steps
     assert c.posture_index[2] == 10
-    snaps = [(round(math.degrees(s.phi_before_rad)), round(math.degrees(s.phi_after_rad)),
-              round(math.degrees(s.jump_rad), 6)) for s in c.snaps]
-    assert snaps == [(150, 151, -189.2), (100, 99, 189.2), (-150, -151, 189.2),
-                     (-100, -99, -189.2)]
+    snaps = [
+        (
+            round(math.degrees(s.phi_before_rad)),
+            round(math.degrees(s.phi_after_rad)),
+            round(math.degrees(s.jump_rad), 6),
+        )
+        for s in c.snaps
+    ]
+    assert snaps == [
+        (150, 151, -189.2),
+        (100, 99, 189.2),
+        (-150, -151, 189.2),
+        (-100, -99, -189.2),
+    ]
 
 
-def test_recomputed_predictions(synthetic_run_bag: Path, toy: SimpleNamespace,
-                                tol: Any) -> None:
+def test_recomputed_predictions(synthetic_run_bag: Path, toy: SimpleNamespace, tol: Any) -> None:
     run = load_run(synthetic_run_bag)
     calls = []
 
@@ -99,15 +123,13 @@ def test_recomputed_predictions(synthetic_run_bag: Path, toy: SimpleNamespace,
         assert c.prediction_source == "recomputed"
         assert np.allclose(c.table_deg[ROW_PREDICTION], TRUTH, atol=tol.angle_deg)
         assert math.isclose(c.sweep["prediction - truth"].rms_deg, 0.0, abs_tol=tol.rms_deg)
-        assert math.isclose(c.sweep["prediction - measurement"].rms_deg, 1.0,
-                            abs_tol=tol.rms_deg)
+        assert math.isclose(c.sweep["prediction - measurement"].rms_deg, 1.0, abs_tol=tol.rms_deg)
     assert calls == [run.field_t_ns.size, run.n]
     with pytest.raises(ValueError, match="predict returned shape"):
         compare(run, predict=lambda m, d: np.zeros(3))
 
 
-def test_real_rig_has_no_truth_row(synthetic_run_bag_no_truth: Path,
-                                   tol: Any) -> None:
+def test_real_rig_has_no_truth_row(synthetic_run_bag_no_truth: Path, tol: Any) -> None:
     c = compare(load_run(synthetic_run_bag_no_truth))
     assert list(c.table_deg) == [ROW_PREDICTION, ROW_MEASUREMENT]
     assert list(c.sweep) == ["prediction - measurement"]

@@ -7,6 +7,7 @@
   leaves uninitialized, and ``serialize_message`` may append a few bytes, so they are
   compared after a round trip.)
 """
+
 from __future__ import annotations
 
 import json
@@ -20,8 +21,14 @@ from amscr_ros.bags import types as M
 
 pytestmark = pytest.mark.ros
 
-NAMES = ("FieldRequest", "FieldState", "CoilCurrents", "Posture", "TipMeasurement",
-         "ExperimentEvent")
+NAMES = (
+    "FieldRequest",
+    "FieldState",
+    "CoilCurrents",
+    "Posture",
+    "TipMeasurement",
+    "ExperimentEvent",
+)
 
 
 def rosidl_hash(name: str) -> str:
@@ -56,8 +63,9 @@ def test_cdr_matches_rclpy() -> None:
     ros.stable = True
     ros.field_magnitude_a_per_m = 3e4
     ros.snapped = True
-    ours = M.make_posture(t, [0.1, 0.2], branch=3, stable=True, field_magnitude=3e4,
-                          snapped=True, frame_id="rig")
+    ours = M.make_posture(
+        t, [0.1, 0.2], branch=3, stable=True, field_magnitude=3e4, snapped=True, frame_id="rig"
+    )
     coil = A.CoilCurrents()
     coil.state = 1
     coil.measured_a = [1.0, 2.0, 3.0]
@@ -69,8 +77,7 @@ def test_cdr_matches_rclpy() -> None:
         raw = serialize_message(ros_msg)  # may carry up to 8 trailing bytes: tolerated
         assert M.serialize(M.deserialize(raw, name)) == M.serialize(our_msg)
         back = deserialize_message(M.serialize(our_msg), type(ros_msg))
-        assert M.serialize(M.deserialize(serialize_message(back), name)) == \
-            M.serialize(our_msg)
+        assert M.serialize(M.deserialize(serialize_message(back), name)) == M.serialize(our_msg)
     back = deserialize_message(M.serialize(ours), A.Posture)
     assert back.snapped and np.allclose(back.segment_angles_rad, [0.1, 0.2])
     assert back.header.stamp.nanosec == 123_456_789

@@ -1,4 +1,5 @@
 """The typestore, message builders and CDR helpers; the bag tools import no ROS."""
+
 from __future__ import annotations
 
 import subprocess
@@ -45,11 +46,11 @@ def test_msg_dir_lookup(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None
 def test_cdr_round_trip_every_builder() -> None:
     t = 1_234_567_890_123
     messages = [
-        M.make_field_request(t, 30e3, -1.5), M.make_field_state(t, 30e3, 0.5),
-        M.make_coil_currents(t, measured=[1.0, 2.0, 3.0], saturated=True,
-                             saturation_scale=0.5),
-        M.make_posture(t, [0.1, 0.2]), M.make_tip_measurement(t, 0.3, valid=False,
-                                                              reason="no robot found"),
+        M.make_field_request(t, 30e3, -1.5),
+        M.make_field_state(t, 30e3, 0.5),
+        M.make_coil_currents(t, measured=[1.0, 2.0, 3.0], saturated=True, saturation_scale=0.5),
+        M.make_posture(t, [0.1, 0.2]),
+        M.make_tip_measurement(t, 0.3, valid=False, reason="no robot found"),
         M.make_experiment_event(t, 3, "sweep", "abort", detail="estop"),
         M.make_image(t, np.zeros((48, 64), np.uint8)),
         M.make_camera_info(t, 64, 48, fx=1.0, fy=1.0, cx=0.0, cy=0.0),
@@ -67,7 +68,7 @@ def test_cdr_round_trip_every_builder() -> None:
 
 
 def test_trailing_bytes_tolerated() -> None:
-    """rclpy's serialize_message can hand back a few bytes more than the message."""
+    """Rclpy's serialize_message can hand back a few bytes more than the message."""
     cdr = M.serialize(M.make_posture(5, [0.1, 0.2], snapped=True))
     back = M.deserialize(cdr + b"\x7f\x00\x00\x87\xbe\x56\x10\x00", "amscr_msgs/msg/Posture")
     assert back.snapped and M.stamp_ns(back) == 5

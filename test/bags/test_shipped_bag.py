@@ -1,4 +1,5 @@
 """The bag shipped in bags/: it opens without ROS and its replay prints the comparison."""
+
 from __future__ import annotations
 
 import json
@@ -30,7 +31,9 @@ def test_shipped_bag_opens_with_rosbags_and_mcap() -> None:
     with AnyReader([SHIPPED]) as reader:
         names = {c.topic for c in reader.connections}
         conn = [c for c in reader.connections if c.topic == "/tracker/tip"]
-        msgs = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(connections=conn)]
+        msgs = [
+            reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(connections=conn)
+        ]
     assert {s.name for s in DEFAULT_TOPICS} <= names
     assert any(m.valid for m in msgs)
     mcap_file = next(SHIPPED.glob("*.mcap"))
@@ -40,26 +43,54 @@ def test_shipped_bag_opens_with_rosbags_and_mcap() -> None:
     assert summary.statistics.message_count == open_bag(SHIPPED).message_count
 
 
-def test_replay_of_the_shipped_bag_prints_the_table(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+def test_replay_of_the_shipped_bag_prints_the_table(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
     assert main(["replay", str(SHIPPED), "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    assert "theta_1" in out and "theta_5" in out and "model prediction" in out and "measurement (tracker)" in out
+    assert (
+        "theta_1" in out
+        and "theta_5" in out
+        and "model prediction" in out
+        and "measurement (tracker)" in out
+    )
     assert (tmp_path / "replay_hysteresis.png").is_file()
 
 
-def test_recomputed_predictions_match_the_recorded_ones(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    assert main(["replay", str(SHIPPED), "--out", str(tmp_path), "--recompute", "--robot", "conventional",
-                 "--json"]) == 0
+def test_recomputed_predictions_match_the_recorded_ones(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    assert (
+        main(
+            [
+                "replay",
+                str(SHIPPED),
+                "--out",
+                str(tmp_path),
+                "--recompute",
+                "--robot",
+                "conventional",
+                "--json",
+            ]
+        )
+        == 0
+    )
     d = json.loads(capsys.readouterr().out)
     assert d["prediction_source"] == "recomputed"
     table = d["table_deg"]
     # the model, recomputed offline from the recorded field, meets the tracker within 1 deg at the postures
-    assert np.nanmax(np.abs(np.array(table["model prediction"]) - np.array(table["measurement (tracker)"]))) < 1.0
+    assert (
+        np.nanmax(
+            np.abs(np.array(table["model prediction"]) - np.array(table["measurement (tracker)"]))
+        )
+        < 1.0
+    )
     assert d["sweep"]["measurement - truth"]["rms_deg"] < 0.5
 
 
 def test_replay_of_a_truncated_bag_warns_and_replays_what_it_can(
-        capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
     import shutil
 
     bag = tmp_path / "cut"
@@ -73,7 +104,9 @@ def test_replay_of_a_truncated_bag_warns_and_replays_what_it_can(
     assert "theta_1" in captured.out
 
 
-def test_replay_of_garbage_is_one_error_line(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+def test_replay_of_garbage_is_one_error_line(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(bytes(range(256)) * 20)
     assert main(["replay", str(junk), "--out", str(tmp_path / "out")]) == 2

@@ -3,6 +3,7 @@
 pytest runs with --import-mode=importlib, so the shared modules of this folder
 (tolerances.py, references.py) are loaded here by path and handed to tests as fixtures.
 """
+
 from __future__ import annotations
 
 import importlib.util

@@ -5,9 +5,10 @@ matrices, finite differences, scipy.optimize / scipy.integrate. Only the energy
 *functions* of amscr_ros.model.energy are called where a reference must evaluate the
 model being tested (finite differences of total_energy, the fold system of the brief).
 """
+
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -70,16 +71,20 @@ def fd_hessian(theta: Array, alpha: Array, mu: Array, h: float) -> Array:
     f = E.total_energy
     for i in range(n):
         for j in range(n):
+
             def at(di: float, dj: float) -> Array:
                 t = theta.copy()
                 t[..., i] += di
                 t[..., j] += dj
                 return f(t, alpha, mu)
+
             out[..., i, j] = (at(h, h) - at(h, -h) - at(-h, h) + at(-h, -h)) / (4 * h * h)
     return out
 
 
-def relative_gradient(theta: Array, phi: Array | float, robot: Robot, lam: Array | float | None = None) -> Array:
+def relative_gradient(
+    theta: Array, phi: Array | float, robot: Robot, lam: Array | float | None = None
+) -> Array:
     """(B,) |g|_inf / (|K theta|_inf + max mu): zero at an equilibrium, scale-free."""
     theta = np.atleast_2d(theta)
     lam_arr = np.asarray(robot.lam if lam is None else lam, dtype=float)
@@ -103,7 +108,9 @@ def min_eig(theta: Array, phi: float, robot: Robot, lam: float | None = None) ->
     return float(np.linalg.eigvalsh(dense_hessian_ref(theta, phi, robot, lam))[0])
 
 
-def fold(robot: Robot, theta0: Array, phi0: float, lam: float | None = None) -> tuple[float, Array, float]:
+def fold(
+    robot: Robot, theta0: Array, phi0: float, lam: float | None = None
+) -> tuple[float, Array, float]:
     """Fold of the branch through (theta0, phi0): solve g = 0, H v = 0, |v| = 1 for (theta, v, phi).
 
     Returns (phi_fold, theta_fold, residual). Started from the last stable state before the
@@ -116,33 +123,50 @@ def fold(robot: Robot, theta0: Array, phi0: float, lam: float | None = None) -> 
     v0 = v[:, 0] * np.sign(v[-1, 0])
 
     def residual(x: Array) -> Array:
-        th, vv, ph = x[:n], x[n:2 * n], x[-1]
+        th, vv, ph = x[:n], x[n : 2 * n], x[-1]
         g, _ = E.gradient_and_hessian(th[None, :], ph - psi, mu)
         hd = E.dense_hessian(th[None, :], ph - psi, mu)[0]
         return np.concatenate([g[0], hd @ vv, [vv @ vv - 1.0]])
 
-    sol = root(residual, np.concatenate([theta0, v0, [phi0]]), method="hybr", options={"xtol": 1e-13})
+    sol = root(
+        residual, np.concatenate([theta0, v0, [phi0]]), method="hybr", options={"xtol": 1e-13}
+    )
     res = float(np.max(np.abs(residual(sol.x))))
     return float(sol.x[-1]), sol.x[:n].copy(), res
 
 
-def shooting_elastica(lam: float, phi: float, psi: Callable[[Array], Array], k0: float) -> tuple[float, float]:
+def shooting_elastica(
+    lam: float, phi: float, psi: Callable[[Array], Array], k0: float
+) -> tuple[float, float]:
     """Continuum elastica by shooting: theta'' = -lam sin(phi - theta - psi(s)), theta(0) = 0,
-    theta'(1) = 0, from the initial slope guess ``k0``. Returns (theta(1), theta'(0))."""
+    theta'(1) = 0, from the initial slope guess ``k0``. Returns (theta(1), theta'(0)).
+    """
+
     def end(k: float) -> tuple[float, float]:
-        sol = solve_ivp(lambda s, y: [y[1], -lam * np.sin(phi - y[0] - psi(np.asarray(s)))],
-                        (0.0, 1.0), [0.0, k], method="DOP853", rtol=1e-12, atol=1e-13)
+        sol = solve_ivp(
+            lambda s, y: [y[1], -lam * np.sin(phi - y[0] - psi(np.asarray(s)))],
+            (0.0, 1.0),
+            [0.0, k],
+            method="DOP853",
+            rtol=1e-12,
+            atol=1e-13,
+        )
         return float(sol.y[0, -1]), float(sol.y[1, -1])
 
-    out = root_scalar(lambda k: end(k)[1], x0=k0, x1=k0 * (1 + 1e-3) + 1e-6, method="secant", xtol=1e-14)
+    out = root_scalar(
+        lambda k: end(k)[1], x0=k0, x1=k0 * (1 + 1e-3) + 1e-6, method="secant", xtol=1e-14
+    )
     if not out.converged:  # pragma: no cover
         raise RuntimeError("shooting did not converge")
     return end(out.root)[0], float(out.root)
 
 
-def constrained_min(robot: Robot, phi: float, tip: float, rng: np.random.Generator, starts: int = 4) -> float:
+def constrained_min(
+    robot: Robot, phi: float, tip: float, rng: np.random.Generator, starts: int = 4
+) -> float:
     """E*(phi, tip): scipy.optimize.minimize over theta_1..n-1 with theta_n = tip; the lowest of
-    several starts (straight ramp, then random perturbations)."""
+    several starts (straight ramp, then random perturbations).
+    """
     n = robot.n
     mu = mu_of(robot)
     psi = robot.psi
@@ -162,7 +186,9 @@ def constrained_min(robot: Robot, phi: float, tip: float, rng: np.random.Generat
     best = np.inf
     for j in range(starts):
         x0 = ramp if j == 0 else ramp + rng.normal(scale=1.0, size=n - 1)
-        res = sp_minimize(f, x0, jac=jac, method="BFGS", options={"gtol": 1e-12, "maxiter": 10_000})
+        res = sp_minimize(
+            f, x0, jac=jac, method="BFGS", options={"gtol": 1e-12, "maxiter": 10_000}
+        )
         best = min(best, float(res.fun))
     return best
 

@@ -1,5 +1,7 @@
 """Design tools: calibration to the 123 deg of model.md, the psi_tip scan and its plateau,
-pattern comparison, and the fixation mold (geometry and files)."""
+pattern comparison, and the fixation mold (geometry and files).
+"""
+
 from __future__ import annotations
 
 import csv
@@ -10,11 +12,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from amscr_ros.model import Pattern, Robot, calibrate, compare_patterns, mold, scan_tip_angle, workspace
+from amscr_ros.model import (
+    Pattern,
+    Robot,
+    calibrate,
+    compare_patterns,
+    mold,
+    scan_tip_angle,
+    workspace,
+)
 from amscr_ros.model.robot import DEFAULT_MAGNETIZATION_A_PER_M
 
-
 # --- calibration -------------------------------------------------------------------------
+
 
 def test_calibration_reproduces_the_shipped_default(robot: Robot, tol) -> None:
     """model.md's table: the energy-based analysis gives 123 deg at n = 10 (paper, uniform)."""
@@ -22,7 +32,9 @@ def test_calibration_reproduces_the_shipped_default(robot: Robot, tol) -> None:
     assert robot.params.magnetization_a_per_m == DEFAULT_MAGNETIZATION_A_PER_M
     cal = calibrate(robot, np.radians(123.0))
     assert cal.lam == pytest.approx(robot.lam, rel=tol.calibration_lam_rel)
-    assert cal.magnetization_a_per_m == pytest.approx(DEFAULT_MAGNETIZATION_A_PER_M, rel=tol.calibration_lam_rel)
+    assert cal.magnetization_a_per_m == pytest.approx(
+        DEFAULT_MAGNETIZATION_A_PER_M, rel=tol.calibration_lam_rel
+    )
     assert np.degrees(cal.achieved_rad) == pytest.approx(123.0, abs=tol.target_deg_abs)
     assert np.degrees(workspace(robot).max_plus) == pytest.approx(123.0, abs=tol.target_deg_abs)
     assert np.degrees(workspace(robot).max_minus) == pytest.approx(-123.0, abs=tol.target_deg_abs)
@@ -32,12 +44,15 @@ def test_calibration_hits_other_targets_and_is_monotone(robot: Robot, tol) -> No
     lams = []
     for target in (100.0, 121.0):
         cal = calibrate(robot, np.radians(target))
-        assert np.degrees(workspace(cal.robot).max_plus) == pytest.approx(target, abs=tol.target_deg_abs)
+        assert np.degrees(workspace(cal.robot).max_plus) == pytest.approx(
+            target, abs=tol.target_deg_abs
+        )
         lams.append(cal.lam)
     assert lams[0] < lams[1] < robot.lam
 
 
 # --- psi_tip scan --------------------------------------------------------------------------
+
 
 def test_scan_equals_workspace_of_the_same_robots(robot: Robot, tol) -> None:
     tips = np.radians([0.0, 45.0, 90.0, 135.0, 180.0])
@@ -52,8 +67,12 @@ def test_scan_equals_workspace_of_the_same_robots(robot: Robot, tol) -> None:
     np.testing.assert_allclose(scan.abs_max_minus, np.abs(scan.workspaces.max_minus))
     # the default scan sweeps only the - side, with the same numbers
     minus_only = scan_tip_angle(robot, tips)
-    np.testing.assert_allclose(minus_only.workspaces.max_minus, scan.workspaces.max_minus, rtol=0,
-                               atol=tol.workspace_agree)
+    np.testing.assert_allclose(
+        minus_only.workspaces.max_minus,
+        scan.workspaces.max_minus,
+        rtol=0,
+        atol=tol.workspace_agree,
+    )
 
 
 def test_scan_plateau_contains_the_optimum(robot: Robot, tol) -> None:
@@ -89,6 +108,7 @@ def test_compare_patterns_keys_and_values(robot: Robot, tol) -> None:
 
 # --- mold ------------------------------------------------------------------------------
 
+
 def _fit_circle(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float, float]:
     a = np.column_stack([2 * x, 2 * y, np.ones_like(x)])
     c, *_ = np.linalg.lstsq(a, x**2 + y**2, rcond=None)
@@ -112,12 +132,17 @@ def test_linear_mold_spanning_the_sample_is_a_circular_arc(tip_deg: float, tol) 
     h = total_mm / (m.arc_length_mm.size - 1)
     bound = total_mm * h**2 / radius**2 / 12
     assert abs(r - radius) <= bound * radius / total_mm * 1.01 + 1e-12
-    assert xc == pytest.approx(0.0, abs=bound) and yc == pytest.approx(np.sign(tip) * r, abs=1e-9)  # centre on the x = 0 axis
+    assert xc == pytest.approx(0.0, abs=bound) and yc == pytest.approx(
+        np.sign(tip) * r, abs=1e-9
+    )  # centre on the x = 0 axis
     # the groove ends at the analytic arc end
     x_end, y_end = radius * np.sin(abs(tip)), np.sign(tip) * radius * (1 - np.cos(tip))
     assert abs(m.x_mm[-1] - x_end) <= bound and abs(m.y_mm[-1] - y_end) <= bound
     fine = mold(robot, span="sample", points=20001)
-    assert abs(fine.x_mm[-1] - x_end) < tol.arc_fine_mm and abs(fine.y_mm[-1] - y_end) < tol.arc_fine_mm
+    assert (
+        abs(fine.x_mm[-1] - x_end) < tol.arc_fine_mm
+        and abs(fine.y_mm[-1] - y_end) < tol.arc_fine_mm
+    )
     np.testing.assert_allclose(m.psi_rad, tip * m.arc_length_mm / total_mm, rtol=0, atol=tol.exact)
 
 
@@ -153,12 +178,16 @@ def test_mold_files_in_tmp_path(linear90: Robot, tmp_path: Path, tol) -> None:
     assert "<svg" in text
     root = ET.fromstring(text)
     assert root.tag.endswith("svg")
-    assert re.fullmatch(r"[0-9.]+mm", root.attrib["width"]) and re.fullmatch(r"[0-9.]+mm", root.attrib["height"])
+    assert re.fullmatch(r"[0-9.]+mm", root.attrib["width"]) and re.fullmatch(
+        r"[0-9.]+mm", root.attrib["height"]
+    )
     view = [float(v) for v in root.attrib["viewBox"].split()]
     assert view[2] == pytest.approx(float(root.attrib["width"][:-2]))
     ns = {"s": "http://www.w3.org/2000/svg"}
     assert root.find("s:polygon", ns) is not None and root.find("s:polyline", ns) is not None
     # the drawn centreline spans the groove's extent (mm, flipped y)
-    pts = np.array([p.split(",") for p in root.find("s:polyline", ns).attrib["points"].split()], dtype=float)
+    pts = np.array(
+        [p.split(",") for p in root.find("s:polyline", ns).attrib["points"].split()], dtype=float
+    )
     assert np.ptp(pts[:, 0]) == pytest.approx(np.ptp(m.x_mm), abs=tol.svg_mm)
     assert np.ptp(pts[:, 1]) == pytest.approx(np.ptp(m.y_mm), abs=tol.svg_mm)

@@ -1,4 +1,5 @@
 """Energy kernels against naive references: finite differences, explicit loops, dense matrices."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -9,7 +10,9 @@ from amscr_ros.model import energy as E
 
 
 def _random_case(rng: np.random.Generator, n: int, discretization: str, batch: int):
-    robot = Robot(pattern=Pattern.custom(rng.uniform(-2.0, 2.0, size=6)), n=n, discretization=discretization)
+    robot = Robot(
+        pattern=Pattern.custom(rng.uniform(-2.0, 2.0, size=6)), n=n, discretization=discretization
+    )
     lam = rng.uniform(0.5, 20.0)
     theta = rng.uniform(-4.0, 4.0, size=(batch, n))
     phi = rng.uniform(-7.0, 7.0, size=(batch, 1))
@@ -41,14 +44,18 @@ def test_hessian_matches_central_differences(discretization: str, n: int, tol, r
     h_fd = ref.fd_hessian(theta, alpha, mu, 1e-4)
     assert dense.shape == (3, n, n)
     # second differences of the energy: truncation h^2 e'''' ~ 1e-7, round-off eps / h^2 ~ 1e-8
-    np.testing.assert_array_less(np.abs(dense - h_fd), 1e3 * tol.fd_hessian_rel * (1 + np.abs(dense)))
+    np.testing.assert_array_less(
+        np.abs(dense - h_fd), 1e3 * tol.fd_hessian_rel * (1 + np.abs(dense))
+    )
     # and the Hessian is the Jacobian of the gradient (central differences, step fd_step)
     for i in range(n):
         tp, tm = theta.copy(), theta.copy()
         tp[:, i] += tol.fd_step
         tm[:, i] -= tol.fd_step
         col = (E.gradient(tp, alpha, mu) - E.gradient(tm, alpha, mu)) / (2 * tol.fd_step)
-        np.testing.assert_array_less(np.abs(dense[:, :, i] - col), tol.fd_hessian_rel * (1 + np.abs(col)))
+        np.testing.assert_array_less(
+            np.abs(dense[:, :, i] - col), tol.fd_hessian_rel * (1 + np.abs(col))
+        )
     # the tridiagonal diagonal returned by gradient_and_hessian is the dense diagonal
     _, hd = E.gradient_and_hessian(theta, alpha, mu)
     np.testing.assert_array_equal(hd, np.diagonal(dense, axis1=1, axis2=2))
@@ -61,7 +68,9 @@ def test_dense_hessian_is_model_formula(tol, ref) -> None:
         theta = rng.uniform(-3, 3, size=9)
         phi = 2.2
         dense = E.dense_hessian(theta[None], phi - robot.psi, ref.mu_of(robot))[0]
-        np.testing.assert_allclose(dense, ref.dense_hessian_ref(theta, phi, robot), rtol=0, atol=1e-14)
+        np.testing.assert_allclose(
+            dense, ref.dense_hessian_ref(theta, phi, robot), rtol=0, atol=1e-14
+        )
 
 
 def test_weights_of_both_discretizations_enter_the_magnetic_term(tol, ref) -> None:
@@ -104,9 +113,13 @@ def test_batched_shapes_broadcast_like_a_loop(tol) -> None:
     h = E.hessian_diagonal(theta, alpha_b, mu_b)
     e = E.total_energy(theta, alpha_b, mu_b)
     for i in range(b):
-        np.testing.assert_array_equal(E.gradient(theta[i:i + 1], alpha_b[i], mu_b[i])[0], g[i])
-        np.testing.assert_array_equal(E.hessian_diagonal(theta[i:i + 1], alpha_b[i], mu_b[i])[0], h[i])
-        np.testing.assert_allclose(E.total_energy(theta[i:i + 1], alpha_b[i], mu_b[i])[0], e[i], rtol=1e-15)
+        np.testing.assert_array_equal(E.gradient(theta[i : i + 1], alpha_b[i], mu_b[i])[0], g[i])
+        np.testing.assert_array_equal(
+            E.hessian_diagonal(theta[i : i + 1], alpha_b[i], mu_b[i])[0], h[i]
+        )
+        np.testing.assert_allclose(
+            E.total_energy(theta[i : i + 1], alpha_b[i], mu_b[i])[0], e[i], rtol=1e-15
+        )
     # a (C, B, n) stack gives the same rows
     stack = np.stack([theta, theta[::-1]])
     g3 = E.gradient(stack, alpha_b, mu_b)

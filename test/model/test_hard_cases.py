@@ -1,5 +1,7 @@
 """Hard cases of model.md: the pitchfork at phi = pi, folds, extreme Lambda and n, phi far
-beyond +-360 deg, long sweeps."""
+beyond +-360 deg, long sweeps.
+"""
+
 from __future__ import annotations
 
 import numpy as np
@@ -13,8 +15,11 @@ REFERENCE_SWEEP_DEG = [0, 360, -360, 0]
 
 # --- phi exactly 180 deg from the straight state -------------------------------------
 
+
 @pytest.mark.parametrize("phi0", [np.pi, -np.pi, 3 * np.pi])
-def test_ramp_at_phi_pi_chooses_the_positive_buckled_branch(phi0: float, robot: Robot, tol, ref) -> None:
+def test_ramp_at_phi_pi_chooses_the_positive_buckled_branch(
+    phi0: float, robot: Robot, tol, ref
+) -> None:
     """respond() starts straight and ramps the field up at phi = 180 deg: a pitchfork."""
     phis = phi0 + np.radians(np.linspace(0.0, 20.0, 41))
     res = respond(robot, phis)
@@ -25,13 +30,17 @@ def test_ramp_at_phi_pi_chooses_the_positive_buckled_branch(phi0: float, robot: 
     assert ref.relative_gradient(res.theta, phis, robot).max() < tol.gradient_rel
     assert any(ev.kind == "bifurcation" for ev in res.events)
     first = res.events[0]  # the ramp left the straight state at the buckling threshold
-    assert first.kind == "bifurcation" and abs(first.tip_before_rad) < tol.fold_tip  # straight, near-singular H
+    assert (
+        first.kind == "bifurcation" and abs(first.tip_before_rad) < tol.fold_tip
+    )  # straight, near-singular H
     assert first.lam == pytest.approx(buckling_lambda(robot), rel=tol.bifurcation_lam_rel)
     assert res.snaps == ()  # a pitchfork, not a fold: the robot moves on continuously
     again = respond(robot, phis)
     np.testing.assert_array_equal(again.theta, res.theta)
     # the same posture as the relaxation from straight at phi = pi
-    np.testing.assert_allclose(res.theta[0], equilibrium(robot, np.pi).theta, rtol=0, atol=tol.round_off)
+    np.testing.assert_allclose(
+        res.theta[0], equilibrium(robot, np.pi).theta, rtol=0, atol=tol.round_off
+    )
 
 
 @pytest.mark.parametrize("discretization", ["paper", "trapezoid"])
@@ -45,13 +54,18 @@ def test_ramp_at_phi_pi_is_positive_for_every_robot(n: int, discretization: str,
         assert [ev.kind for ev in res.events] == ["bifurcation"], lam
         lam_c = buckling_lambda(Robot(n=n, discretization=discretization))
         assert res.events[0].lam == pytest.approx(lam_c, rel=tol.bifurcation_lam_rel)
-        np.testing.assert_allclose(res.theta[0], equilibrium(robot, np.pi).theta, rtol=0, atol=tol.round_off)
+        np.testing.assert_allclose(
+            res.theta[0], equilibrium(robot, np.pi).theta, rtol=0, atol=tol.round_off
+        )
 
 
 # --- folds -----------------------------------------------------------------------------
 
-FOLD_ROBOTS = [Robot(), Robot(pattern=Pattern("linear", float(np.radians(90)))),
-               Robot(pattern=Pattern("square", float(np.radians(150))), n=14, discretization="trapezoid")]
+FOLD_ROBOTS = [
+    Robot(),
+    Robot(pattern=Pattern("linear", float(np.radians(90)))),
+    Robot(pattern=Pattern("square", float(np.radians(150))), n=14, discretization="trapezoid"),
+]
 
 
 @pytest.mark.parametrize("robot_", FOLD_ROBOTS, ids=["uniform", "linear90", "square150-trap"])
@@ -79,8 +93,8 @@ def test_sweeps_ending_next_to_a_fold(robot: Robot, tol, ref) -> None:
         phi_f, _, _ = ref.fold(robot, full.theta[k], phis[k])
         direction = np.sign(phis[k + 1] - phis[k])
         earlier = len([s for s in full.snaps if s.segment < k])
-        before = respond(robot, np.append(phis[:k + 1], phi_f - direction * tol.fold_offset))
-        after = respond(robot, np.append(phis[:k + 1], phi_f + direction * tol.fold_offset))
+        before = respond(robot, np.append(phis[: k + 1], phi_f - direction * tol.fold_offset))
+        after = respond(robot, np.append(phis[: k + 1], phi_f + direction * tol.fold_offset))
         assert len(before.snaps) == earlier
         assert len(after.snaps) == earlier + 1
         assert before.stable.all() and after.stable.all()
@@ -90,6 +104,7 @@ def test_sweeps_ending_next_to_a_fold(robot: Robot, tol, ref) -> None:
 
 
 # --- extreme Lambda --------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("lam", [1e-6, 1e-3, 1.0, 4.286, 100.0, 1e4])
 @pytest.mark.parametrize("n", [1, 10, 100])
@@ -106,10 +121,13 @@ def test_lambda_from_1e_minus_6_to_1e4(lam: float, n: int, tol, ref) -> None:
     assert res.stable.all() and np.all(np.isfinite(res.theta))
     assert ref.relative_gradient(res.theta, phis, robot).max() < tol.gradient_rel
     if lam >= 100:  # the rod aligns with the field; boundary layers of width 1 / sqrt(Lambda)
-        np.testing.assert_allclose(res.tip_rad, phis - robot.psi[-1], rtol=0, atol=2.0 / np.sqrt(lam))
+        np.testing.assert_allclose(
+            res.tip_rad, phis - robot.psi[-1], rtol=0, atol=2.0 / np.sqrt(lam)
+        )
 
 
 # --- n from 1 to thousands ---------------------------------------------------------------
+
 
 @pytest.mark.parametrize("n", [1, 2, 3, 17, 200, 2000])
 def test_equilibrium_for_n_from_1_to_2000(n: int, tol, ref) -> None:
@@ -148,20 +166,25 @@ def test_one_snap_per_fold_at_large_n(n: int, tol, ref) -> None:
 
 # --- phi far beyond +-360 deg ------------------------------------------------------------
 
+
 def test_sweep_to_3600_deg_is_periodic_and_bounded(robot: Robot, tol) -> None:
     phis = sweep_path([0, 3600], 0.5)
     res = respond(robot, phis)
     assert res.stable.all()
     per = 720  # waypoints per turn
     first = int(np.searchsorted(phis, np.radians(360.0) - 1e-12))
-    np.testing.assert_allclose(res.theta[first + per:], res.theta[first:-per], rtol=0, atol=tol.round_off)
+    np.testing.assert_allclose(
+        res.theta[first + per :], res.theta[first:-per], rtol=0, atol=tol.round_off
+    )
     assert np.abs(res.tip_rad).max() < np.pi  # no winding up, no wrap at +-180 deg
     assert len(res.snaps) == 10  # one per turn
     snap_segments = {s.segment for s in res.snaps}
     steps = np.abs(np.diff(res.tip_rad))
     smooth = np.array([k not in snap_segments for k in range(steps.size)])
     assert np.degrees(steps[smooth].max()) < tol.wrap_step_deg
-    np.testing.assert_allclose(np.diff([s.phi_rad for s in res.snaps]), 2 * np.pi, rtol=0, atol=tol.fold_phi)
+    np.testing.assert_allclose(
+        np.diff([s.phi_rad for s in res.snaps]), 2 * np.pi, rtol=0, atol=tol.fold_phi
+    )
 
 
 @pytest.mark.parametrize("turns", [-3000, 1000, 150_000])
@@ -178,9 +201,11 @@ def test_far_unwrapped_field_directions(robot: Robot, turns: int, tol) -> None:
 
 # --- long sweeps -------------------------------------------------------------------------
 
+
 def test_1e5_step_sweep_back_and_forth_has_no_drift(robot: Robot, tol) -> None:
     """0 -> 250 -> -250 -> 250 -> 0 deg in 0.0125 deg steps (1.2e5 waypoints, 7 snaps): every
-    phi of leg 3 with phi >= 0 and all of leg 4 are on the branch of leg 1 and leg 2 there."""
+    phi of leg 3 with phi >= 0 and all of leg 4 are on the branch of leg 1 and leg 2 there.
+    """
     step = 0.0125
     phis = sweep_path([0, 250, -250, 250, 0], step)
     k = 20_000  # waypoints per 250 deg
@@ -190,10 +215,10 @@ def test_1e5_step_sweep_back_and_forth_has_no_drift(robot: Robot, tol) -> None:
     # + 208.5 on leg 1; + 151.5 and - 208.5 on leg 2; - 151.5 and + 208.5 on leg 3; + 151.5 on leg 4
     assert len(res.snaps) == 6
     th, ph = res.theta, res.phi_rad
-    leg1 = slice(0, k + 1)               # 0 -> 250
-    leg2_top = slice(k, 2 * k + 1)       # 250 -> 0
-    leg3_top = slice(4 * k, 5 * k + 1)   # 0 -> 250 (second time)
-    leg4 = slice(5 * k, 6 * k + 1)       # 250 -> 0 (second time)
+    leg1 = slice(0, k + 1)  # 0 -> 250
+    leg2_top = slice(k, 2 * k + 1)  # 250 -> 0
+    leg3_top = slice(4 * k, 5 * k + 1)  # 0 -> 250 (second time)
+    leg4 = slice(5 * k, 6 * k + 1)  # 250 -> 0 (second time)
     np.testing.assert_allclose(ph[leg3_top], ph[leg1], rtol=0, atol=tol.exact)
     np.testing.assert_allclose(ph[leg4], ph[leg2_top], rtol=0, atol=tol.exact)
     np.testing.assert_allclose(th[leg3_top], th[leg1], rtol=0, atol=tol.round_off)

@@ -1,4 +1,5 @@
 """Non-finite or out-of-range input is rejected with a ModelInputError that names it."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -6,8 +7,19 @@ import pytest
 
 from amscr_ros.errors import InputError
 from amscr_ros.model import (
-    DISCRETIZATIONS, PATTERN_NAMES, BranchFollower, ModelInputError, Pattern, Robot, RobotParams, energy_map,
-    equilibrium, grid_deg, respond, sweep_path, workspace,
+    DISCRETIZATIONS,
+    PATTERN_NAMES,
+    BranchFollower,
+    ModelInputError,
+    Pattern,
+    Robot,
+    RobotParams,
+    energy_map,
+    equilibrium,
+    grid_deg,
+    respond,
+    sweep_path,
+    workspace,
 )
 
 
@@ -85,13 +97,22 @@ def test_samples_given_to_a_named_pattern() -> None:
 
 @pytest.mark.parametrize("field", ["tip_rad", "offset_rad"])
 def test_bad_pattern_angles(field: str) -> None:
-    with pytest.raises(ModelInputError, match=field.replace("_rad", "").replace("tip", "tip angle")):
+    with pytest.raises(
+        ModelInputError, match=field.replace("_rad", "").replace("tip", "tip angle")
+    ):
         Pattern("linear", **{field: np.nan})  # type: ignore[arg-type]
 
 
-@pytest.mark.parametrize(("name", "value"), [("magnetization_a_per_m", -1.0), ("youngs_modulus_pa", 0.0),
-                                             ("free_length_m", np.nan), ("field_a_per_m", -2.0),
-                                             ("thickness_m", np.inf)])
+@pytest.mark.parametrize(
+    ("name", "value"),
+    [
+        ("magnetization_a_per_m", -1.0),
+        ("youngs_modulus_pa", 0.0),
+        ("free_length_m", np.nan),
+        ("field_a_per_m", -2.0),
+        ("thickness_m", np.inf),
+    ],
+)
 def test_bad_robot_parameters(name: str, value: float) -> None:
     with pytest.raises(ModelInputError, match=name):
         RobotParams(**{name: value})
@@ -103,7 +124,9 @@ def test_negative_lambda() -> None:
 
 
 @pytest.mark.parametrize("axis", ["phi", "tip"])
-@pytest.mark.parametrize("grid", [[0.0, 2.0, 1.0], [0.0, 1.0, 1.0], [0.0, 1.0], [0.0, np.nan, 1.0]])
+@pytest.mark.parametrize(
+    "grid", [[0.0, 2.0, 1.0], [0.0, 1.0, 1.0], [0.0, 1.0], [0.0, np.nan, 1.0]]
+)
 def test_map_grids_must_increase(robot: Robot, axis: str, grid: list) -> None:
     good = np.linspace(-1, 1, 5)
     args = (grid, good) if axis == "phi" else (good, grid)

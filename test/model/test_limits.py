@@ -1,12 +1,20 @@
 """Analytic and continuum limits: zero field, linear theory, n = 1, buckling, convergence orders."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from amscr_ros.model import DISCRETIZATIONS, Pattern, Robot, equilibrium, respond
-from amscr_ros.model import continuum, linalg
+from amscr_ros.model import (
+    DISCRETIZATIONS,
+    Pattern,
+    Robot,
+    continuum,
+    equilibrium,
+    linalg,
+    respond,
+)
 from amscr_ros.model import energy as E
 
 
@@ -22,25 +30,32 @@ def test_zero_field_gives_straight(phi: float, ref) -> None:
     assert np.all(res.theta == 0.0) and res.stable.all() and not res.events
 
 
-@pytest.mark.parametrize("pattern", [Pattern(), Pattern("linear", 1.5), Pattern.custom([0.3, -1.0, 2.0, 0.5])])
+@pytest.mark.parametrize(
+    "pattern", [Pattern(), Pattern("linear", 1.5), Pattern.custom([0.3, -1.0, 2.0, 0.5])]
+)
 @pytest.mark.parametrize("discretization", ["paper", "trapezoid"])
-def test_small_lambda_matches_discrete_linear_theory(pattern: Pattern, discretization: str, tol, ref) -> None:
+def test_small_lambda_matches_discrete_linear_theory(
+    pattern: Pattern, discretization: str, tol, ref
+) -> None:
     """Lambda = 1e-3: K theta = mu sin(phi - psi) (linearized gradient), solved densely."""
     lam = 1e-3
     for n in (1, 10, 100):
         robot = Robot.from_lambda(lam, pattern=pattern, n=n, discretization=discretization)
         for phi in (1.0, -2.2, 3.0):
             eq = equilibrium(robot, phi)
-            lin = np.linalg.solve(ref.dense_stiffness(n), ref.mu_of(robot) * np.sin(phi - robot.psi))
+            lin = np.linalg.solve(
+                ref.dense_stiffness(n), ref.mu_of(robot) * np.sin(phi - robot.psi)
+            )
             err = np.abs(eq.theta - lin).max() / np.abs(lin).max()
             assert err < tol.linear_theory_rel_per_lambda * lam * (n + 1) / (2 * n)
 
 
 def test_small_lambda_matches_continuum_linear_solution(tol) -> None:
-    """theta'' = -Lambda sin(phi) (uniform psi): theta(s) = Lambda sin(phi) (s - s^2 / 2).
+    """Theta'' = -Lambda sin(phi) (uniform psi): theta(s) = Lambda sin(phi) (s - s^2 / 2).
 
     The trapezoid rod reproduces the quadratic exactly at its nodes (up to the nonlinearity);
-    the paper rod converges at first order."""
+    the paper rod converges at first order.
+    """
     lam, phi = 1e-3, 1.0
     exact = lambda s: lam * np.sin(phi) * (s - s**2 / 2)  # noqa: E731
     for n in (10, 100):
@@ -60,7 +75,7 @@ def test_small_lambda_matches_continuum_linear_solution(tol) -> None:
 @pytest.mark.parametrize("discretization", ["paper", "trapezoid"])
 @pytest.mark.parametrize("lam", [0.5, 4.286, 30.0])
 def test_single_segment_is_analytic(discretization: str, lam: float, tol, ref) -> None:
-    """n = 1: theta = Lambda w sin(phi - theta - psi); unique for Lambda w < 1 (brentq)."""
+    """N = 1: theta = Lambda w sin(phi - theta - psi); unique for Lambda w < 1 (brentq)."""
     pattern = Pattern("linear", 0.8)
     robot = ref.robot_lam(lam, pattern=pattern, n=1, discretization=discretization)
     w, psi = robot.weights[0], robot.psi[0]
@@ -157,4 +172,8 @@ def test_convergence_study_all_patterns(name: str, tol, ref) -> None:
                 robot = base.with_(n=n, discretization=name)
                 errs.append(np.abs(equilibrium(robot, phi).theta - sol(robot.s_nodes)).max())
             orders = ref.observed_orders(ns, errs)
-            assert np.all(np.abs(orders - DISCRETIZATIONS[name].order) < tol.order_tol), (pattern, phi, orders)
+            assert np.all(np.abs(orders - DISCRETIZATIONS[name].order) < tol.order_tol), (
+                pattern,
+                phi,
+                orders,
+            )

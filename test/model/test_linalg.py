@@ -1,4 +1,5 @@
 """Tridiagonal kernels against dense numpy linear algebra, on both code paths."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -18,8 +19,15 @@ def _dense(h: np.ndarray) -> np.ndarray:
 
 
 # (batch, n, path): the vectorized path needs B > max(8, n // 4)
-CASES = [(3, 5, "lapack"), (8, 12, "lapack"), (40, 200, "lapack"),
-         (30, 5, "vectorized"), (64, 12, "vectorized"), (64, 200, "vectorized"), (20, 1, "vectorized")]
+CASES = [
+    (3, 5, "lapack"),
+    (8, 12, "lapack"),
+    (40, 200, "lapack"),
+    (30, 5, "vectorized"),
+    (64, 12, "vectorized"),
+    (64, 200, "vectorized"),
+    (20, 1, "vectorized"),
+]
 
 
 @pytest.mark.parametrize(("b", "n", "path"), CASES)
@@ -67,14 +75,17 @@ def test_positive_definiteness_matches_eigvalsh(b: int, n: int, path: str, tol) 
     x, _ = linalg.factor_and_solve(h, np.ones((b, n)))
     ref = np.linalg.solve(_dense(h), np.ones((b, n, 1)))[..., 0]
     ok = expected & judged & (lam_min > 1e-3)
-    np.testing.assert_allclose(x[ok], ref[ok], rtol=1e-9, atol=1e-9 * np.abs(ref[ok]).max(initial=1.0))
+    np.testing.assert_allclose(
+        x[ok], ref[ok], rtol=1e-9, atol=1e-9 * np.abs(ref[ok]).max(initial=1.0)
+    )
 
 
 def _rod_like(rng: np.random.Generator, b: int, n: int) -> np.ndarray:
     """Hessian diagonals of the rod: K + (Lambda / n^2) cos(smooth phase), Lambda in 1..20.
 
     Their low eigenvectors are extended (random diagonals of large n localize them, which
-    leaves the sign of the tip component undefined)."""
+    leaves the sign of the tip component undefined).
+    """
     s = (np.arange(1, n + 1) - 0.5) / n
     k = np.full(n, 2.0)
     k[-1] = 1.0
@@ -83,9 +94,20 @@ def _rod_like(rng: np.random.Generator, b: int, n: int) -> np.ndarray:
     return k + lam / n**2 * np.cos(phase)
 
 
-@pytest.mark.parametrize(("n", "kind"), [(1, "random"), (2, "random"), (10, "random"),
-                                         (1, "rod"), (2, "rod"), (10, "rod"), (48, "rod"), (49, "rod"),
-                                         (200, "rod")])
+@pytest.mark.parametrize(
+    ("n", "kind"),
+    [
+        (1, "random"),
+        (2, "random"),
+        (10, "random"),
+        (1, "rod"),
+        (2, "rod"),
+        (10, "rod"),
+        (48, "rod"),
+        (49, "rod"),
+        (200, "rod"),
+    ],
+)
 def test_smallest_eigenpair_matches_eigh(n: int, kind: str, tol) -> None:
     """Dense path (n <= 48) and eigh_tridiagonal path (n > 48)."""
     rng = np.random.default_rng(n + (0 if kind == "random" else 500))
@@ -116,5 +138,9 @@ def test_tridiagonal_matvec_matches_dense() -> None:
     rng = np.random.default_rng(3)
     h = rng.normal(size=(4, 9))
     x = rng.normal(size=(4, 9))
-    np.testing.assert_allclose(linalg.tridiagonal_matvec(h, x), np.einsum("bij,bj->bi", _dense(h), x), rtol=1e-14,
-                               atol=1e-14)
+    np.testing.assert_allclose(
+        linalg.tridiagonal_matvec(h, x),
+        np.einsum("bij,bj->bi", _dense(h), x),
+        rtol=1e-14,
+        atol=1e-14,
+    )

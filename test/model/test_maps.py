@@ -1,5 +1,7 @@
 """Reduced energy maps E*(phi, theta_n) against direct constrained minimization and against the
-stable equilibria of the response."""
+stable equilibria of the response.
+"""
+
 from __future__ import annotations
 
 import numpy as np
@@ -27,13 +29,15 @@ def test_map_equals_direct_constrained_minimization(coarse, robot: Robot, tol, r
         assert m.total[i, j] == pytest.approx(direct, abs=tol.map_energy_abs), (i, j)
     np.testing.assert_allclose(m.elastic + m.magnetic, m.total, rtol=0, atol=tol.exact)
     assert np.all(m.elastic >= 0)
-    assert m.energy_scale_j == pytest.approx(robot.params.bending_stiffness_n_m2 * robot.n
-                                             / robot.params.free_length_m, rel=1e-15)
+    assert m.energy_scale_j == pytest.approx(
+        robot.params.bending_stiffness_n_m2 * robot.n / robot.params.free_length_m, rel=1e-15
+    )
 
 
 def test_map_at_an_equilibrium_tip_is_its_energy(robot: Robot, tol, ref) -> None:
     """E*(phi, tip of a stable equilibrium) = the equilibrium's energy (the inner problem is its
-    restriction), on a grid that contains that tip exactly."""
+    restriction), on a grid that contains that tip exactly.
+    """
     for phi in (0.7, 2.6, -1.9):
         eq = equilibrium(robot, phi)
         tips = np.sort(np.append(np.radians(np.arange(-200.0, 201.0, 10.0)), eq.tip_rad))
@@ -61,7 +65,11 @@ def test_minima_contain_the_stable_equilibria_of_the_response(coarse, robot: Rob
             tips.append(equilibrium(robot, phi).tip_rad)
         for tip in tips:
             # a tip angle and the same posture one turn later are both on the map's tip axis
-            assert np.min(np.abs(at_phi - tip)) <= step, (phi_deg, np.degrees(tip), np.degrees(at_phi))
+            assert np.min(np.abs(at_phi - tip)) <= step, (
+                phi_deg,
+                np.degrees(tip),
+                np.degrees(at_phi),
+            )
             checked += 1
     assert checked == 30
     # with hysteresis the map has two minima at phi = 180 deg (the +- buckled postures)

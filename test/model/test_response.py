@@ -1,4 +1,5 @@
 """Response to field histories: BranchFollower = respond(), solver-work caps, history effects."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -9,8 +10,11 @@ from amscr_ros.model import BranchFollower, Pattern, Robot, respond, sweep_path
 REFERENCE_SWEEP_DEG = [0, 360, -360, 0]
 
 
-@pytest.mark.parametrize("robot_", [Robot(), Robot(pattern=Pattern("linear", float(np.radians(90))))],
-                         ids=["uniform", "linear90"])
+@pytest.mark.parametrize(
+    "robot_",
+    [Robot(), Robot(pattern=Pattern("linear", float(np.radians(90))))],
+    ids=["uniform", "linear90"],
+)
 def test_branch_follower_one_update_at_a_time_equals_respond(robot_: Robot, tol) -> None:
     phis = sweep_path(REFERENCE_SWEEP_DEG, 0.5)
     res = respond(robot_, phis)
@@ -68,8 +72,9 @@ def test_hysteresis_same_phi_two_postures(robot: Robot, tol) -> None:
     assert np.abs(res.theta[-1]).max() < tol.exact
     # snaps alternate in sign and the loop is symmetric
     snaps = res.snaps
-    np.testing.assert_allclose([s.phi_rad for s in snaps][:2],
-                               [-s.phi_rad for s in snaps][2:], rtol=0, atol=tol.fold_phi)
+    np.testing.assert_allclose(
+        [s.phi_rad for s in snaps][:2], [-s.phi_rad for s in snaps][2:], rtol=0, atol=tol.fold_phi
+    )
     assert res.branch[-1] == len(res.events)
 
 

@@ -1,4 +1,5 @@
 """The exact equivalences of model.md: negating psi mirrors, offsetting psi shifts phi."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -12,8 +13,11 @@ SEEDS = [0, 1, 5, 6]  # random custom patterns whose sweeps snap (checked in the
 def _random_robot(seed: int) -> Robot:
     rng = np.random.default_rng(seed)
     samples = rng.uniform(-2.5, 2.5, size=int(rng.integers(2, 9)))
-    return Robot(pattern=Pattern.custom(samples), n=int(rng.integers(4, 16)),
-                 discretization=("paper", "trapezoid")[seed % 2])
+    return Robot(
+        pattern=Pattern.custom(samples),
+        n=int(rng.integers(4, 16)),
+        discretization=("paper", "trapezoid")[seed % 2],
+    )
 
 
 def _sweep(seed: int) -> np.ndarray:

@@ -1,4 +1,5 @@
 """Workspace: the single and the batched engine agree; symmetry; the tip peaks before the fold."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -24,9 +25,13 @@ def test_workspace_and_workspace_batch_agree(tol) -> None:
         one = workspace(robot)
         two = batch.member(b)
         for name in ("max_plus", "max_minus", "tip_at_zero"):
-            assert getattr(two, name) == pytest.approx(getattr(one, name), abs=tol.workspace_agree), name
+            assert getattr(two, name) == pytest.approx(
+                getattr(one, name), abs=tol.workspace_agree
+            ), name
         for name in ("snap_plus_phi", "snap_minus_phi"):
-            assert getattr(two, name) == pytest.approx(getattr(one, name), abs=tol.workspace_agree, nan_ok=True)
+            assert getattr(two, name) == pytest.approx(
+                getattr(one, name), abs=tol.workspace_agree, nan_ok=True
+            )
         assert np.isfinite(one.snap_plus_phi) and np.isfinite(one.snap_minus_phi)
     # lock-step batching does not couple members: a member alone gives the same numbers
     alone = workspace_batch(psi[2:3], robots[0].weights, robots[0].lam)

@@ -3,6 +3,7 @@
 Tests get them through the ``tol`` fixture (test/model/conftest.py); nothing else in
 test/model writes a tolerance literal.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass

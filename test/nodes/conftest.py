@@ -4,6 +4,7 @@ Every node of a test runs in one :class:`rclpy.executors.SingleThreadedExecutor`
 background thread; the test thread publishes through a probe node and waits on
 conditions with timeouts (:meth:`Graph.wait_for`), never on fixed sleeps.
 """
+
 from __future__ import annotations
 
 import threading
@@ -96,7 +97,9 @@ class Graph:
         while not self._stop.is_set():
             self.executor.spin_once(timeout_sec=0.05)
 
-    def wait_for(self, condition: Callable[[], Any], timeout: float = WAIT_S, what: str = "condition") -> Any:
+    def wait_for(
+        self, condition: Callable[[], Any], timeout: float = WAIT_S, what: str = "condition"
+    ) -> Any:
         """Poll ``condition`` until it is truthy; return its value, or fail after ``timeout`` s."""
         deadline = time.monotonic() + timeout
         while True:
@@ -108,11 +111,16 @@ class Graph:
             time.sleep(POLL_S)
 
     def wait_matched(self, publisher: Any, count: int = 1) -> None:
-        self.wait_for(lambda: publisher.get_subscription_count() >= count, what=f"subscribers of {publisher.topic_name}")
+        self.wait_for(
+            lambda: publisher.get_subscription_count() >= count,
+            what=f"subscribers of {publisher.topic_name}",
+        )
 
     def call(self, client: Any, request: Any, timeout: float = WAIT_S) -> Any:
         """Call a service from the test thread (the executor thread runs the client's node)."""
-        self.wait_for(lambda: client.service_is_ready(), timeout, what=f"service {client.srv_name}")
+        self.wait_for(
+            lambda: client.service_is_ready(), timeout, what=f"service {client.srv_name}"
+        )
         future = client.call_async(request)
         self.wait_for(future.done, timeout, what=f"response of {client.srv_name}")
         return future.result()

@@ -2,6 +2,7 @@
 
 No test asserts a time: the numbers depend on the machine and its load.
 """
+
 from __future__ import annotations
 
 import math
@@ -47,13 +48,19 @@ def test_decode_direction_index_inverts_the_drivers_currents() -> None:
     modulus = 4096
     step = 2.0 * math.pi / modulus
     for k in (1, 2, 100, 2047, 3100, 4095):
-        requested = limit_currents(rig.calibration.currents(in_plane_field(30_000.0, k * step)),
-                                   rig.current_limit_a).currents_a
+        requested = limit_currents(
+            rig.calibration.currents(in_plane_field(30_000.0, k * step)), rig.current_limit_a
+        ).currents_a
         assert bench.decode_direction_index(requested, k_matrix, step, modulus) == k
     # saturated: scaled as a whole vector, direction (and so the index) kept
     big = limit_currents(rig.calibration.currents(in_plane_field(80_000.0, 7 * step)), 1.0)
-    assert big.saturated and bench.decode_direction_index(big.currents_a, k_matrix, step, modulus) == 7
-    assert bench.decode_direction_index([0.0, 0.0, 0.0], k_matrix, step, modulus) is None  # no request yet
+    assert (
+        big.saturated
+        and bench.decode_direction_index(big.currents_a, k_matrix, step, modulus) == 7
+    )
+    assert (
+        bench.decode_direction_index([0.0, 0.0, 0.0], k_matrix, step, modulus) is None
+    )  # no request yet
 
 
 def test_bench_domain_id_env_pid_and_not_the_shells_domain() -> None:
@@ -67,7 +74,12 @@ def test_bench_domain_id_env_pid_and_not_the_shells_domain() -> None:
 
 
 def test_row_met_values() -> None:
-    assert bench.row("a", "1 ms", "<= 2 ms", True) == {"what": "a", "value": "1 ms", "target": "<= 2 ms", "met": "yes"}
+    assert bench.row("a", "1 ms", "<= 2 ms", True) == {
+        "what": "a",
+        "value": "1 ms",
+        "target": "<= 2 ms",
+        "met": "yes",
+    }
     assert bench.row("a", "3 ms", "<= 2 ms", False)["met"] == "no"
     assert bench.row("a", "3 ms")["met"] == "n/a" and bench.row("a", "3 ms")["target"] == "-"
 
@@ -101,8 +113,16 @@ def test_bench_nodes_quick_gives_well_formed_rows() -> None:
     failed = [r for r in rows if r["what"].endswith(": failed")]
     assert not failed, failed
     whats = " ".join(r["what"] for r in rows)
-    for part in ("loopback floor", "predictor latency", "predictor throughput", "coil driver latency",
-                 "coil driver keeps up", "tracker measure_tip", "tracker node", "recorder (zstd): drops"):
+    for part in (
+        "loopback floor",
+        "predictor latency",
+        "predictor throughput",
+        "coil driver latency",
+        "coil driver keeps up",
+        "tracker measure_tip",
+        "tracker node",
+        "recorder (zstd): drops",
+    ):
         assert part in whats
     # every row with a target says whether it was met
     assert all(r["met"] in ("yes", "no") for r in rows if r["target"] != "-")

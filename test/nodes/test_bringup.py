@@ -1,5 +1,7 @@
 """`amscr rig`: the whole graph as separate processes on loopback, a tiny experiment,
-the bag recorded and compared (the README's main job, shortened)."""
+the bag recorded and compared (the README's main job, shortened).
+"""
+
 from __future__ import annotations
 
 import json
@@ -23,13 +25,29 @@ steps:
 
 @pytest.mark.ros
 @pytest.mark.timeout(120)
-def test_rig_runs_records_and_compares(tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                                       monkeypatch: pytest.MonkeyPatch) -> None:
+def test_rig_runs_records_and_compares(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
     plan = tmp_path / "tiny.yaml"
     plan.write_text(PLAN)
     monkeypatch.chdir(tmp_path)  # logs and plots land in the test's folder
-    assert main(["rig", "--experiment", str(plan), "--bag-dir", str(tmp_path / "bags"), "--name", "run",
-                 "--out", str(tmp_path / "out"), "--json"]) == 0
+    assert (
+        main(
+            [
+                "rig",
+                "--experiment",
+                str(plan),
+                "--bag-dir",
+                str(tmp_path / "bags"),
+                "--name",
+                "run",
+                "--out",
+                str(tmp_path / "out"),
+                "--json",
+            ]
+        )
+        == 0
+    )
     d = json.loads(capsys.readouterr().out)
     assert (tmp_path / "bags" / "run" / "metadata.yaml").is_file()
     rep = d["replay"]
@@ -40,7 +58,9 @@ def test_rig_runs_records_and_compares(tmp_path: Path, capsys: pytest.CaptureFix
     measured = np.array(table["measurement (tracker)"], dtype=float)
     seen = np.isfinite(truth) & np.isfinite(measured)
     assert seen.sum() >= 3
-    assert np.max(np.abs(truth[seen] - measured[seen])) < 1.0  # the tracker sees the simulated robot
+    assert (
+        np.max(np.abs(truth[seen] - measured[seen])) < 1.0
+    )  # the tracker sees the simulated robot
     assert rep["sweep"]["prediction - truth"]["rms_deg"] < 2.0
     assert Path(rep["plot"]).is_file()
 

@@ -1,4 +1,5 @@
 """coil_driver node: currents K^-1 H, the 20 A limit under any input, saturation, e-stop, watchdog, diagnostics."""
+
 from __future__ import annotations
 
 import math
@@ -9,11 +10,11 @@ import pytest
 
 pytest.importorskip("rclpy")
 
+from amscr_msgs.msg import CoilCurrents, FieldRequest, FieldState  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from rclpy.parameter import Parameter, parameter_dict_from_yaml_file  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from amscr_msgs.msg import CoilCurrents, FieldRequest, FieldState  # noqa: E402
 from amscr_ros.bags import topics  # noqa: E402
 from amscr_ros.config_paths import config_path  # noqa: E402
 from amscr_ros.nodes import common, convert  # noqa: E402
@@ -39,7 +40,9 @@ def start_driver(graph, **overrides: object) -> CoilDriverNode:
     probe.listen(CoilCurrents, topics.COIL_CURRENTS, common.RELIABLE_QOS)
     probe.listen(FieldState, topics.FIELD_APPLIED, common.RELIABLE_QOS)
     probe.listen(DiagnosticArray, topics.DIAGNOSTICS, common.RELIABLE_QOS)
-    graph.request_pub = probe.node.create_publisher(FieldRequest, topics.FIELD_REQUEST, common.RELIABLE_QOS)
+    graph.request_pub = probe.node.create_publisher(
+        FieldRequest, topics.FIELD_REQUEST, common.RELIABLE_QOS
+    )
     graph.start()
     graph.wait_matched(graph.request_pub)
     graph.wait_for(lambda: probe.last(topics.COIL_CURRENTS), what="first CoilCurrents")
@@ -51,7 +54,9 @@ def request(graph, magnitude: float, direction_rad: float) -> None:
     graph.request_pub.publish(convert.field_request(magnitude, direction_rad, stamp))
 
 
-def wait_currents(graph, expected: np.ndarray, tol: float = SETTLED_A, what: str = "currents") -> CoilCurrents:
+def wait_currents(
+    graph, expected: np.ndarray, tol: float = SETTLED_A, what: str = "currents"
+) -> CoilCurrents:
     def settled():
         msg = graph.probe.last(topics.COIL_CURRENTS)
         ok = msg is not None and np.allclose(msg.measured_a, expected, atol=tol, rtol=0.0)
@@ -75,14 +80,26 @@ def test_currents_equal_k_inverse_h(graph) -> None:
         msg = wait_currents(graph, expected)
         np.testing.assert_allclose(msg.commanded_a, expected, atol=SETTLED_A)
         np.testing.assert_allclose(msg.requested_a, expected, atol=1e-12)
-        assert msg.state == CoilCurrents.STATE_ENABLED and not msg.saturated and msg.saturation_scale == 1.0
+        assert (
+            msg.state == CoilCurrents.STATE_ENABLED
+            and not msg.saturated
+            and msg.saturation_scale == 1.0
+        )
         # unwrapped near the request: 400 deg stays 400 deg (a wrapped 40 deg would never match)
         applied = graph.wait_for(
-            lambda: (m := graph.probe.last(topics.FIELD_APPLIED)) and abs(m.direction_rad - phi) < 1e-6 and m,
-            what=f"applied field at {deg} deg")
+            lambda: (
+                (m := graph.probe.last(topics.FIELD_APPLIED))
+                and abs(m.direction_rad - phi) < 1e-6
+                and m
+            ),
+            what=f"applied field at {deg} deg",
+        )
         assert applied.magnitude_a_per_m == pytest.approx(FIELD, abs=1e-2)
-        np.testing.assert_allclose([applied.field_a_per_m.x, applied.field_a_per_m.y, applied.field_a_per_m.z],
-                                   in_plane_field(FIELD, phi), atol=1e-2)
+        np.testing.assert_allclose(
+            [applied.field_a_per_m.x, applied.field_a_per_m.y, applied.field_a_per_m.z],
+            in_plane_field(FIELD, phi),
+            atol=1e-2,
+        )
 
 
 def test_no_input_commands_more_than_the_limit(graph) -> None:
@@ -90,9 +107,22 @@ def test_no_input_commands_more_than_the_limit(graph) -> None:
     good = K_INV @ in_plane_field(FIELD, math.radians(45.0))
     request(graph, FIELD, math.radians(45.0))
     wait_currents(graph, good)
-    bad = [(math.nan, 0.0), (math.inf, 0.0), (-math.inf, 0.0), (1e12, 0.3), (-FIELD, 0.0), (-1e-9, 0.0),
-           (60_000.0, 0.0), (FIELD, math.nan), (FIELD, math.inf), (1e308, -math.inf), (math.nan, math.nan)]
-    for i, (mag, phi) in enumerate(bad):  # one at a time: a burst could overflow the queue (depth 10)
+    bad = [
+        (math.nan, 0.0),
+        (math.inf, 0.0),
+        (-math.inf, 0.0),
+        (1e12, 0.3),
+        (-FIELD, 0.0),
+        (-1e-9, 0.0),
+        (60_000.0, 0.0),
+        (FIELD, math.nan),
+        (FIELD, math.inf),
+        (1e308, -math.inf),
+        (math.nan, math.nan),
+    ]
+    for i, (mag, phi) in enumerate(
+        bad
+    ):  # one at a time: a burst could overflow the queue (depth 10)
         request(graph, mag, phi)
         graph.wait_for(lambda: node._rejected == i + 1, what=f"rejection of ({mag}, {phi})")
     request(graph, 50_000.0, 0.0)  # the largest valid request: exactly 20 A on one coil
@@ -104,7 +134,9 @@ def test_no_input_commands_more_than_the_limit(graph) -> None:
     assert np.max(np.abs(commanded)) <= LIMIT_A and np.max(np.abs(measured)) <= LIMIT_A
     # between the good request and the last one nothing else was ever targeted
     targets = {tuple(np.round(m.requested_a, 9)) for m in msgs}
-    allowed = {tuple(np.round(v, 9)) for v in (np.zeros(3), good, K_INV @ in_plane_field(50_000.0, 0.0))}
+    allowed = {
+        tuple(np.round(v, 9)) for v in (np.zeros(3), good, K_INV @ in_plane_field(50_000.0, 0.0))
+    }
     assert targets <= allowed
 
 
@@ -125,8 +157,14 @@ def test_saturated_request_is_scaled_as_a_vector(graph, tmp_path: Path) -> None:
     applied = graph.probe.last(topics.FIELD_APPLIED)
     assert applied.direction_rad == pytest.approx(phi, abs=1e-6)
     assert applied.magnitude_a_per_m == pytest.approx(80_000.0 * scale, rel=1e-6)
-    diag = graph.wait_for(lambda: (d := graph.probe.last(topics.DIAGNOSTICS)) and d.status[0].level
-                          == DiagnosticStatus.WARN and d, what="WARN diagnostics")
+    diag = graph.wait_for(
+        lambda: (
+            (d := graph.probe.last(topics.DIAGNOSTICS))
+            and d.status[0].level == DiagnosticStatus.WARN
+            and d
+        ),
+        what="WARN diagnostics",
+    )
     assert "saturated" in diag.status[0].message
 
 
@@ -139,16 +177,26 @@ def test_emergency_stop_latches_until_reset_and_enable(graph) -> None:
     assert resp.success and "emergency stop" in resp.message
     assert np.all(node.driver.commanded_a == 0.0)  # zero at once, before the next step
     graph.probe.clear(topics.COIL_CURRENTS)
-    graph.wait_for(lambda: len(graph.probe.got(topics.COIL_CURRENTS)) >= 5, what="CoilCurrents after e-stop")
+    graph.wait_for(
+        lambda: len(graph.probe.got(topics.COIL_CURRENTS)) >= 5, what="CoilCurrents after e-stop"
+    )
     request(graph, FIELD, 1.0)  # ignored while latched
     resp = trigger(graph, node, "enable")
     assert not resp.success and "reset" in resp.message
-    graph.wait_for(lambda: len(graph.probe.got(topics.COIL_CURRENTS)) >= 20, what="more CoilCurrents")
+    graph.wait_for(
+        lambda: len(graph.probe.got(topics.COIL_CURRENTS)) >= 20, what="more CoilCurrents"
+    )
     msgs = graph.probe.got(topics.COIL_CURRENTS)
     assert all(m.state == CoilCurrents.STATE_ESTOP for m in msgs)
     assert max(np.max(np.abs(m.commanded_a)) for m in msgs) == 0.0
-    diag = graph.wait_for(lambda: (d := graph.probe.last(topics.DIAGNOSTICS)) and d.status[0].level
-                          == DiagnosticStatus.ERROR and d, what="ERROR diagnostics")
+    diag = graph.wait_for(
+        lambda: (
+            (d := graph.probe.last(topics.DIAGNOSTICS))
+            and d.status[0].level == DiagnosticStatus.ERROR
+            and d
+        ),
+        what="ERROR diagnostics",
+    )
     assert "emergency stop" in diag.status[0].message
     assert trigger(graph, node, "reset").success
     assert node.driver.state.value == "disabled"
@@ -164,20 +212,32 @@ def test_watchdog_ramps_to_zero_when_requests_stop(graph) -> None:
     start_driver(graph, command_timeout_s=0.25, ramp_tau_s=0.01)
     request(graph, FIELD, -1.0)
     wait_currents(graph, K_INV @ in_plane_field(FIELD, -1.0), tol=0.1)  # ~45 ms after the request
-    msg = graph.wait_for(lambda: (m := graph.probe.last(topics.COIL_CURRENTS)) and m.watchdog_tripped and m,
-                         what="watchdog")
+    msg = graph.wait_for(
+        lambda: (m := graph.probe.last(topics.COIL_CURRENTS)) and m.watchdog_tripped and m,
+        what="watchdog",
+    )
     assert msg.state == CoilCurrents.STATE_ENABLED
     wait_currents(graph, np.zeros(3), tol=1e-4, what="ramp to zero")
     # a ramp, not a jump: intermediate values were published
-    mags = [np.max(np.abs(m.commanded_a)) for m in graph.probe.got(topics.COIL_CURRENTS) if m.watchdog_tripped]
+    mags = [
+        np.max(np.abs(m.commanded_a))
+        for m in graph.probe.got(topics.COIL_CURRENTS)
+        if m.watchdog_tripped
+    ]
     assert any(1e-3 < v < 10.0 for v in mags)
 
 
 def test_diagnostics_and_parameters(graph) -> None:
     node = start_driver(graph)
-    diag = graph.wait_for(lambda: graph.probe.last(topics.DIAGNOSTICS), timeout=3.0, what="diagnostics")
+    diag = graph.wait_for(
+        lambda: graph.probe.last(topics.DIAGNOSTICS), timeout=3.0, what="diagnostics"
+    )
     st = diag.status[0]
-    assert st.name == "coil_driver: coils" and st.level == DiagnosticStatus.OK and st.hardware_id == "simulated"
+    assert (
+        st.name == "coil_driver: coils"
+        and st.level == DiagnosticStatus.OK
+        and st.hardware_id == "simulated"
+    )
     keys = {kv.key: kv.value for kv in st.values}
     for key in ("state", "saturated", "watchdog_tripped", "temperature", "fault", "power"):
         assert key in keys

@@ -6,6 +6,7 @@ the test checks what the file builds (nodes, parameter files, arguments, the shu
 when the sweep exits). Where the real packages are importable, the file is also loaded
 with them.
 """
+
 from __future__ import annotations
 
 import importlib.util
@@ -20,8 +21,13 @@ import pytest
 REPO = Path(__file__).resolve().parents[2]
 LAUNCH_FILE = REPO / "launch" / "rig.launch.py"
 NODES = ("coil_driver", "rig_sim", "tracker", "predictor", "recorder", "sweep")
-ARGUMENTS = {"robot": "conventional", "scene": "ideal", "experiment": "reference_sweep", "record": "true",
-             "bag_dir": "bags/"}
+ARGUMENTS = {
+    "robot": "conventional",
+    "scene": "ideal",
+    "experiment": "reference_sweep",
+    "record": "true",
+    "bag_dir": "bags/",
+}
 
 
 def load(path: Path) -> types.ModuleType:
@@ -46,7 +52,12 @@ def stand_ins(share: Path) -> dict[str, types.ModuleType]:
     modules = {}
     layout = {
         "launch": ["LaunchDescription"],
-        "launch.actions": ["DeclareLaunchArgument", "EmitEvent", "LogInfo", "RegisterEventHandler"],
+        "launch.actions": [
+            "DeclareLaunchArgument",
+            "EmitEvent",
+            "LogInfo",
+            "RegisterEventHandler",
+        ],
         "launch.conditions": ["IfCondition"],
         "launch.event_handlers": ["OnProcessExit"],
         "launch.events": ["Shutdown"],
@@ -80,8 +91,11 @@ def test_launch_description_structure(monkeypatch: pytest.MonkeyPatch) -> None:
     entities = ld.args[0]
     kinds = [type(e).__name__ for e in entities]
 
-    declared = {e.args[0]: e.kwargs["default_value"] for e, kind in zip(entities, kinds)
-                if kind == "DeclareLaunchArgument"}
+    declared = {
+        e.args[0]: e.kwargs["default_value"]
+        for e, kind in zip(entities, kinds)
+        if kind == "DeclareLaunchArgument"
+    }
     assert declared == ARGUMENTS
 
     nodes = {e.kwargs["executable"]: e for e in entities if type(e).__name__ == "Node"}
@@ -89,35 +103,49 @@ def test_launch_description_structure(monkeypatch: pytest.MonkeyPatch) -> None:
     for exe, node in nodes.items():
         assert node.kwargs["package"] == "amscr_ros" and node.kwargs["name"] == exe
         params = node.kwargs["parameters"]
-        assert Path(params[0]) == REPO / "config" / "nodes" / f"{exe}.yaml" and Path(params[0]).is_file()
-        for value in (params[1].values() if len(params) > 1 else ()):
+        assert (
+            Path(params[0]) == REPO / "config" / "nodes" / f"{exe}.yaml"
+            and Path(params[0]).is_file()
+        )
+        for value in params[1].values() if len(params) > 1 else ():
             if type(value).__name__ == "ParameterValue":
-                assert value.args[0].args[0] in ARGUMENTS  # a LaunchConfiguration of a declared argument
+                assert (
+                    value.args[0].args[0] in ARGUMENTS
+                )  # a LaunchConfiguration of a declared argument
 
     def config(node: Any, key: str) -> str:
         value = node.kwargs["parameters"][1][key]
         return value.args[0].args[0]
 
-    assert config(nodes["sweep"], "experiment") == "experiment" and config(nodes["sweep"], "record") == "record"
+    assert (
+        config(nodes["sweep"], "experiment") == "experiment"
+        and config(nodes["sweep"], "record") == "record"
+    )
     assert nodes["sweep"].kwargs["parameters"][1]["record"].kwargs["value_type"] is bool
     assert config(nodes["rig_sim"], "robot") == config(nodes["predictor"], "robot") == "robot"
     assert config(nodes["coil_driver"], "scene") == config(nodes["rig_sim"], "scene") == "scene"
     assert config(nodes["recorder"], "output_dir") == "bag_dir"
-    assert nodes["recorder"].kwargs["parameters"][1]["autostart"] is False  # the sweep starts the recording
+    assert (
+        nodes["recorder"].kwargs["parameters"][1]["autostart"] is False
+    )  # the sweep starts the recording
     condition = nodes["recorder"].kwargs["condition"]
     assert type(condition).__name__ == "IfCondition" and condition.args[0].args[0] == "record"
 
     (handler,) = [e for e in entities if type(e).__name__ == "RegisterEventHandler"]
     on_exit = handler.args[0]
-    assert type(on_exit).__name__ == "OnProcessExit" and on_exit.kwargs["target_action"] is nodes["sweep"]
+    assert (
+        type(on_exit).__name__ == "OnProcessExit"
+        and on_exit.kwargs["target_action"] is nodes["sweep"]
+    )
     emits = [a for a in on_exit.kwargs["on_exit"] if type(a).__name__ == "EmitEvent"]
     assert len(emits) == 1 and type(emits[0].kwargs["event"]).__name__ == "Shutdown"
 
 
 def test_launch_description_with_the_real_launch_api() -> None:
     try:
-        from launch import LaunchDescription
         from launch_ros.actions import Node  # noqa: F401
+
+        from launch import LaunchDescription
     except ImportError:
         pytest.skip("launch / launch_ros are not installed (a ROS 2 install has them)")
     try:
@@ -125,7 +153,9 @@ def test_launch_description_with_the_real_launch_api() -> None:
 
         get_package_share_directory("amscr_ros")
     except (ImportError, PackageNotFoundError):
-        pytest.skip("amscr_ros is not installed in an ament prefix (colcon build, then source install/setup.bash)")
+        pytest.skip(
+            "amscr_ros is not installed in an ament prefix (colcon build, then source install/setup.bash)"
+        )
     ld = load(LAUNCH_FILE).generate_launch_description()
     assert isinstance(ld, LaunchDescription)
     assert {a.name for a in ld.get_launch_arguments()} == set(ARGUMENTS)

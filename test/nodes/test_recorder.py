@@ -1,4 +1,5 @@
 """recorder node: raw CDR straight into a rosbag2 MCAP bag, start/stop services, finished on shutdown and SIGTERM."""
+
 from __future__ import annotations
 
 import os
@@ -13,30 +14,49 @@ import pytest
 
 pytest.importorskip("rclpy")
 
+from amscr_msgs.msg import ExperimentEvent, FieldRequest  # noqa: E402
 from rclpy.parameter import Parameter, parameter_dict_from_yaml_file  # noqa: E402
 from sensor_msgs.msg import Image  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from visualization_msgs.msg import Marker  # noqa: E402
 
-from amscr_msgs.msg import ExperimentEvent, FieldRequest  # noqa: E402
 from amscr_ros.bags import topics  # noqa: E402
-from amscr_ros.config_paths import config_path  # noqa: E402
 from amscr_ros.bags.reader import open_bag  # noqa: E402
+from amscr_ros.config_paths import config_path  # noqa: E402
 from amscr_ros.nodes import common, convert  # noqa: E402
 from amscr_ros.nodes.recorder import RecorderConfigError, RecorderNode  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
 REPO = Path(__file__).resolve().parents[2]
-RECORDED = (topics.FIELD_REQUEST, topics.CAMERA_IMAGE, topics.EXPERIMENT_EVENTS, topics.PREDICTOR_MARKER)
-COUNTS = {topics.FIELD_REQUEST: 20, topics.CAMERA_IMAGE: 5, topics.EXPERIMENT_EVENTS: 3, topics.PREDICTOR_MARKER: 4}
+RECORDED = (
+    topics.FIELD_REQUEST,
+    topics.CAMERA_IMAGE,
+    topics.EXPERIMENT_EVENTS,
+    topics.PREDICTOR_MARKER,
+)
+COUNTS = {
+    topics.FIELD_REQUEST: 20,
+    topics.CAMERA_IMAGE: 5,
+    topics.EXPERIMENT_EVENTS: 3,
+    topics.PREDICTOR_MARKER: 4,
+}
 
 
 def recorder(graph, tmp_path: Path, **overrides: object) -> RecorderNode:
-    values = {"topics": list(RECORDED), "output_dir": str(tmp_path), "bag_name": "run", "autostart": False,
-              **overrides}
-    return graph.add(RecorderNode(context=graph.context,
-                                  parameter_overrides=[Parameter(k, value=v) for k, v in values.items()]))
+    values = {
+        "topics": list(RECORDED),
+        "output_dir": str(tmp_path),
+        "bag_name": "run",
+        "autostart": False,
+        **overrides,
+    }
+    return graph.add(
+        RecorderNode(
+            context=graph.context,
+            parameter_overrides=[Parameter(k, value=v) for k, v in values.items()],
+        )
+    )
 
 
 def frame(k: int) -> np.ndarray:
@@ -44,7 +64,9 @@ def frame(k: int) -> np.ndarray:
 
 
 def mono8(pixels: np.ndarray, stamp) -> Image:
-    msg = Image(height=pixels.shape[0], width=pixels.shape[1], encoding="mono8", step=pixels.shape[1])
+    msg = Image(
+        height=pixels.shape[0], width=pixels.shape[1], encoding="mono8", step=pixels.shape[1]
+    )
     msg.header.stamp, msg.header.frame_id = stamp, "camera"
     msg.data = pixels.tobytes()
     return msg
@@ -53,8 +75,12 @@ def mono8(pixels: np.ndarray, stamp) -> Image:
 class Publishers:
     """One publisher per recorded topic on the probe node, with the topic's QoS."""
 
-    TYPES = {topics.FIELD_REQUEST: FieldRequest, topics.CAMERA_IMAGE: Image,
-             topics.EXPERIMENT_EVENTS: ExperimentEvent, topics.PREDICTOR_MARKER: Marker}
+    TYPES = {
+        topics.FIELD_REQUEST: FieldRequest,
+        topics.CAMERA_IMAGE: Image,
+        topics.EXPERIMENT_EVENTS: ExperimentEvent,
+        topics.PREDICTOR_MARKER: Marker,
+    }
 
     def __init__(self, graph, names=RECORDED) -> None:
         self.graph = graph
@@ -72,9 +98,13 @@ class Publishers:
         elif topic == topics.CAMERA_IMAGE:
             msg = mono8(frame(k), stamp)
         elif topic == topics.EXPERIMENT_EVENTS:
-            msg = ExperimentEvent(kind=ExperimentEvent.KIND_PHASE, experiment="test", phase=f"phase {k}")
+            msg = ExperimentEvent(
+                kind=ExperimentEvent.KIND_PHASE, experiment="test", phase=f"phase {k}"
+            )
         else:
-            msg = convert.line_strip_marker(np.array([[0.0, 0.0], [0.0, 0.001 * (k + 1)]]), stamp=stamp)
+            msg = convert.line_strip_marker(
+                np.array([[0.0, 0.0], [0.0, 0.001 * (k + 1)]]), stamp=stamp
+            )
         self.pubs[topic].publish(msg)
 
     def publish_all(self, node: RecorderNode, counts: dict[str, int]) -> None:
@@ -83,7 +113,9 @@ class Publishers:
             for k in range(n):
                 before = node.counts()[topic]
                 self.publish(topic, k)
-                self.graph.wait_for(lambda: node.counts()[topic] > before, what=f"{topic} message {k} recorded")
+                self.graph.wait_for(
+                    lambda: node.counts()[topic] > before, what=f"{topic} message {k} recorded"
+                )
 
 
 def trigger(graph, name: str) -> Trigger.Response:
@@ -118,16 +150,22 @@ def test_start_record_stop_and_read_back_with_three_readers(graph, tmp_path: Pat
     assert bag.topics[topics.FIELD_REQUEST].reliability == "reliable"
     images = [m.msg for m in bag.messages(topics.CAMERA_IMAGE)]
     assert (images[2].height, images[2].width, images[2].encoding) == (48, 64, "mono8")
-    np.testing.assert_array_equal(np.asarray(images[2].data, dtype=np.uint8).reshape(48, 64), frame(2))
+    np.testing.assert_array_equal(
+        np.asarray(images[2].data, dtype=np.uint8).reshape(48, 64), frame(2)
+    )
     fields = [m.msg.direction_rad for m in bag.messages(topics.FIELD_REQUEST)]
-    assert fields == pytest.approx([0.01 * k for k in range(COUNTS[topics.FIELD_REQUEST])], abs=1e-15)
+    assert fields == pytest.approx(
+        [0.01 * k for k in range(COUNTS[topics.FIELD_REQUEST])], abs=1e-15
+    )
 
     from rosbags.highlevel import AnyReader
 
     with AnyReader([path]) as reader:
         assert {c.topic: c.msgcount for c in reader.connections} == COUNTS
         for conn, _, raw in reader.messages():
-            reader.deserialize(raw, conn.msgtype)  # every message decodes with the embedded schemas
+            reader.deserialize(
+                raw, conn.msgtype
+            )  # every message decodes with the embedded schemas
 
     from mcap.reader import make_reader
 
@@ -135,7 +173,10 @@ def test_start_record_stop_and_read_back_with_three_readers(graph, tmp_path: Pat
         reader = make_reader(stream)
         assert reader.get_header().profile == "ros2"
         summary = reader.get_summary()
-        by_channel = {summary.channels[cid].topic: n for cid, n in summary.statistics.channel_message_counts.items()}
+        by_channel = {
+            summary.channels[cid].topic: n
+            for cid, n in summary.statistics.channel_message_counts.items()
+        }
         assert by_channel == COUNTS
         assert all(s.encoding == "ros2msg" and s.data for s in summary.schemas.values())
         assert {summary.channels[cid].message_encoding for cid in summary.channels} == {"cdr"}
@@ -148,8 +189,14 @@ def test_start_record_stop_and_read_back_with_three_readers(graph, tmp_path: Pat
 
 
 def test_autostart_flush_and_close_finish_the_bag(graph, tmp_path: Path) -> None:
-    node = recorder(graph, tmp_path, autostart=True, bag_name="", flush_period_s=0.05,
-                    topics=[topics.FIELD_REQUEST, topics.CAMERA_IMAGE])
+    node = recorder(
+        graph,
+        tmp_path,
+        autostart=True,
+        bag_name="",
+        flush_period_s=0.05,
+        topics=[topics.FIELD_REQUEST, topics.CAMERA_IMAGE],
+    )
     assert not node.recording  # opens its bag once spinning
     pubs = Publishers(graph, names=(topics.FIELD_REQUEST, topics.CAMERA_IMAGE))
     graph.start()
@@ -159,12 +206,17 @@ def test_autostart_flush_and_close_finish_the_bag(graph, tmp_path: Path) -> None
     pubs.publish_all(node, {topics.FIELD_REQUEST: 6, topics.CAMERA_IMAGE: 2})
     path = node.bag_path
     # flushed while recording: the unfinished bag is readable up to the last flush
-    graph.wait_for(lambda: open_bag(path, allow_partial=True).message_count == 8, what="flushed chunks on disk")
+    graph.wait_for(
+        lambda: open_bag(path, allow_partial=True).message_count == 8,
+        what="flushed chunks on disk",
+    )
     assert not (path / "metadata.yaml").exists()
 
     assert not node.set_parameters([Parameter("compression", value="lz4")])[0].successful
     assert not node.set_parameters([Parameter("flush_period_s", value=-1.0)])[0].successful
-    assert not node.set_parameters([Parameter("topics", value=[topics.TRACKER_TIP])])[0].successful  # read-only
+    assert not node.set_parameters([Parameter("topics", value=[topics.TRACKER_TIP])])[
+        0
+    ].successful  # read-only
     assert node.set_parameters([Parameter("flush_period_s", value=0.5)])[0].successful
 
     node.close()  # what run_node does at shutdown
@@ -176,17 +228,35 @@ def test_autostart_flush_and_close_finish_the_bag(graph, tmp_path: Path) -> None
 
 def test_unknown_topic_names_the_parameter(ros_context) -> None:
     with pytest.raises(RecorderConfigError, match="unknown topic '/nope'"):
-        RecorderNode(context=ros_context, parameter_overrides=[Parameter("topics", value=["/nope"])])
+        RecorderNode(
+            context=ros_context, parameter_overrides=[Parameter("topics", value=["/nope"])]
+        )
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 def test_signal_finishes_the_bag(tmp_path: Path, sig: int) -> None:
     """``recorder`` as its own process (main / run_node) ends cleanly on SIGTERM and Ctrl-C, bag finished."""
     bag = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "amscr_ros.nodes.recorder", "--ros-args",
-           "-p", f"output_dir:={tmp_path}", "-p", "bag_name:=killed", "-p", f"topics:=[{topics.FIELD_REQUEST}]"]
-    proc = subprocess.Popen(cmd, cwd=REPO, env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True)
+    cmd = [
+        sys.executable,
+        "-m",
+        "amscr_ros.nodes.recorder",
+        "--ros-args",
+        "-p",
+        f"output_dir:={tmp_path}",
+        "-p",
+        "bag_name:=killed",
+        "-p",
+        f"topics:=[{topics.FIELD_REQUEST}]",
+    ]
+    proc = subprocess.Popen(
+        cmd,
+        cwd=REPO,
+        env=dict(os.environ),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     try:
         deadline = time.monotonic() + 8.0
         while not (bag / "killed.mcap").exists():
@@ -206,11 +276,21 @@ def test_signal_finishes_the_bag(tmp_path: Path, sig: int) -> None:
 
 
 def test_config_file_declares_only_known_parameters(graph) -> None:
-    values = parameter_dict_from_yaml_file(str(config_path("nodes", "recorder.yaml")), target_nodes=["recorder"])
+    values = parameter_dict_from_yaml_file(
+        str(config_path("nodes", "recorder.yaml")), target_nodes=["recorder"]
+    )
     values.pop("autostart")  # no bag in bags/ from a test
-    node = graph.add(RecorderNode(context=graph.context, parameter_overrides=[
-        Parameter.from_parameter_msg(m) for m in values.values()] + [Parameter("autostart", value=False)]))
+    node = graph.add(
+        RecorderNode(
+            context=graph.context,
+            parameter_overrides=[Parameter.from_parameter_msg(m) for m in values.values()]
+            + [Parameter("autostart", value=False)],
+        )
+    )
     assert [name for name in values if not node.has_parameter(name)] == []
     assert "recorder/set_parameters" in {srv.srv_name for srv in node.services}  # ros2 param works
     assert [s.name for s in node.specs] == [s.name for s in topics.DEFAULT_TOPICS]
-    assert node.describe_parameter("topics").read_only and node.describe_parameter("autostart").read_only
+    assert (
+        node.describe_parameter("topics").read_only
+        and node.describe_parameter("autostart").read_only
+    )

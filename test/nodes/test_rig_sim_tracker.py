@@ -1,4 +1,5 @@
 """rig_sim + tracker on the ideal scene: the tracked tip follows the true one; bad frames never stop the tracker."""
+
 from __future__ import annotations
 
 import math
@@ -10,10 +11,10 @@ import pytest
 
 pytest.importorskip("rclpy")
 
+from amscr_msgs.msg import CoilCurrents, Posture, TipMeasurement  # noqa: E402
 from rclpy.parameter import Parameter, parameter_dict_from_yaml_file  # noqa: E402
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image  # noqa: E402
 
-from amscr_msgs.msg import CoilCurrents, Posture, TipMeasurement  # noqa: E402
 from amscr_ros.bags import topics  # noqa: E402
 from amscr_ros.config_paths import config_path  # noqa: E402
 from amscr_ros.model.response import respond  # noqa: E402
@@ -52,7 +53,11 @@ def ns(msg) -> int:
 
 
 def test_tracker_follows_the_true_tip_through_a_sweep(graph) -> None:
-    graph.add(RigSimNode(context=graph.context, parameter_overrides=params(fps=60.0, plant_rate_hz=200.0)))
+    graph.add(
+        RigSimNode(
+            context=graph.context, parameter_overrides=params(fps=60.0, plant_rate_hz=200.0)
+        )
+    )
     graph.add(TrackerNode(context=graph.context))
     probe = graph.probe
     probe.listen(Posture, topics.TRUE_POSTURE, common.RELIABLE_QOS)
@@ -61,7 +66,9 @@ def test_tracker_follows_the_true_tip_through_a_sweep(graph) -> None:
     graph.start()
     graph.wait_matched(pub)
     # before any current: the straight robot, tracked at 0
-    tip = graph.wait_for(lambda: (m := probe.last(topics.TRACKER_TIP)) and m.valid and m, what="first valid tip")
+    tip = graph.wait_for(
+        lambda: (m := probe.last(topics.TRACKER_TIP)) and m.valid and m, what="first valid tip"
+    )
     assert abs(tip.tip_angle_rad) < TIP_TOL_RAD
 
     true_tips, tracked = [], []
@@ -70,20 +77,39 @@ def test_tracker_follows_the_true_tip_through_a_sweep(graph) -> None:
         pub.publish(currents_msg(probe.node, phi))
         # the first true posture at the new field, then the first frame rendered after it
         posture = graph.wait_for(
-            lambda: next((p for p in probe.got(topics.TRUE_POSTURE) if abs(p.field_direction_rad - phi) < 1e-9
-                          and p.field_magnitude_a_per_m == pytest.approx(FIELD)), None),
-            what=f"true posture at {deg} deg")
+            lambda: next(
+                (
+                    p
+                    for p in probe.got(topics.TRUE_POSTURE)
+                    if abs(p.field_direction_rad - phi) < 1e-9
+                    and p.field_magnitude_a_per_m == pytest.approx(FIELD)
+                ),
+                None,
+            ),
+            what=f"true posture at {deg} deg",
+        )
         meas = graph.wait_for(
             lambda: next((m for m in probe.got(topics.TRACKER_TIP) if ns(m) > ns(posture)), None),
-            what=f"tip measured after the posture at {deg} deg")
+            what=f"tip measured after the posture at {deg} deg",
+        )
         assert meas.valid, meas.reason
         assert meas.header.frame_id == "camera" and 0.0 < meas.confidence <= 1.0
         latest = probe.last(topics.TRUE_POSTURE)
-        assert latest.tip_angle_rad == posture.tip_angle_rad  # ideal scene: nothing moves once settled
-        assert abs(meas.tip_angle_rad - posture.tip_angle_rad) < TIP_TOL_RAD, (deg, meas.tip_angle_rad)
+        assert (
+            latest.tip_angle_rad == posture.tip_angle_rad
+        )  # ideal scene: nothing moves once settled
+        assert abs(meas.tip_angle_rad - posture.tip_angle_rad) < TIP_TOL_RAD, (
+            deg,
+            meas.tip_angle_rad,
+        )
         # the tip position agrees with the true centreline's end (mm)
-        assert math.hypot(meas.tip_x_mm - posture.shape_x_m[-1] * 1e3,
-                          meas.tip_y_mm - posture.shape_y_m[-1] * 1e3) < 0.3
+        assert (
+            math.hypot(
+                meas.tip_x_mm - posture.shape_x_m[-1] * 1e3,
+                meas.tip_y_mm - posture.shape_y_m[-1] * 1e3,
+            )
+            < 0.3
+        )
         true_tips.append(posture.tip_angle_rad)
         tracked.append(meas.tip_angle_rad)
         probe.clear(topics.TRUE_POSTURE)
@@ -96,7 +122,9 @@ def test_tracker_follows_the_true_tip_through_a_sweep(graph) -> None:
 
 def test_camera_info_follows_the_scene(graph, tmp_path: Path) -> None:
     scene = tmp_path / "cam.yaml"
-    scene.write_text("name: cam\nseed: 2\neffects:\n  camera:\n    lens_distortion: {k1: -0.1, p2: 0.001}\n")
+    scene.write_text(
+        "name: cam\nseed: 2\neffects:\n  camera:\n    lens_distortion: {k1: -0.1, p2: 0.001}\n"
+    )
     graph.add(RigSimNode(context=graph.context, parameter_overrides=params(scene=str(scene))))
     probe = graph.probe
     probe.listen(Image, topics.CAMERA_IMAGE, common.SENSOR_QOS)
@@ -110,13 +138,17 @@ def test_camera_info_follows_the_scene(graph, tmp_path: Path) -> None:
     assert (info.width, info.height) == (640, 480) and info.header.frame_id == "camera"
     assert (image.width, image.height, image.encoding, image.step) == (640, 480, "mono8", 640)
     assert image.header.frame_id == "camera"
-    assert {ns(m) for m in probe.got(topics.CAMERA_INFO)} & {ns(m) for m in probe.got(topics.CAMERA_IMAGE)}
+    assert {ns(m) for m in probe.got(topics.CAMERA_INFO)} & {
+        ns(m) for m in probe.got(topics.CAMERA_IMAGE)
+    }
 
 
 def test_all_frames_dropped_publishes_postures_only(graph, tmp_path: Path) -> None:
     scene = tmp_path / "drop.yaml"
     scene.write_text("name: drop\neffects:\n  camera:\n    dropped_frames: {probability: 1.0}\n")
-    graph.add(RigSimNode(context=graph.context, parameter_overrides=params(scene=str(scene), fps=100.0)))
+    graph.add(
+        RigSimNode(context=graph.context, parameter_overrides=params(scene=str(scene), fps=100.0))
+    )
     probe = graph.probe
     probe.listen(Image, topics.CAMERA_IMAGE, common.SENSOR_QOS)
     probe.listen(Posture, topics.TRUE_POSTURE, common.RELIABLE_QOS)
@@ -154,7 +186,9 @@ def bad_frames() -> list[tuple[str, object]]:
 
 
 def test_tracker_reports_unusable_frames_and_keeps_running(graph) -> None:
-    tracker = graph.add(TrackerNode(context=graph.context, parameter_overrides=params(compressed=True)))
+    tracker = graph.add(
+        TrackerNode(context=graph.context, parameter_overrides=params(compressed=True))
+    )
     probe = graph.probe
     probe.listen(TipMeasurement, topics.TRACKER_TIP, common.RELIABLE_QOS)
     pub_raw = probe.node.create_publisher(Image, topics.CAMERA_IMAGE, common.SENSOR_QOS)
@@ -208,7 +242,9 @@ def test_tracker_options_are_validated_at_run_time(graph) -> None:
 
 @pytest.mark.parametrize("node_cls, name", [(RigSimNode, "rig_sim"), (TrackerNode, "tracker")])
 def test_config_files_declare_only_known_parameters(graph, node_cls, name) -> None:
-    values = parameter_dict_from_yaml_file(str(config_path("nodes", f"{name}.yaml")), target_nodes=[name])
+    values = parameter_dict_from_yaml_file(
+        str(config_path("nodes", f"{name}.yaml")), target_nodes=[name]
+    )
     overrides = [Parameter.from_parameter_msg(msg) for msg in values.values()]
     node = graph.add(node_cls(context=graph.context, parameter_overrides=overrides))
     assert [n for n in values if not node.has_parameter(n)] == []

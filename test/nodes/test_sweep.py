@@ -1,4 +1,5 @@
 """sweep node: field requests follow the plan, events in order, recorder started and stopped, exits by itself."""
+
 from __future__ import annotations
 
 import math
@@ -12,12 +13,12 @@ import pytest
 
 pytest.importorskip("rclpy")
 
+from amscr_msgs.msg import ExperimentEvent, FieldRequest  # noqa: E402
 from rclpy.parameter import Parameter, parameter_dict_from_yaml_file  # noqa: E402
 
-from amscr_msgs.msg import ExperimentEvent, FieldRequest  # noqa: E402
 from amscr_ros.bags import topics  # noqa: E402
-from amscr_ros.config_paths import config_path  # noqa: E402
 from amscr_ros.bags.reader import open_bag  # noqa: E402
+from amscr_ros.config_paths import config_path  # noqa: E402
 from amscr_ros.nodes import common  # noqa: E402
 from amscr_ros.nodes.recorder import RecorderNode  # noqa: E402
 from amscr_ros.nodes.sweep import SweepConfigError, SweepNode  # noqa: E402
@@ -48,22 +49,43 @@ def tiny(tmp_path: Path) -> Path:
 
 
 def sweep_node(graph, experiment: Path, **overrides: object) -> SweepNode:
-    values = {"experiment": str(experiment), "start_delay_s": 0.3, "service_timeout_s": 2.0,
-              "enable_driver": False, **overrides}
-    return graph.add(SweepNode(context=graph.context, on_finished=lambda node: None,
-                               parameter_overrides=[Parameter(k, value=v) for k, v in values.items()]))
+    values = {
+        "experiment": str(experiment),
+        "start_delay_s": 0.3,
+        "service_timeout_s": 2.0,
+        "enable_driver": False,
+        **overrides,
+    }
+    return graph.add(
+        SweepNode(
+            context=graph.context,
+            on_finished=lambda node: None,
+            parameter_overrides=[Parameter(k, value=v) for k, v in values.items()],
+        )
+    )
 
 
 def listen(graph) -> None:
     graph.probe.listen(FieldRequest, topics.FIELD_REQUEST, common.qos_for(topics.FIELD_REQUEST))
-    graph.probe.listen(ExperimentEvent, topics.EXPERIMENT_EVENTS, common.qos_for(topics.EXPERIMENT_EVENTS))
+    graph.probe.listen(
+        ExperimentEvent, topics.EXPERIMENT_EVENTS, common.qos_for(topics.EXPERIMENT_EVENTS)
+    )
 
 
-def test_requests_follow_the_plan_events_in_order_and_the_recording(graph, tiny: Path, tmp_path: Path) -> None:
-    rec = graph.add(RecorderNode(context=graph.context, parameter_overrides=[
-        Parameter("topics", value=[topics.FIELD_REQUEST, topics.EXPERIMENT_EVENTS]),
-        Parameter("output_dir", value=str(tmp_path / "bags")), Parameter("bag_name", value="sweep"),
-        Parameter("autostart", value=False)]))
+def test_requests_follow_the_plan_events_in_order_and_the_recording(
+    graph, tiny: Path, tmp_path: Path
+) -> None:
+    rec = graph.add(
+        RecorderNode(
+            context=graph.context,
+            parameter_overrides=[
+                Parameter("topics", value=[topics.FIELD_REQUEST, topics.EXPERIMENT_EVENTS]),
+                Parameter("output_dir", value=str(tmp_path / "bags")),
+                Parameter("bag_name", value="sweep"),
+                Parameter("autostart", value=False),
+            ],
+        )
+    )
     node = sweep_node(graph, tiny)
     listen(graph)
     graph.start()
@@ -74,28 +96,53 @@ def test_requests_follow_the_plan_events_in_order_and_the_recording(graph, tiny:
 
     plan = load_experiment(tiny).segments()
     assert len(plan) == 10
-    events = graph.wait_for(lambda: (ev := graph.probe.got(topics.EXPERIMENT_EVENTS))[-1:]
-                            and ev[-1].kind == ExperimentEvent.KIND_END and ev, what="END event")
+    events = graph.wait_for(
+        lambda: (
+            (ev := graph.probe.got(topics.EXPERIMENT_EVENTS))[-1:]
+            and ev[-1].kind == ExperimentEvent.KIND_END
+            and ev
+        ),
+        what="END event",
+    )
     assert [e.kind for e in events] == (
-        [ExperimentEvent.KIND_START] + [ExperimentEvent.KIND_PHASE] * len(plan) + [ExperimentEvent.KIND_END])
+        [ExperimentEvent.KIND_START]
+        + [ExperimentEvent.KIND_PHASE] * len(plan)
+        + [ExperimentEvent.KIND_END]
+    )
     for ev, seg in zip(events[1:-1], plan):
-        assert (ev.phase, ev.step_index, ev.repeat_index) == (seg.phase, seg.step_index, seg.repeat_index)
-        assert (ev.target_magnitude_a_per_m, ev.target_direction_rad) == pytest.approx(seg.end, abs=FIELD_TOL)
+        assert (ev.phase, ev.step_index, ev.repeat_index) == (
+            seg.phase,
+            seg.step_index,
+            seg.repeat_index,
+        )
+        assert (ev.target_magnitude_a_per_m, ev.target_direction_rad) == pytest.approx(
+            seg.end, abs=FIELD_TOL
+        )
         assert ev.experiment == "tiny"
 
-    requests = [(m.magnitude_a_per_m, m.direction_rad) for m in graph.probe.got(topics.FIELD_REQUEST)]
+    requests = [
+        (m.magnitude_a_per_m, m.direction_rad) for m in graph.probe.got(topics.FIELD_REQUEST)
+    ]
     assert len(requests) == summary.requests
     assert len(requests) >= 0.8 * 100 * 1.6  # 100 Hz along the plan
     # every step's end field is requested exactly, in the order of the plan
     i = 0
     for seg in plan:
-        while not (abs(requests[i][0] - seg.end[0]) <= FIELD_TOL and abs(requests[i][1] - seg.end[1]) <= FIELD_TOL):
+        while not (
+            abs(requests[i][0] - seg.end[0]) <= FIELD_TOL
+            and abs(requests[i][1] - seg.end[1]) <= FIELD_TOL
+        ):
             i += 1
-            assert i < len(requests), f"target of {seg.phase!r} (repeat {seg.repeat_index}) never requested"
+            assert i < len(requests), (
+                f"target of {seg.phase!r} (repeat {seg.repeat_index}) never requested"
+            )
     assert requests[-1] == pytest.approx((0.0, math.radians(-30.0)), abs=FIELD_TOL)
     # and nothing outside the plan's range
-    assert all(0.0 <= m <= 30_000.0 and math.radians(-30.0) - FIELD_TOL <= d <= math.radians(45.0) + FIELD_TOL
-               for m, d in requests)
+    assert all(
+        0.0 <= m <= 30_000.0
+        and math.radians(-30.0) - FIELD_TOL <= d <= math.radians(45.0) + FIELD_TOL
+        for m, d in requests
+    )
 
     # the sweep started the recording before START and stopped it after END
     assert not rec.recording and "bag" in summary.recording
@@ -107,20 +154,36 @@ def test_requests_follow_the_plan_events_in_order_and_the_recording(graph, tiny:
 
 
 def test_absent_services_are_warnings_and_close_aborts(graph, tiny: Path) -> None:
-    node = sweep_node(graph, tiny, record=True, enable_driver=True, service_timeout_s=0.2, start_delay_s=0.0)
+    node = sweep_node(
+        graph, tiny, record=True, enable_driver=True, service_timeout_s=0.2, start_delay_s=0.0
+    )
     listen(graph)
     graph.start()
-    graph.wait_for(lambda: len(graph.probe.got(topics.EXPERIMENT_EVENTS)) >= 3, what="START and two phases")
+    graph.wait_for(
+        lambda: len(graph.probe.got(topics.EXPERIMENT_EVENTS)) >= 3, what="START and two phases"
+    )
     assert node.state == "run"
     node.close()
     node.close()
     assert node.summary is not None and not node.summary.completed
     assert node.summary.recording == "no recorder"
-    abort = graph.wait_for(lambda: (ev := graph.probe.last(topics.EXPERIMENT_EVENTS)) is not None
-                           and ev.kind == ExperimentEvent.KIND_ABORT and ev, what="ABORT event")
+    abort = graph.wait_for(
+        lambda: (
+            (ev := graph.probe.last(topics.EXPERIMENT_EVENTS)) is not None
+            and ev.kind == ExperimentEvent.KIND_ABORT
+            and ev
+        ),
+        what="ABORT event",
+    )
     assert abort.target_magnitude_a_per_m == 0.0
-    last = graph.wait_for(lambda: (r := graph.probe.last(topics.FIELD_REQUEST)) is not None
-                          and r.magnitude_a_per_m == 0.0 and r, what="field off after the abort")
+    last = graph.wait_for(
+        lambda: (
+            (r := graph.probe.last(topics.FIELD_REQUEST)) is not None
+            and r.magnitude_a_per_m == 0.0
+            and r
+        ),
+        what="field off after the abort",
+    )
     assert last.magnitude_a_per_m == 0.0
 
 
@@ -130,10 +193,29 @@ def test_missing_experiment_is_an_error(ros_context) -> None:
 
 
 def run_sweep(experiment: Path, *extra: str) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", "amscr_ros.nodes.sweep", "--ros-args", "-p", f"experiment:={experiment}",
-           "-p", "record:=false", "-p", "enable_driver:=false", "-p", "start_delay_s:=0.2", *extra]
-    return subprocess.Popen(cmd, cwd=REPO, env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True)
+    cmd = [
+        sys.executable,
+        "-m",
+        "amscr_ros.nodes.sweep",
+        "--ros-args",
+        "-p",
+        f"experiment:={experiment}",
+        "-p",
+        "record:=false",
+        "-p",
+        "enable_driver:=false",
+        "-p",
+        "start_delay_s:=0.2",
+        *extra,
+    ]
+    return subprocess.Popen(
+        cmd,
+        cwd=REPO,
+        env=dict(os.environ),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
 
 
 def finish(proc: subprocess.Popen, timeout: float) -> str:
@@ -158,11 +240,19 @@ def test_ctrl_c_publishes_abort_and_exits_cleanly(graph, tiny: Path) -> None:
     graph.start()
     proc = run_sweep(tiny)
     try:
-        graph.wait_for(lambda: any(e.kind == ExperimentEvent.KIND_PHASE for e in graph.probe.got(topics.EXPERIMENT_EVENTS)),
-                       timeout=8.0, what="the sweep process to start")
+        graph.wait_for(
+            lambda: any(
+                e.kind == ExperimentEvent.KIND_PHASE
+                for e in graph.probe.got(topics.EXPERIMENT_EVENTS)
+            ),
+            timeout=8.0,
+            what="the sweep process to start",
+        )
         proc.send_signal(signal.SIGINT)
-        graph.wait_for(lambda: graph.probe.last(topics.EXPERIMENT_EVENTS).kind == ExperimentEvent.KIND_ABORT,
-                       what="ABORT from the interrupted process")
+        graph.wait_for(
+            lambda: graph.probe.last(topics.EXPERIMENT_EVENTS).kind == ExperimentEvent.KIND_ABORT,
+            what="ABORT from the interrupted process",
+        )
     finally:
         out = finish(proc, timeout=5.0)
     assert proc.returncode == 0, out
@@ -170,9 +260,16 @@ def test_ctrl_c_publishes_abort_and_exits_cleanly(graph, tiny: Path) -> None:
 
 
 def test_config_file_declares_only_known_parameters(graph) -> None:
-    values = parameter_dict_from_yaml_file(str(config_path("nodes", "sweep.yaml")), target_nodes=["sweep"])
-    node = graph.add(SweepNode(context=graph.context, on_finished=lambda node: None,
-                               parameter_overrides=[Parameter.from_parameter_msg(m) for m in values.values()]))
+    values = parameter_dict_from_yaml_file(
+        str(config_path("nodes", "sweep.yaml")), target_nodes=["sweep"]
+    )
+    node = graph.add(
+        SweepNode(
+            context=graph.context,
+            on_finished=lambda node: None,
+            parameter_overrides=[Parameter.from_parameter_msg(m) for m in values.values()],
+        )
+    )
     assert [name for name in values if not node.has_parameter(name)] == []
     assert "sweep/set_parameters" in {srv.srv_name for srv in node.services}  # ros2 param works
     assert node.experiment.name == "reference_sweep"

@@ -1,4 +1,5 @@
 """Simulated coil backend: ideal default, and each coil effect against its analytic model."""
+
 from __future__ import annotations
 
 import math
@@ -27,7 +28,9 @@ from amscr_ros.rig.scene import Scene, load_scene
 EXACT = 1e-12  # closed-form solutions evaluated two ways
 
 
-def backend_with(*effects: object, seed: int = 0, calibration: CoilCalibration | None = None) -> SimulatedCoilBackend:
+def backend_with(
+    *effects: object, seed: int = 0, calibration: CoilCalibration | None = None
+) -> SimulatedCoilBackend:
     scene = Scene(name="test", seed=seed, effects={"coils": {e.effect_name: e for e in effects}})  # type: ignore[attr-defined]
     return SimulatedCoilBackend(scene=scene, calibration=calibration)
 
@@ -47,11 +50,19 @@ def test_only_named_effects_are_built() -> None:
     assert type(b._plant).__name__ == "_Plant"  # still the ideal coil
     assert SimulatedCoilBackend(scene=load_scene("ideal")).parts == ()
     noisy = SimulatedCoilBackend(scene=load_scene("noisy_coils"))
-    assert set(noisy.parts) == {"coil_response", "current_noise", "dac_quantization", "thermal", "command_latency"}
+    assert set(noisy.parts) == {
+        "coil_response",
+        "current_noise",
+        "dac_quantization",
+        "thermal",
+        "command_latency",
+    }
 
 
 def test_make_backend_unknown_lists_known() -> None:
-    with pytest.raises(BackendError, match="unknown coil backend 'hardware'; known backends: simulated"):
+    with pytest.raises(
+        BackendError, match="unknown coil backend 'hardware'; known backends: simulated"
+    ):
         make_backend("hardware")
     assert BACKENDS["simulated"] is SimulatedCoilBackend
 
@@ -93,7 +104,9 @@ def test_lr_current_loop_respects_voltage_limit() -> None:
     ts = np.linspace(0.0, 0.03, 301)
     current = np.array([b.measured_currents(t)[0] for t in ts])
     saturated = ts < t_cross
-    np.testing.assert_allclose(current[saturated], 24.0 * (1.0 - np.exp(-ts[saturated] * R / L)), rtol=EXACT)
+    np.testing.assert_allclose(
+        current[saturated], 24.0 * (1.0 - np.exp(-ts[saturated] * R / L)), rtol=EXACT
+    )
     # Afterwards: exponential to the command with tau = L / (R + kp).
     after = ~saturated
     expected = 15.0 + (band_lo - 15.0) * np.exp(-(ts[after] - t_cross) * (R + kp) / L)
@@ -107,7 +120,9 @@ def test_lr_current_loop_respects_voltage_limit() -> None:
 
 
 def test_lr_steps_compose() -> None:
-    params = dict(inductance_h=0.02, resistance_ohm=1.5, supply_voltage_v=48.0, controller_gain_ohm=30.0)
+    params = dict(
+        inductance_h=0.02, resistance_ohm=1.5, supply_voltage_v=48.0, controller_gain_ohm=30.0
+    )
     one = lr_current_step(-5.0, 18.0, 0.01, **params)
     two = lr_current_step(lr_current_step(-5.0, 18.0, 0.0037, **params), 18.0, 0.0063, **params)
     assert one == pytest.approx(two, rel=1e-12)
@@ -129,24 +144,36 @@ def test_dac_quantization_step() -> None:
 
 
 def test_current_noise_seeded_and_sized() -> None:
-    b1, b2 = backend_with(CurrentNoise(sigma_a=0.01), seed=5), backend_with(CurrentNoise(sigma_a=0.01), seed=5)
+    b1, b2 = (
+        backend_with(CurrentNoise(sigma_a=0.01), seed=5),
+        backend_with(CurrentNoise(sigma_a=0.01), seed=5),
+    )
     for b in (b1, b2):
         b.command([5.0, 0.0, -5.0], 0.0)
     s1 = np.array([b1.measured_currents(0.001 * k) for k in range(2000)])
     s2 = np.array([b2.measured_currents(0.001 * k) for k in range(2000)])
     np.testing.assert_array_equal(s1, s2)
     assert np.std(s1 - [5.0, 0.0, -5.0], axis=0) == pytest.approx([0.01] * 3, rel=0.1)
-    np.testing.assert_array_equal(b1.actual_currents(2.0), [5.0, 0.0, -5.0])  # the field is not noisy
+    np.testing.assert_array_equal(
+        b1.actual_currents(2.0), [5.0, 0.0, -5.0]
+    )  # the field is not noisy
 
 
 def test_thermal_matches_analytic_and_trips() -> None:
-    th = Thermal(resistance_ohm=2.0, heat_capacity_j_per_k=100.0, thermal_resistance_k_per_w=0.1,
-                 ambient_c=25.0, trip_c=80.0)
+    th = Thermal(
+        resistance_ohm=2.0,
+        heat_capacity_j_per_k=100.0,
+        thermal_resistance_k_per_w=0.1,
+        ambient_c=25.0,
+        trip_c=80.0,
+    )
     b = backend_with(th)
     b.command([15.0, 0.0, 0.0], 0.0)  # 450 W in coil x: T_ss = 70 degC, tau = 10 s
     for t in (1.0, 5.0, 20.0):
         st = b.status(t)
-        assert st.temperature_c == pytest.approx(25.0 + 45.0 * (1.0 - math.exp(-t / 10.0)), rel=EXACT)
+        assert st.temperature_c == pytest.approx(
+            25.0 + 45.0 * (1.0 - math.exp(-t / 10.0)), rel=EXACT
+        )
         assert st.power_w == pytest.approx(450.0) and st.fault is None
     b.command([20.0, 0.0, 0.0], 20.0)  # 800 W: T_ss = 105 degC > 80 degC trip
     st = b.status(60.0)
@@ -176,12 +203,18 @@ def test_latency_with_lr_integrates_piecewise() -> None:
 
 
 def test_calibration_mismatch_changes_true_field() -> None:
-    mm = CalibrationMismatch(gain_error=(0.02, -0.01, 0.0),
-                             cross_coupling=((0.0, 0.03, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)))
+    mm = CalibrationMismatch(
+        gain_error=(0.02, -0.01, 0.0),
+        cross_coupling=((0.0, 0.03, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
+    )
     b = backend_with(mm)
     b.command([10.0, 10.0, 0.0], 0.0)
-    np.testing.assert_allclose(b.true_field(0.0), [2500.0 * (10.2 + 0.3), 2500.0 * 9.9, 0.0], rtol=EXACT)
-    np.testing.assert_array_equal(b.measured_currents(0.0), [10.0, 10.0, 0.0])  # sensors see currents only
+    np.testing.assert_allclose(
+        b.true_field(0.0), [2500.0 * (10.2 + 0.3), 2500.0 * 9.9, 0.0], rtol=EXACT
+    )
+    np.testing.assert_array_equal(
+        b.measured_currents(0.0), [10.0, 10.0, 0.0]
+    )  # sensors see currents only
     rot = backend_with(CalibrationMismatch(rotation_z_rad=math.pi / 2))
     rot.command([0.0, 4.0, 0.0], 0.0)
     np.testing.assert_allclose(rot.true_field(0.0), [-10_000.0, 0.0, 0.0], atol=1e-9)

@@ -1,4 +1,5 @@
 """Camera geometry, CameraInfo and the robot renderer (amscr_ros.rig.camera)."""
+
 from __future__ import annotations
 
 import math

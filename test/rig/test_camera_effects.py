@@ -1,4 +1,5 @@
 """Camera effects: each changes the frame only as named; the pipeline order; lens distortion with a matching CameraInfo."""
+
 from __future__ import annotations
 
 import math
@@ -8,7 +9,15 @@ import numpy as np
 import pytest
 
 from amscr_ros.rig import scene
-from amscr_ros.rig.camera import DEFAULT_CAMERA, CameraError, arc_shape, camera_info, camera_matrix, render_robot, world_to_pixel
+from amscr_ros.rig.camera import (
+    DEFAULT_CAMERA,
+    CameraError,
+    arc_shape,
+    camera_info,
+    camera_matrix,
+    render_robot,
+    world_to_pixel,
+)
 from amscr_ros.rig.camera_effects import (
     CAMERA_EFFECT_ORDER,
     DefocusBlur,
@@ -79,8 +88,12 @@ def test_invalid_parameters_name_the_culprit(name, params, culprit):
 def test_built_from_scene_parameters():
     effect = scene.build_effect("camera", "sensor_noise", {"sigma": 3})
     assert effect == SensorNoise(sigma=3.0)
-    sc = scene.scene_from_dict({"effects": {"camera": {"lens_distortion": {"k1": -0.1}, "glare": {}}}})
-    np.testing.assert_allclose(distortion_coefficients(sc.effects_in("camera")), [-0.1, 0, 0, 0, 0])
+    sc = scene.scene_from_dict(
+        {"effects": {"camera": {"lens_distortion": {"k1": -0.1}, "glare": {}}}}
+    )
+    np.testing.assert_allclose(
+        distortion_coefficients(sc.effects_in("camera")), [-0.1, 0, 0, 0, 0]
+    )
 
 
 # ------------------------------------------------------------------ pipeline
@@ -99,8 +112,16 @@ def test_effects_never_change_their_input(frame, name):
 
 
 def test_pipeline_runs_in_physical_order(frame):
-    effects = [DroppedFrames(0.0), SensorNoise(4.0), Glare(), UnevenLighting(), LensDistortion(k1=-0.1),
-               DefocusBlur(2.0), MotionBlur(4.0, 30.0), Occluder()]
+    effects = [
+        DroppedFrames(0.0),
+        SensorNoise(4.0),
+        Glare(),
+        UnevenLighting(),
+        LensDistortion(k1=-0.1),
+        DefocusBlur(2.0),
+        MotionBlur(4.0, 30.0),
+        Occluder(),
+    ]
     forward = apply_camera_effects(frame, effects, rng(3), 0.0)
     backward = apply_camera_effects(frame, effects[::-1], rng(3), 0.0)
     np.testing.assert_array_equal(forward, backward)
@@ -169,14 +190,18 @@ def test_motion_blur_streaks_along_its_direction_only():
 
 
 def test_uneven_lighting_gradient_and_vignette():
-    out = UnevenLighting(gradient=0.4, gradient_angle_deg=90.0, vignette=0.0).apply(flat(100), rng(), 0.0)
+    out = UnevenLighting(gradient=0.4, gradient_angle_deg=90.0, vignette=0.0).apply(
+        flat(100), rng(), 0.0
+    )
     # brighter toward 90 deg = -x = the left of the image
     assert out[240, 0] > out[240, 320] > out[240, 639]
     assert out[240, 0] == pytest.approx(120, abs=1) and out[240, 639] == pytest.approx(80, abs=1)
     assert (out[:, 320] == out[0, 320]).all()  # no change along the other direction
     vig = UnevenLighting(gradient=0.0, vignette=0.5).apply(flat(100), rng(), 0.0)
     assert vig[240, 320] == 100 and vig[0, 0] == pytest.approx(50, abs=1)
-    np.testing.assert_array_equal(UnevenLighting(gradient=0.0, vignette=0.0).apply(flat(100), rng(), 0.0), flat(100))
+    np.testing.assert_array_equal(
+        UnevenLighting(gradient=0.0, vignette=0.0).apply(flat(100), rng(), 0.0), flat(100)
+    )
 
 
 def test_glare_is_a_bright_spot_at_its_position():
@@ -227,11 +252,17 @@ def test_lens_distortion_matches_camera_info():
         blob = (200.0 * np.exp(-((uu - u0) ** 2 + (vv - v0) ** 2) / (2 * 2.5**2))).astype(np.uint8)
         out = lens.apply(blob, rng(), 0.0).astype(float)
         cu, cv = (out * uu).sum() / out.sum(), (out * vv).sum() / out.sum()
-        back = cv2.undistortPoints(np.array([[[cu, cv]]]), info["k"], info["d"], P=info["k"]).ravel()
+        back = cv2.undistortPoints(
+            np.array([[[cu, cv]]]), info["k"], info["d"], P=info["k"]
+        ).ravel()
         np.testing.assert_allclose(back, [u0, v0], atol=REPROJECTION_TOL_PX)
         expected = cv2.projectPoints(
-            np.array([[(u0 - 319.5) / 800.0, (v0 - 239.5) / 800.0, 1.0]]), np.zeros(3), np.zeros(3),
-            camera_matrix(), d)[0].ravel()
+            np.array([[(u0 - 319.5) / 800.0, (v0 - 239.5) / 800.0, 1.0]]),
+            np.zeros(3),
+            np.zeros(3),
+            camera_matrix(),
+            d,
+        )[0].ravel()
         np.testing.assert_allclose([cu, cv], expected, atol=REPROJECTION_TOL_PX)
         # barrel distortion (k1 < 0) pulls points toward the centre
         assert math.hypot(cu - 319.5, cv - 239.5) <= math.hypot(u0 - 319.5, v0 - 239.5) + 1e-9

@@ -1,4 +1,5 @@
 """Coil kernels: K round trips, the in-plane convention, the current limit, rig.yaml."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -24,7 +25,9 @@ LIMIT = 20.0
 
 def random_k(rng: np.random.Generator) -> np.ndarray:
     """A plausible rig K: per-axis gains around 2500 (A/m)/A with a few % cross-coupling."""
-    return np.diag(DEFAULT_COIL_CONSTANT * rng.uniform(0.5, 1.5, 3)) + 100.0 * rng.normal(size=(3, 3))
+    return np.diag(DEFAULT_COIL_CONSTANT * rng.uniform(0.5, 1.5, 3)) + 100.0 * rng.normal(
+        size=(3, 3)
+    )
 
 
 def test_round_trip_random_k_batched() -> None:
@@ -37,7 +40,9 @@ def test_round_trip_random_k_batched() -> None:
         np.testing.assert_allclose(field[1, 2], k @ currents[1, 2], rtol=RTOL)
         np.testing.assert_allclose(currents_for_field(k, field), currents, rtol=1e-10, atol=1e-12)
         cal = CoilCalibration(k)
-        np.testing.assert_allclose(cal.currents(cal.field(currents)), currents, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(
+            cal.currents(cal.field(currents)), currents, rtol=1e-10, atol=1e-12
+        )
 
 
 def test_default_calibration_is_diagonal_2500() -> None:
@@ -75,7 +80,9 @@ def test_in_plane_inverse_and_unwrapping() -> None:
     rng = np.random.default_rng(2)
     mag = rng.uniform(0.0, 5e4, 50)
     phi = rng.uniform(-20.0, 20.0, 50)
-    m, d = field_magnitude_direction(in_plane_field(mag, phi), reference_rad=phi + rng.uniform(-3.0, 3.0, 50))
+    m, d = field_magnitude_direction(
+        in_plane_field(mag, phi), reference_rad=phi + rng.uniform(-3.0, 3.0, 50)
+    )
     np.testing.assert_allclose(m, mag, rtol=RTOL)
     np.testing.assert_allclose(d, phi, atol=1e-9)
     _, wrapped = field_magnitude_direction(in_plane_field(1.0, 3.0 * np.pi))
@@ -104,7 +111,9 @@ def test_limit_scales_whole_vector_and_flags() -> None:
     out = limit_currents(req, LIMIT)
     assert out.saturated and out.scale == pytest.approx(0.5)
     assert np.max(np.abs(out.currents_a)) == pytest.approx(LIMIT, rel=1e-15)
-    np.testing.assert_allclose(out.currents_a / np.linalg.norm(out.currents_a), req / np.linalg.norm(req), rtol=RTOL)
+    np.testing.assert_allclose(
+        out.currents_a / np.linalg.norm(out.currents_a), req / np.linalg.norm(req), rtol=RTOL
+    )
 
 
 def test_limit_never_exceeded_random_and_huge() -> None:
@@ -113,7 +122,9 @@ def test_limit_never_exceeded_random_and_huge() -> None:
         [
             rng.normal(scale=30.0, size=(5000, 3)),
             rng.normal(size=(2000, 3)) * 10.0 ** rng.uniform(-300, 300, size=(2000, 1)),
-            np.array([[1e308, -1e308, 1e308], [LIMIT * (1 + 1e-16), 0, 0], [5e-324, 0, 0], [0, 0, 0]]),
+            np.array(
+                [[1e308, -1e308, 1e308], [LIMIT * (1 + 1e-16), 0, 0], [5e-324, 0, 0], [0, 0, 0]]
+            ),
         ]
     )
     out = limit_currents(batch, LIMIT)
@@ -125,7 +136,12 @@ def test_limit_never_exceeded_random_and_huge() -> None:
 
 @pytest.mark.parametrize(
     ("currents", "match"),
-    [([np.nan, 0, 0], "nan at index"), ([0, np.inf, 0], "inf"), ([0, 0, -np.inf], "-inf"), ([1.0, 2.0], "shape")],
+    [
+        ([np.nan, 0, 0], "nan at index"),
+        ([0, np.inf, 0], "inf"),
+        ([0, 0, -np.inf], "-inf"),
+        ([1.0, 2.0], "shape"),
+    ],
 )
 def test_limit_rejects_non_finite(currents: list[float], match: str) -> None:
     with pytest.raises(CoilError, match=match):
@@ -150,7 +166,10 @@ def test_shipped_rig_config_loads() -> None:
     assert cfg == RigConfig()
     assert cfg.current_limit_a == 20.0 and cfg.working_field_a_per_m == 30_000.0
     assert cfg.command_timeout_s == 0.5
-    assert cfg.working_field_a_per_m * cfg.calibration.max_in_plane_current_per_field() == pytest.approx(12.0)
+    assert (
+        cfg.working_field_a_per_m * cfg.calibration.max_in_plane_current_per_field()
+        == pytest.approx(12.0)
+    )
 
 
 @pytest.mark.parametrize(

@@ -1,4 +1,5 @@
 """Coil driver: states, ramp, watchdog, limits and faults; never more than the limit."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -24,7 +25,9 @@ def driver(**overrides: object) -> CoilDriver:
 
 def driver_on(effects: dict[str, object], **overrides: object) -> CoilDriver:
     cfg = dataclasses.replace(RigConfig(), **overrides)
-    backend = SimulatedCoilBackend(scene=Scene(name="t", effects={"coils": effects}), calibration=cfg.calibration)
+    backend = SimulatedCoilBackend(
+        scene=Scene(name="t", effects={"coils": effects}), calibration=cfg.calibration
+    )
     return CoilDriver(backend, config=cfg)
 
 
@@ -84,7 +87,9 @@ def test_estop_latches_and_zeroes_until_reset() -> None:
     d.request_field(40_000.0, 1.0, 0.0)
     assert np.any(d.step(0.0).commanded_a != 0.0)
     assert d.emergency_stop().ok and d.state is DriverMode.ESTOP
-    np.testing.assert_array_equal(d.backend.measured_currents(0.0), np.zeros(3))  # at once, before any step
+    np.testing.assert_array_equal(
+        d.backend.measured_currents(0.0), np.zeros(3)
+    )  # at once, before any step
     assert not d.enable().ok and not d.disable().ok
     d.request_field(40_000.0, 1.0, 0.01)
     s = d.step(0.01)
@@ -107,7 +112,11 @@ def test_disable_zeroes_at_once() -> None:
 
 
 def test_saturation_scales_and_keeps_direction() -> None:
-    d = driver(calibration=CoilCalibration.diagonal(1500.0), working_field_a_per_m=20_000.0, ramp_tau_s=0.0)
+    d = driver(
+        calibration=CoilCalibration.diagonal(1500.0),
+        working_field_a_per_m=20_000.0,
+        ramp_tau_s=0.0,
+    )
     d.enable()
     phi = 0.4
     limited = d.request_field(50_000.0, phi, 0.0)
@@ -149,9 +158,18 @@ def test_random_inputs_never_exceed_limit() -> None:
     cal = CoilCalibration(k)
     work = 0.9 * LIMIT / cal.max_in_plane_current_per_field()
     d = driver_on(
-        {"coil_response": CoilResponse(inductance_h=0.02, resistance_ohm=1.0, supply_voltage_v=48.0,
-                                       controller_gain_ohm=50.0)},
-        calibration=cal, working_field_a_per_m=min(work, 50_000.0), ramp_tau_s=0.003, power_limit_w=math.inf,
+        {
+            "coil_response": CoilResponse(
+                inductance_h=0.02,
+                resistance_ohm=1.0,
+                supply_voltage_v=48.0,
+                controller_gain_ohm=50.0,
+            )
+        },
+        calibration=cal,
+        working_field_a_per_m=min(work, 50_000.0),
+        ramp_tau_s=0.003,
+        power_limit_w=math.inf,
     )
     bad = [np.nan, np.inf, -np.inf, -1.0, 1e308, -1e-9, 50_000.0001]
     t, saturated = 0.0, 0
@@ -176,8 +194,12 @@ def test_random_inputs_never_exceed_limit() -> None:
 
 
 def test_thermal_trip_faults_the_driver() -> None:
-    hot = Thermal(resistance_ohm=2.0, heat_capacity_j_per_k=10.0, thermal_resistance_k_per_w=0.5, trip_c=60.0)
-    d = driver_on({"thermal": hot}, ramp_tau_s=0.0, temperature_limit_c=100.0, command_timeout_s=math.inf)
+    hot = Thermal(
+        resistance_ohm=2.0, heat_capacity_j_per_k=10.0, thermal_resistance_k_per_w=0.5, trip_c=60.0
+    )
+    d = driver_on(
+        {"thermal": hot}, ramp_tau_s=0.0, temperature_limit_c=100.0, command_timeout_s=math.inf
+    )
     d.enable()
     d.request_field(50_000.0, 0.0, 0.0)  # 20 A in coil y: 800 W, tau 5 s
     s = d.step(0.0)
@@ -193,7 +215,9 @@ def test_thermal_trip_faults_the_driver() -> None:
 
 def test_driver_temperature_and_power_limits() -> None:
     warm = Thermal(heat_capacity_j_per_k=10.0, thermal_resistance_k_per_w=0.5, trip_c=200.0)
-    d = driver_on({"thermal": warm}, ramp_tau_s=0.0, temperature_limit_c=40.0, command_timeout_s=math.inf)
+    d = driver_on(
+        {"thermal": warm}, ramp_tau_s=0.0, temperature_limit_c=40.0, command_timeout_s=math.inf
+    )
     d.enable()
     d.request_field(30_000.0, 0.0, 0.0)
     s = run(d, 0.0, 3.0)

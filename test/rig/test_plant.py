@@ -1,4 +1,5 @@
 """Simulated robot plant: the ideal plant is the model's response; each robot effect changes only its part."""
+
 from __future__ import annotations
 
 import math
@@ -47,7 +48,9 @@ def test_ideal_plant_equals_model_respond(robot) -> None:
     states = drive(plant, phis)
     ref = respond(robot, phis, FIELD)
     np.testing.assert_allclose([s.tip_rad for s in states], ref.tip_rad, rtol=0.0, atol=TIP_EXACT)
-    np.testing.assert_allclose(np.stack([s.theta for s in states]), ref.theta, rtol=0.0, atol=TIP_EXACT)
+    np.testing.assert_allclose(
+        np.stack([s.theta for s in states]), ref.theta, rtol=0.0, atol=TIP_EXACT
+    )
     assert [s.branch for s in states] == ref.branch.tolist()
     assert sum(s.snapped for s in states) == len(ref.snaps) == 3
     np.testing.assert_allclose(states[-1].shape_xy_m, robot.shape(ref.theta[-1]), atol=1e-12)
@@ -110,13 +113,17 @@ def test_psi_spread_changes_only_psi_and_is_seeded(robot) -> None:
     np.testing.assert_array_equal(again.rod.psi, plant.rod.psi)
     other = RobotPlant(robot, scene=scene_with(eff, seed=6))
     assert not np.array_equal(other.rod.psi, plant.rod.psi)
-    expected = np.random.default_rng(np.random.SeedSequence(5, spawn_key=(
-        __import__("zlib").crc32(b"plant"),))).normal(0.0, math.radians(3.0), robot.n)
+    expected = np.random.default_rng(
+        np.random.SeedSequence(5, spawn_key=(__import__("zlib").crc32(b"plant"),))
+    ).normal(0.0, math.radians(3.0), robot.n)
     np.testing.assert_allclose(spread, expected, atol=1e-15)
     tip = drive(plant, np.radians([0.0, 90.0]))[-1].tip_rad
     ideal = drive(RobotPlant(robot), np.radians([0.0, 90.0]))[-1].tip_rad
     assert tip != ideal and abs(tip - ideal) < math.radians(10.0)
-    assert RobotPlant(robot, scene=scene_with(PsiSpread(sigma_deg=0.0))).rod.psi.tolist() == robot.psi.tolist()
+    assert (
+        RobotPlant(robot, scene=scene_with(PsiSpread(sigma_deg=0.0))).rod.psi.tolist()
+        == robot.psi.tolist()
+    )
 
 
 def test_field_nonuniformity_changes_only_the_weights(robot) -> None:
@@ -124,15 +131,21 @@ def test_field_nonuniformity_changes_only_the_weights(robot) -> None:
     plant = RobotPlant(robot, scene=scene_with(eff))
     assert plant.parts == ("field_nonuniformity",) and plant.robot == robot
     np.testing.assert_array_equal(plant.rod.psi, robot.psi)
-    np.testing.assert_allclose(plant.rod.weights, robot.weights * (1.0 + 0.004 * 25.0 * robot.s_nodes))
+    np.testing.assert_allclose(
+        plant.rod.weights, robot.weights * (1.0 + 0.004 * 25.0 * robot.s_nodes)
+    )
     phis = np.radians([0.0, 60.0, 120.0])
     ideal = drive(RobotPlant(robot), phis)
     states = drive(plant, phis)
     # a stronger field toward the tip bends the robot further toward the field; |H| reported at the clamp
     assert all(abs(s.tip_rad) > abs(i.tip_rad) for s, i in zip(states[1:], ideal[1:]))
     assert states[-1].magnitude == pytest.approx(FIELD)
-    zero = drive(RobotPlant(robot, scene=scene_with(FieldNonuniformity(gradient_per_mm=0.0))), phis)
-    np.testing.assert_allclose([s.tip_rad for s in zero], [i.tip_rad for i in ideal], atol=TIP_EXACT)
+    zero = drive(
+        RobotPlant(robot, scene=scene_with(FieldNonuniformity(gradient_per_mm=0.0))), phis
+    )
+    np.testing.assert_allclose(
+        [s.tip_rad for s in zero], [i.tip_rad for i in ideal], atol=TIP_EXACT
+    )
 
 
 def test_field_nonuniformity_must_keep_the_field_positive(robot) -> None:
@@ -162,8 +175,11 @@ def test_relaxation_lags_the_equilibrium(robot) -> None:
 
 
 def test_effects_apply_in_fixed_order_and_combine(robot) -> None:
-    effects = {"relaxation": Relaxation(tau_s=0.01), "psi_spread": PsiSpread(sigma_deg=1.0),
-               "true_discretization": TrueDiscretization(n_true=20)}
+    effects = {
+        "relaxation": Relaxation(tau_s=0.01),
+        "psi_spread": PsiSpread(sigma_deg=1.0),
+        "true_discretization": TrueDiscretization(n_true=20),
+    }
     plant = RobotPlant(robot, scene=Scene(name="mix", seed=1, effects={"robot": effects}))
     assert plant.parts == ("true_discretization", "psi_spread", "relaxation")
     assert plant.rod.n == 20 and plant.rod.psi.shape == (20,)
@@ -171,7 +187,9 @@ def test_effects_apply_in_fixed_order_and_combine(robot) -> None:
 
 
 def test_effect_parameters_are_validated() -> None:
-    with pytest.raises(SceneError, match=r"robot.true_discretization: parameter n_true=0 out of range"):
+    with pytest.raises(
+        SceneError, match=r"robot.true_discretization: parameter n_true=0 out of range"
+    ):
         TrueDiscretization(n_true=0)
     with pytest.raises(SceneError, match="discretization='midpoint'.*paper, trapezoid"):
         TrueDiscretization(discretization="midpoint")

@@ -1,4 +1,5 @@
 """Robot files: loading, validation, and the shipped robots' claims."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -24,7 +25,10 @@ def test_linear_optimal_is_the_optimum_of_the_scan() -> None:
     window = tip + np.radians(np.arange(-3.0, 3.05, 0.1))
     scan = scan_tip_angle(robot.with_(pattern=robot.pattern.__class__()), window, pattern="linear")
     assert scan.optimal_tip == pytest.approx(tip, abs=1e-9)
-    assert np.degrees(workspace(robot).max_minus) < np.degrees(workspace(load_robot("conventional")).max_minus) - 10
+    assert (
+        np.degrees(workspace(robot).max_minus)
+        < np.degrees(workspace(load_robot("conventional")).max_minus) - 10
+    )
 
 
 @pytest.mark.parametrize(

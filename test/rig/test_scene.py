@@ -1,4 +1,5 @@
 """Scene files and the effect registry: loading, errors naming the culprit, rng streams."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -24,8 +25,14 @@ from amscr_ros.rig.scene import (
     register_effect,
 )
 
-COIL_EFFECTS = {"coil_response", "current_noise", "dac_quantization", "thermal", "command_latency",
-                "calibration_mismatch"}
+COIL_EFFECTS = {
+    "coil_response",
+    "current_noise",
+    "dac_quantization",
+    "thermal",
+    "command_latency",
+    "calibration_mismatch",
+}
 
 
 @pytest.fixture
@@ -61,7 +68,11 @@ def test_noisy_coils_scene() -> None:
 
 
 def test_load_by_path_and_search_dirs(tmp_path: Path) -> None:
-    path = write(tmp_path, "description: mine\neffects:\n  coils:\n    current_noise: {sigma_a: 0.01}\n", "mine.yaml")
+    path = write(
+        tmp_path,
+        "description: mine\neffects:\n  coils:\n    current_noise: {sigma_a: 0.01}\n",
+        "mine.yaml",
+    )
     s = load_scene(path)
     assert s.name == "mine" and s.seed == 0 and s.effect("coils", "current_noise").sigma_a == 0.01
     assert load_scene("mine", search_dirs=[tmp_path]) == s
@@ -80,20 +91,40 @@ def test_known_effects_lists_every_group() -> None:
 @pytest.mark.parametrize(
     ("text", "match"),
     [
-        ("effects:\n  coils:\n    curent_noise: {}\n",
-         r"effects\.coils\.curent_noise: unknown coils effect 'curent_noise'; known coils effects: "
-         r"calibration_mismatch, coil_response, command_latency, current_noise"),
-        ("effects:\n  coils:\n    current_noise: {sigma: 1}\n",
-         r"unknown parameter 'sigma'; known parameters: sigma_a"),
-        ("effects:\n  coils:\n    current_noise: {sigma_a: -0.1}\n",
-         r"current_noise: effect coils\.current_noise: parameter sigma_a=-0\.1 out of range; allowed: \[0, 1\] A"),
-        ("effects:\n  coils:\n    current_noise: {sigma_a: big}\n",
-         r"effects\.coils\.current_noise\.sigma_a must be a number, got 'big'"),
+        (
+            "effects:\n  coils:\n    curent_noise: {}\n",
+            r"effects\.coils\.curent_noise: unknown coils effect 'curent_noise'; known coils effects: "
+            r"calibration_mismatch, coil_response, command_latency, current_noise",
+        ),
+        (
+            "effects:\n  coils:\n    current_noise: {sigma: 1}\n",
+            r"unknown parameter 'sigma'; known parameters: sigma_a",
+        ),
+        (
+            "effects:\n  coils:\n    current_noise: {sigma_a: -0.1}\n",
+            r"current_noise: effect coils\.current_noise: parameter sigma_a=-0\.1 out of range; allowed: \[0, 1\] A",
+        ),
+        (
+            "effects:\n  coils:\n    current_noise: {sigma_a: big}\n",
+            r"effects\.coils\.current_noise\.sigma_a must be a number, got 'big'",
+        ),
         ("effects:\n  coils:\n    current_noise: {sigma_a: .nan}\n", "must be a number, got nan"),
-        ("effects:\n  coils:\n    dac_quantization: {bits: 12.5}\n", "bits must be a whole number"),
-        ("effects:\n  coils:\n    calibration_mismatch: {gain_error: [0.1, 0.2]}\n", "list of 3 values, got 2"),
-        ("effects:\n  coils:\n    thermal: {ambient_c: 25, trip_c: 20}\n", r"trip_c=20\.0 out of range"),
-        ("effects:\n  coilz: {}\n", "unknown effect group 'coilz'; known groups: coils, robot, camera"),
+        (
+            "effects:\n  coils:\n    dac_quantization: {bits: 12.5}\n",
+            "bits must be a whole number",
+        ),
+        (
+            "effects:\n  coils:\n    calibration_mismatch: {gain_error: [0.1, 0.2]}\n",
+            "list of 3 values, got 2",
+        ),
+        (
+            "effects:\n  coils:\n    thermal: {ambient_c: 25, trip_c: 20}\n",
+            r"trip_c=20\.0 out of range",
+        ),
+        (
+            "effects:\n  coilz: {}\n",
+            "unknown effect group 'coilz'; known groups: coils, robot, camera",
+        ),
         ("efects: {}\n", "unknown key 'efects'; known keys: name, description, seed, effects"),
         ("seed: -3\n", "seed must be a whole number >= 0"),
         ("effects:\n  coils:\n    current_noise: 3\n", "must be a mapping of parameters"),
@@ -125,9 +156,12 @@ def test_missing_effects_is_ideal(tmp_path: Path) -> None:
 
 
 def test_list_parameters_become_tuples(tmp_path: Path) -> None:
-    path = write(tmp_path, "effects:\n  coils:\n    calibration_mismatch:\n"
-                           "      gain_error: [0.02, 0, -0.01]\n"
-                           "      cross_coupling: [[0, 0.01, 0], [0, 0, 0], [0, 0, 0]]\n")
+    path = write(
+        tmp_path,
+        "effects:\n  coils:\n    calibration_mismatch:\n"
+        "      gain_error: [0.02, 0, -0.01]\n"
+        "      cross_coupling: [[0, 0.01, 0], [0, 0, 0], [0, 0, 0]]\n",
+    )
     eff = load_scene(path).effect("coils", "calibration_mismatch")
     assert eff.gain_error == (0.02, 0.0, -0.01) and eff.cross_coupling[0] == (0.0, 0.01, 0.0)
     hash(eff)  # frozen and hashable
@@ -147,13 +181,17 @@ def test_register_effect_contract(scratch_registry: dict[str, dict[str, type]]) 
     with pytest.raises(SceneError, match="effect robot.test_sag .* already registered"):
         register_effect("robot", "test_sag")(dataclass(frozen=True)(type("Other", (), {})))
     with pytest.raises(SceneError, match="must be a frozen dataclass"):
-        register_effect("robot", "mutable")(dataclass(type("Mutable", (), {"__annotations__": {"a": float}, "a": 1.0})))
+        register_effect("robot", "mutable")(
+            dataclass(type("Mutable", (), {"__annotations__": {"a": float}, "a": 1.0}))
+        )
     with pytest.raises(SceneError, match="every parameter needs a default; missing for a"):
         no_default = dataclass(frozen=True)(type("NoDef", (), {"__annotations__": {"a": float}}))
         register_effect("robot", "nodefault")(no_default)
     with pytest.raises(SceneError, match="unknown effect group 'lights'"):
         register_effect("lights", "x")
-    with pytest.raises(SceneError, match=r"parameter g=-1\.0 out of range; allowed: \[0, 100\] m/s\^2"):
+    with pytest.raises(
+        SceneError, match=r"parameter g=-1\.0 out of range; allowed: \[0, 100\] m/s\^2"
+    ):
         Sag(g=-1.0)
 
 
@@ -171,7 +209,11 @@ def test_scene_in_code_checks_instances() -> None:
 
 def test_rng_streams_independent_and_reproducible() -> None:
     s = Scene(seed=7)
-    a1, a2, b = s.rng("coils.current_noise"), s.rng("coils.current_noise"), s.rng("camera.sensor_noise")
+    a1, a2, b = (
+        s.rng("coils.current_noise"),
+        s.rng("coils.current_noise"),
+        s.rng("camera.sensor_noise"),
+    )
     x1, x2, y = a1.normal(size=8), a2.normal(size=8), b.normal(size=8)
     np.testing.assert_array_equal(x1, x2)
     assert not np.allclose(x1, y)
@@ -196,5 +238,7 @@ def test_rig_core_imports_without_rclpy() -> None:
         "amscr_ros.rig.scene.load_scene('noisy_coils')\n"
     )
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])}
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=60)
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=60
+    )
     assert done.returncode == 0, done.stderr

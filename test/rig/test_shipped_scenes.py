@@ -1,4 +1,5 @@
 """Every scene shipped in config/scenes loads, builds only what it names, and names real effects."""
+
 from __future__ import annotations
 
 import pytest

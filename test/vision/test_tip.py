@@ -1,4 +1,5 @@
 """Tip tracker (amscr_ros.vision.tip) on frames of the simulated camera."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -65,8 +66,26 @@ def assert_invalid(result: TipResult, *words: str) -> None:
 
 
 # ---------------------------------------------------------------- ideal frames
-@pytest.mark.parametrize("deg", [-200.0, -150.0, -123.0, -90.0, -45.0, -10.0, 0.0, 5.0, 30.0, 60.0, 99.0,
-                                 123.0, 160.0, 180.0, 200.0])
+@pytest.mark.parametrize(
+    "deg",
+    [
+        -200.0,
+        -150.0,
+        -123.0,
+        -90.0,
+        -45.0,
+        -10.0,
+        0.0,
+        5.0,
+        30.0,
+        60.0,
+        99.0,
+        123.0,
+        160.0,
+        180.0,
+        200.0,
+    ],
+)
 def test_arcs_ideal(deg):
     shape = arc_shape(math.radians(deg), n=1000)
     res = measure_tip(render_robot(shape, SPEC), SPEC)
@@ -113,7 +132,11 @@ def test_colour_frames_are_converted():
     shape = arc_shape(math.radians(45.0))
     mono = render_robot(shape, SPEC)
     ref = measure_tip(mono, SPEC)
-    for img in (cv2.cvtColor(mono, cv2.COLOR_GRAY2BGR), cv2.cvtColor(mono, cv2.COLOR_GRAY2BGRA), mono[:, :, None]):
+    for img in (
+        cv2.cvtColor(mono, cv2.COLOR_GRAY2BGR),
+        cv2.cvtColor(mono, cv2.COLOR_GRAY2BGRA),
+        mono[:, :, None],
+    ):
         res = measure_tip(img, SPEC)
         assert res.valid and res.tip_angle_rad == pytest.approx(ref.tip_angle_rad, abs=1e-9)
 
@@ -126,15 +149,26 @@ def test_previous_angle_does_not_move_a_clean_measurement():
 
 
 def test_other_scale_and_base():
-    spec = CameraSpec(width_px=800, height_px=600, px_per_mm=12.0, base_u_px=400.3, base_v_px=340.6, robot_width_mm=1.2)
+    spec = CameraSpec(
+        width_px=800,
+        height_px=600,
+        px_per_mm=12.0,
+        base_u_px=400.3,
+        base_v_px=340.6,
+        robot_width_mm=1.2,
+    )
     shape = arc_shape(math.radians(-110.0))
     angle, pos = errors(measure_tip(render_robot(shape, spec), spec), shape, math.radians(-110.0))
     assert abs(angle) < IDEAL_ANGLE_DEG and pos < IDEAL_POSITION_MM
 
 
 # ------------------------------------------------------------- camera effects
-MODERATE = [SensorNoise(3.0), DefocusBlur(1.5), UnevenLighting(gradient=0.4, gradient_angle_deg=30.0, vignette=0.3),
-            MotionBlur(3.0, 45.0)]
+MODERATE = [
+    SensorNoise(3.0),
+    DefocusBlur(1.5),
+    UnevenLighting(gradient=0.4, gradient_angle_deg=30.0, vignette=0.3),
+    MotionBlur(3.0, 45.0),
+]
 
 
 def test_moderate_effects():
@@ -153,7 +187,12 @@ def test_moderate_effects():
 
 @pytest.mark.parametrize(
     "effect",
-    [SensorNoise(8.0), DefocusBlur(3.0), MotionBlur(8.0, 120.0), UnevenLighting(gradient=1.0, vignette=0.6)],
+    [
+        SensorNoise(8.0),
+        DefocusBlur(3.0),
+        MotionBlur(8.0, 120.0),
+        UnevenLighting(gradient=1.0, vignette=0.6),
+    ],
     ids=lambda e: e.effect_name,
 )
 def test_single_strong_effects(effect):
@@ -167,7 +206,8 @@ def test_glare_on_the_tip():
     shape = arc_shape(math.radians(60.0))
     tip_mm = shape[-1] * 1e3
     img = Glare(x_mm=tip_mm[0], y_mm=tip_mm[1], radius_mm=3.0, intensity=120.0).apply(
-        render_robot(shape, SPEC), np.random.default_rng(0), 0.0)
+        render_robot(shape, SPEC), np.random.default_rng(0), 0.0
+    )
     angle, pos = errors(measure_tip(img, SPEC), shape, math.radians(60.0))
     assert abs(angle) < EFFECTS_ANGLE_DEG and pos < EFFECTS_POSITION_MM
 
@@ -198,18 +238,38 @@ def test_random_harsh_frames_are_right_or_refused():
         if rng.random() < 0.4:
             fx.append(MotionBlur(rng.uniform(0.0, 8.0), rng.uniform(-180.0, 180.0)))
         if rng.random() < 0.5:
-            fx.append(UnevenLighting(rng.uniform(0.0, 1.0), rng.uniform(-180.0, 180.0), rng.uniform(0.0, 0.6)))
+            fx.append(
+                UnevenLighting(
+                    rng.uniform(0.0, 1.0), rng.uniform(-180.0, 180.0), rng.uniform(0.0, 0.6)
+                )
+            )
         if rng.random() < 0.3:
-            fx.append(Glare(tx + rng.uniform(-5, 5), ty + rng.uniform(-5, 5), rng.uniform(1, 6), rng.uniform(0, 200)))
+            fx.append(
+                Glare(
+                    tx + rng.uniform(-5, 5),
+                    ty + rng.uniform(-5, 5),
+                    rng.uniform(1, 6),
+                    rng.uniform(0, 200),
+                )
+            )
         if rng.random() < 0.3:
-            fx.append(Occluder(shape=str(rng.choice(["rect", "disc"])), x_mm=rng.uniform(-25, 25),
-                               y_mm=rng.uniform(-10, 28), width_mm=rng.uniform(0.5, 6), height_mm=rng.uniform(0.5, 6),
-                               grey=rng.uniform(0, 255)))
+            fx.append(
+                Occluder(
+                    shape=str(rng.choice(["rect", "disc"])),
+                    x_mm=rng.uniform(-25, 25),
+                    y_mm=rng.uniform(-10, 28),
+                    width_mm=rng.uniform(0.5, 6),
+                    height_mm=rng.uniform(0.5, 6),
+                    grey=rng.uniform(0, 255),
+                )
+            )
         if rng.random() < 0.3:
             fx.append(LensDistortion(k1=rng.uniform(-0.3, 0.1)))
         img = apply_camera_effects(render_robot(shape, SPEC), fx, rng, 0.0)
         d = distortion_coefficients(fx)
-        res = measure_tip(img, SPEC, options=TrackerOptions(distortion=tuple(d)) if d.any() else TrackerOptions())
+        res = measure_tip(
+            img, SPEC, options=TrackerOptions(distortion=tuple(d)) if d.any() else TrackerOptions()
+        )
         if res.valid:
             valid += 1
             assert abs(math.degrees(res.tip_angle_rad - tip)) < FUZZ_ANGLE_DEG, fx
@@ -226,9 +286,13 @@ def test_occluded_tip_is_refused():
     tip_mm = shape[-1] * 1e3
     ideal = render_robot(shape, SPEC)
     for grey in (220.0, 120.0, 30.0):  # background-coloured, mid grey, dark
-        occ = Occluder(shape="disc", x_mm=tip_mm[0], y_mm=tip_mm[1], width_mm=6.0, height_mm=6.0, grey=grey)
+        occ = Occluder(
+            shape="disc", x_mm=tip_mm[0], y_mm=tip_mm[1], width_mm=6.0, height_mm=6.0, grey=grey
+        )
         assert_invalid(measure_tip(occ.apply(ideal, np.random.default_rng(0), 0.0), SPEC))
-    occ = Occluder(shape="rect", x_mm=tip_mm[0], y_mm=tip_mm[1], width_mm=5.0, height_mm=5.0, grey=220.0)
+    occ = Occluder(
+        shape="rect", x_mm=tip_mm[0], y_mm=tip_mm[1], width_mm=5.0, height_mm=5.0, grey=220.0
+    )
     assert_invalid(measure_tip(occ.apply(ideal, np.random.default_rng(0), 0.0), SPEC), "length")
 
 
@@ -243,8 +307,11 @@ def test_dark_object_touching_the_robot_is_ambiguous():
 def test_dark_object_elsewhere_does_not_matter():
     shape = arc_shape(math.radians(30.0))
     occ = Occluder(shape="disc", x_mm=10.0, y_mm=5.0, width_mm=3.0, height_mm=3.0, grey=30.0)
-    angle, _ = errors(measure_tip(occ.apply(render_robot(shape, SPEC), np.random.default_rng(0), 0.0), SPEC),
-                      shape, math.radians(30.0))
+    angle, _ = errors(
+        measure_tip(occ.apply(render_robot(shape, SPEC), np.random.default_rng(0), 0.0), SPEC),
+        shape,
+        math.radians(30.0),
+    )
     assert abs(angle) < IDEAL_ANGLE_DEG
 
 
@@ -255,7 +322,9 @@ def test_dropped_and_empty_frames():
     assert_invalid(measure_tip(np.zeros((0, 0), np.uint8), SPEC), "empty")
     assert_invalid(measure_tip(np.zeros(SPEC.shape, np.uint8), SPEC), "too dark")
     assert_invalid(measure_tip(np.full(SPEC.shape, 220, np.uint8), SPEC), "no robot")
-    no_robot = render_robot(np.array([[0.0, 0.0], [0.0, 1e-12]]), SPEC)  # background and clamp only
+    no_robot = render_robot(
+        np.array([[0.0, 0.0], [0.0, 1e-12]]), SPEC
+    )  # background and clamp only
     assert_invalid(measure_tip(no_robot, SPEC), "no robot")
 
 
@@ -282,7 +351,9 @@ def test_robot_leaving_the_frame():
     spec = CameraSpec(base_v_px=200.0)  # only 20 mm above the clamp
     assert_invalid(measure_tip(render_robot(arc_shape(0.0), spec), spec), "leaves the frame")
     spec = CameraSpec(base_u_px=500.0)
-    assert_invalid(measure_tip(render_robot(arc_shape(math.radians(-90.0)), spec), spec), "leaves the frame")
+    assert_invalid(
+        measure_tip(render_robot(arc_shape(math.radians(-90.0)), spec), spec), "leaves the frame"
+    )
 
 
 def test_curled_into_itself_or_the_clamp():
@@ -300,14 +371,20 @@ def test_previous_angle_breaks_a_fork():
 
     a = math.radians(35.0)
     fork = np.array([0.0, 0.015])
-    img = render_robot(np.vstack([[0.0, 0.0], fork, fork + 0.010 * np.array([-math.sin(a), math.cos(a)])]), SPEC)
-    other = world_to_pixel(np.vstack([fork, fork + 0.010 * np.array([math.sin(a), math.cos(a)])]), SPEC)
+    img = render_robot(
+        np.vstack([[0.0, 0.0], fork, fork + 0.010 * np.array([-math.sin(a), math.cos(a)])]), SPEC
+    )
+    other = world_to_pixel(
+        np.vstack([fork, fork + 0.010 * np.array([math.sin(a), math.cos(a)])]), SPEC
+    )
     _draw_rod(img, other, 0.5 * SPEC.robot_width_mm * SPEC.px_per_mm, SPEC.robot_grey)
     options = TrackerOptions(expected_length_mm=None)
     assert_invalid(measure_tip(img, SPEC, options=options), "two branches")
     for sign in (1.0, -1.0):
         res = measure_tip(img, SPEC, previous_tip_angle_rad=sign * a, options=options)
-        assert res.valid and math.degrees(res.tip_angle_rad) == pytest.approx(sign * 35.0, abs=IDEAL_ANGLE_DEG)
+        assert res.valid and math.degrees(res.tip_angle_rad) == pytest.approx(
+            sign * 35.0, abs=IDEAL_ANGLE_DEG
+        )
         assert res.confidence <= 0.5
 
 
@@ -358,7 +435,10 @@ def test_tracker_does_not_import_the_rig_or_ros():
         "assert not bad, bad"
     )
     root = Path(__file__).resolve().parents[2]
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")])}
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")]),
+    }
     subprocess.run([sys.executable, "-c", code], check=True, cwd=root, env=env)
 
 
