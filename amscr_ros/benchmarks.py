@@ -153,21 +153,26 @@ def bench_baseline(points: int, quick: bool) -> dict[str, Any]:
     mu = robot.lam * robot.weights / robot.n**2
     n = robot.n
     energies = np.empty(points)
+
+    def f(x: np.ndarray, tip: float, alpha: np.ndarray) -> float:
+        th = np.append(x, tip)[None, :]
+        return float(E.total_energy(th, alpha, mu)[0])
+
+    def jac(x: np.ndarray, tip: float, alpha: np.ndarray) -> np.ndarray:
+        th = np.append(x, tip)[None, :]
+        return E.gradient(th, alpha, mu)[0, :-1]
+
     t0 = time.perf_counter()
     for k, (i, j) in enumerate(ij):
         tip, phi = grid[i], grid[j]
         alpha = (phi - robot.psi)[None, :]
-
-        def f(x: np.ndarray) -> float:
-            th = np.append(x, tip)[None, :]
-            return float(E.total_energy(th, alpha, mu)[0])
-
-        def jac(x: np.ndarray) -> np.ndarray:
-            th = np.append(x, tip)[None, :]
-            return E.gradient(th, alpha, mu)[0, :-1]
-
         res = general_minimize(
-            f, np.zeros(n - 1), jac=jac, method="SLSQP", options={"ftol": 1e-12, "maxiter": 500}
+            f,
+            np.zeros(n - 1),
+            args=(tip, alpha),
+            jac=jac,
+            method="SLSQP",
+            options={"ftol": 1e-12, "maxiter": 500},
         )
         energies[k] = res.fun
     t_sample = time.perf_counter() - t0

@@ -45,7 +45,9 @@ def _predict_callable(robot: Any) -> Callable[[np.ndarray, np.ndarray], np.ndarr
     def predict(mags: np.ndarray, dirs: np.ndarray) -> np.ndarray:
         table = load_or_build_table(robot)
         pred = BranchPredictor(robot, table=table)
-        return np.array([pred.update(float(d), float(m)).tip_rad for m, d in zip(mags, dirs)])
+        return np.array(
+            [pred.update(float(d), float(m)).tip_rad for m, d in zip(mags, dirs, strict=True)]
+        )
 
     return predict
 

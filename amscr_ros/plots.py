@@ -44,7 +44,10 @@ def plot_energy_map(
     fig, axes = plt.subplots(1, 3, figsize=(16, 5.2), sharey=True, constrained_layout=True)
     extent = (phi[0], phi[-1], tip[0], tip[-1])
     for ax, data, title in zip(
-        axes, (emap.elastic, emap.magnetic, emap.total), ("elastic", "magnetic", "total")
+        axes,
+        (emap.elastic, emap.magnetic, emap.total),
+        ("elastic", "magnetic", "total"),
+        strict=True,
     ):
         vals = data * scale
         # the elastic part grows without bound at large |theta_n|: clip the colours to the
@@ -171,7 +174,7 @@ def plot_pattern_comparison(
     fig, ax = plt.subplots(figsize=(7.5, 4.2), constrained_layout=True)
     ax.bar(x - 0.2, minus, 0.4, label="|theta_max-|")
     ax.bar(x + 0.2, plus, 0.4, label="theta_max+")
-    for xi, v in zip(x, minus):
+    for xi, v in zip(x, minus, strict=True):
         ax.text(xi - 0.2, v + 1, f"{v:.1f}", ha="center", fontsize=8)
     ax.set_xticks(x, names)
     ax.set_ylabel("extreme tip angle (deg)")
@@ -206,7 +209,7 @@ def plot_accuracy_cost(rows: list[dict[str, float | str]], path: str | Path) -> 
         t = [float(r["time_ms"]) for r in sel]
         e = [max(float(r["error_deg"]), 1e-12) for r in sel]
         ax.loglog(t, e, "o-", label=disc)
-        for r, ti, ei in zip(sel, t, e):
+        for r, ti, ei in zip(sel, t, e, strict=True):
             ax.annotate(
                 f"n={r['n']}", (ti, ei), fontsize=7, textcoords="offset points", xytext=(3, 3)
             )

@@ -1,5 +1,6 @@
-"""Smoke tests of the set-up: ROS 2 on loopback, amscr_msgs, console scripts, and a core
-that does not need ROS.
+"""Smoke tests of the set-up.
+
+ROS 2 on loopback, amscr_msgs, console scripts, and a core that does not need ROS.
 """
 
 from __future__ import annotations

@@ -1,6 +1,7 @@
-"""The import direction of architecture.md, checked on the source (every import, also
-the ones inside functions): nodes and the command line on top; rig and bags in the
-middle; model and vision at the ground; nothing outside nodes/ imports rclpy.
+"""The import direction of architecture.md, checked on the source.
+
+Every import, also the ones inside functions: nodes and the command line on top; rig and
+bags in the middle; model and vision at the ground; nothing outside nodes/ imports rclpy.
 """
 
 from __future__ import annotations

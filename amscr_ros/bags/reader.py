@@ -447,9 +447,10 @@ class _Scan:
         self.chunks = 0
 
     def batches(self) -> Iterator[list[Any]]:
-        """Yield the messages of each complete chunk (sorted by log time), or each top-level
-        message, from the start of the file up to the first damaged record (then stop and
-        keep the reason in :attr:`error`).
+        """Yield the messages from the start of the file up to the first damaged record.
+
+        Each complete chunk's messages come sorted by log time, then each top-level message;
+        at a damaged record the generator stops and keeps the reason in :attr:`error`.
         """
         from mcap.records import Channel, Chunk, Footer, Message, Schema
         from mcap.stream_reader import StreamReader, breakup_chunk

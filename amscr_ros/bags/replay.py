@@ -528,15 +528,16 @@ def compare(
         ROW_TRUTH: np.array(run.true),
         ROW_MEASUREMENT: np.array(run.measured),
     }
-    for reference, row in (
+    # the first series with a value is the reference; the measurement if none has one
+    candidates = (
         ("measurement", ROW_MEASUREMENT),
         ("truth", ROW_TRUTH),
         ("prediction", ROW_PREDICTION),
-    ):
-        if np.isfinite(series[row]).any():
-            break
-    else:
-        reference, row = "measurement", ROW_MEASUREMENT
+    )
+    reference, row = next(
+        ((name, r) for name, r in candidates if np.isfinite(series[r]).any()),
+        ("measurement", ROW_MEASUREMENT),
+    )
     ref = series[row]
     phi = np.array(run.field_direction)
 
@@ -765,7 +766,7 @@ def plot_hysteresis(
             label="snap" if n == 0 else None,
             zorder=4,
         )
-    for k, name in zip(comparison.posture_index, comparison.postures):
+    for k, name in zip(comparison.posture_index, comparison.postures, strict=True):
         if k >= 0 and np.isfinite(ref[k]):
             ax.annotate(
                 name.replace("theta_", "θ"),

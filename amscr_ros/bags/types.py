@@ -645,7 +645,7 @@ def make_line_strip_marker(
         raise InputError(f"x_m and y_m must have the same length, got {xs.size} and {ys.size}")
     points = [
         make_message("geometry_msgs/msg/Point", x=float(x), y=float(y), z=0.0)
-        for x, y in zip(xs, ys)
+        for x, y in zip(xs, ys, strict=True)
     ]
     r, g, b, a = (float(c) for c in rgba)
     store = get_typestore()

@@ -20,7 +20,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from contextlib import suppress
 from pathlib import Path
 from types import TracebackType
-from typing import TYPE_CHECKING, Literal, Union
+from typing import TYPE_CHECKING, Literal
 
 from amscr_ros.bags.errors import BagError, BagWriteError
 from amscr_ros.bags.topics import QOS_KINDS, QOS_RELIABLE, QOS_SENSOR_DATA, TopicSpec
@@ -40,7 +40,7 @@ COMPRESSIONS = (None, "zstd")
 # rmw's RMW_DURATION_INFINITE, as rosbag2 on Jazzy writes it in metadata.yaml
 _INFINITE = (9223372036, 854775807)
 
-TopicArg = Union[TopicSpec, Sequence[str]]
+TopicArg = TopicSpec | Sequence[str]
 
 
 def qos_profile(kind: str) -> Qos:

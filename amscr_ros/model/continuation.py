@@ -305,8 +305,8 @@ def advance(
     samples: dict[str, Array] = {}
     if record:
         keys = ("member", "t", "phi", "lam", "tip", "theta")
-        cols = list(zip(*rec))
-        samples = {k: np.concatenate(v) for k, v in zip(keys, cols)}
+        cols = list(zip(*rec, strict=True))
+        samples = {k: np.concatenate(v) for k, v in zip(keys, cols, strict=True)}
         samples["member"] = samples["member"].astype(np.int64)
     events.sort(key=lambda ev: (ev.member, ev.t))
     return AdvanceResult(theta, t, stopped, events, samples, steps)

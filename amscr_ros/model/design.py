@@ -1,5 +1,7 @@
-"""Magnetization design: the psi_tip scan and its optimum, pattern comparison,
-calibration of M (or Lambda) to a measured extreme, and the fixation mold.
+"""Magnetization design.
+
+The psi_tip scan and its optimum, pattern comparison, calibration of M (or Lambda) to a
+measured extreme, and the fixation mold.
 """
 
 from __future__ import annotations

@@ -164,8 +164,10 @@ def ramp_up(
     *,
     options: ContinuationOptions = ContinuationOptions(),
 ) -> PathResult:
-    """Straight robot, no field -> Lambda = ``lam`` at direction ``phi_rad`` (the coils
-    being switched on). The last row of the result's ``theta`` is the ramped state.
+    """Straight robot, no field -> Lambda = ``lam`` at direction ``phi_rad``.
+
+    This is the coils being switched on. The last row of the result's ``theta`` is the
+    ramped state.
     """
     lams = np.linspace(0.0, lam, RAMP_WAYPOINTS)
     return follow(
@@ -190,7 +192,7 @@ def sweep_path(phi_deg: ArrayLike, step_deg: float = 0.5) -> Array:
     step = validate_scalar("step (deg)", step_deg, low=1e-6, high=360.0)
     validate_phi("phi (deg)", np.radians(pts))
     out = [pts[:1]]
-    for a, b in zip(pts[:-1], pts[1:]):
+    for a, b in zip(pts[:-1], pts[1:], strict=True):
         k = max(1, int(np.ceil(abs(b - a) / step - 1e-9)))
         out.append(np.linspace(a, b, k + 1)[1:])
     return np.radians(np.concatenate(out))

@@ -226,7 +226,7 @@ def workspace(
             robot.weights,
             np.full(len(peaks), robot.lam),
         )
-        for (side, *_), x, y, ok in zip(peaks, px, py, good):
+        for (side, *_), x, y, ok in zip(peaks, px, py, good, strict=True):
             if ok:
                 sides[side][0], sides[side][1] = float(x), float(y)
     (pp, tp, sp, stp), (pm, tm, sm, stm) = sides

@@ -114,8 +114,9 @@ def latency_summary(samples_ns: Sequence[float]) -> dict[str, float]:
 
 
 def bench_domain_id(pid: int | None = None, environ: dict[str, str] | None = None) -> int:
-    """``$AMSCR_BENCH_ROS_DOMAIN_ID``, else ``1 + pid % 101`` moved off ``$ROS_DOMAIN_ID``
-    (so a rig running in the shell's domain does not share the benchmark's).
+    """``$AMSCR_BENCH_ROS_DOMAIN_ID``, else ``1 + pid % 101`` moved off ``$ROS_DOMAIN_ID``.
+
+    So a rig running in the shell's domain does not share the benchmark's.
     """
     env = os.environ if environ is None else environ
     chosen = env.get(DOMAIN_ENV)
@@ -167,8 +168,9 @@ def assign_latencies(
 def paced(
     rate_hz: float, count: int, action: Callable[[int], None], stop: threading.Event | None = None
 ) -> list[int]:
-    """Call ``action(k)`` for k < count on a fixed schedule (absolute deadlines, no drift;
-    late calls run at once). Returns the monotonic ns of each call.
+    """Call ``action(k)`` for k < count on a fixed schedule; return each call's monotonic ns.
+
+    The deadlines are absolute (no drift); late calls run at once.
     """
     period_ns = int(round(1e9 / rate_hz))
     t0 = time.monotonic_ns()
@@ -439,7 +441,9 @@ def _sweep(n: int) -> np.ndarray:
     """N field directions (rad) along the reference sweep 0 -> 360 -> -360 -> 0 deg."""
     from amscr_ros.model import sweep_path
 
-    span = sum(abs(b - a) for a, b in zip(REFERENCE_SWEEP_DEG[:-1], REFERENCE_SWEEP_DEG[1:]))
+    span = sum(
+        abs(b - a) for a, b in zip(REFERENCE_SWEEP_DEG[:-1], REFERENCE_SWEEP_DEG[1:], strict=True)
+    )
     phis = sweep_path(list(REFERENCE_SWEEP_DEG), span / n)[1:]
     return phis[:n] if phis.size >= n else np.resize(phis, n)
 
@@ -631,7 +635,7 @@ def _bench_predictor(b: _Bench, quick: bool) -> list[Row]:
     window = (t_end - send[0]) * 1e-9
     received = sum(1 for k in keys if k in got and got[k] <= t_end + int(SETTLE_S * 1e9))
     frac = received / n_tp
-    under_load = latency_summary([got[k] - t for k, t in zip(keys, send) if k in got])
+    under_load = latency_summary([got[k] - t for k, t in zip(keys, send, strict=True) if k in got])
     out = proc.output()
     m = re.search(r"predictor shut down: (\d+) fields", out)
     handled = f"; the node handled {int(m.group(1)) - warm - n_lat} of them" if m else ""

@@ -117,8 +117,10 @@ EXECUTOR_ENV = "AMSCR_EXECUTOR"
 
 
 def make_executor() -> Any:
-    """The executor the nodes spin in: the SingleThreadedExecutor, or with
-    ``AMSCR_EXECUTOR=events`` rclpy's experimental EventsExecutor (Jazzy). The latter costs
+    """The executor the nodes spin in.
+
+    The SingleThreadedExecutor, or with ``AMSCR_EXECUTOR=events`` rclpy's experimental
+    EventsExecutor (Jazzy). The latter costs
     about half the CPU per timer tick in isolation, but here it broke the sweep's self-exit
     and Ctrl-C handling, and a coil driver with a 1 kHz timer published nothing under it
     (100 % CPU): an opt-in for experiments, not the default.
@@ -141,8 +143,10 @@ def make_executor() -> Any:
 
 
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
-    """``main()`` the Jazzy way (ros2/demos): spin inside ``try``; catch Ctrl-C and
-    external shutdown; then ``destroy_node()`` and ``rclpy.try_shutdown()``.
+    """``main()`` the Jazzy way (ros2/demos).
+
+    Spin inside ``try``; catch Ctrl-C and external shutdown; then ``destroy_node()`` and
+    ``rclpy.try_shutdown()``.
 
     Discovery stays on the loopback interface unless the caller chose otherwise.
     A node whose configuration is invalid prints one line and exits with status 2.

@@ -139,7 +139,7 @@ def line_strip_marker(
     if out is not None and len(out.points) == pts.shape[0]:
         out.header.stamp = stamp
         out.color.r, out.color.g, out.color.b, out.color.a = (float(v) for v in rgba)
-        for point, (x, y) in zip(out.points, pts.tolist()):
+        for point, (x, y) in zip(out.points, pts.tolist(), strict=True):
             point.x, point.y = x, y
         return out
     msg = Marker()

@@ -394,8 +394,10 @@ def shape_fits(
     margin_mm: float = 1.0,
     min_gap_mm: float = 2.0,
 ) -> bool:
-    """Whether a centreline can be imaged cleanly: inside the frame, clear of the clamp
-    block and never closer to itself than ``min_gap_mm`` between the robot's edges.
+    """Whether a centreline can be imaged cleanly.
+
+    That is: inside the frame, clear of the clamp block and never closer to itself than
+    ``min_gap_mm`` between the robot's edges.
 
     Parameters
     ----------

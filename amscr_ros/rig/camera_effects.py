@@ -357,7 +357,7 @@ def distortion_coefficients(effects: object) -> NDArray[np.float64]:
     """
     found = [e for e in _effect_list(effects) if isinstance(e, LensDistortion)]
     if len(found) > 1:
-        raise CameraError("effects: at most one lens_distortion effect, got %d" % len(found))
+        raise CameraError(f"effects: at most one lens_distortion effect, got {len(found)}")
     return found[0].coefficients if found else np.zeros(5)
 
 

@@ -81,7 +81,7 @@ def bench_tracker(
         measure_tip(frames[i], spec, options=options)
 
     times, ang_err, pos_err = [], [], []
-    for img, (tip, x_mm, y_mm) in zip(frames, truths):
+    for img, (tip, x_mm, y_mm) in zip(frames, truths, strict=True):
         t0 = time.perf_counter()
         res = measure_tip(img, spec, options=options)
         times.append(time.perf_counter() - t0)

@@ -91,7 +91,7 @@ def write_synthetic_run(path: Path, *, with_truth: bool = True) -> Path:
             bag.write(topic, stamp + LATENCY_NS, msg)
 
         put(T.EXPERIMENT_EVENTS, T0_NS, M.make_experiment_event(T0_NS, 0, "toy", "start"))
-        for k, (mag, phi_deg, tip_deg) in enumerate(zip(magnitude, direction, tip)):
+        for k, (mag, phi_deg, tip_deg) in enumerate(zip(magnitude, direction, tip, strict=True)):
             t = T0_NS + k * STEP_NS
             phi = np.radians(phi_deg)
             put(T.FIELD_REQUEST, t, M.make_field_request(t, mag, phi))

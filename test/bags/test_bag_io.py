@@ -140,7 +140,7 @@ def test_rosbags_own_reader(all_topics_bag: Path) -> None:
             s.name: s.msgtype for s in T.DEFAULT_TOPICS
         }
         seen = {}
-        for conn, t_ns, raw in reader.messages():
+        for conn, _t_ns, raw in reader.messages():
             seen[conn.topic] = reader.deserialize(raw, conn.msgtype)
         assert seen[T.FIELD_APPLIED].magnitude_a_per_m == 29.9e3
         assert seen[T.EXPERIMENT_EVENTS].phase == "up"
@@ -361,8 +361,9 @@ def test_garbage_and_missing_files(tmp_path: Path) -> None:
 
 
 def test_damaged_chunk_in_the_middle(tmp_path: Path) -> None:
-    """Garbage over the third of four chunks: the index is intact, so the bag opens, and
-    reading the damaged chunk raises a BagReadError (allow_partial only covers files that
+    """Garbage over the third of four chunks: the index is intact, so the bag opens.
+
+    Reading the damaged chunk raises a BagReadError (allow_partial only covers files that
     cannot be opened).
     """
     chunked_bag(tmp_path / "d")

@@ -72,7 +72,7 @@ def fd_hessian(theta: Array, alpha: Array, mu: Array, h: float) -> Array:
     for i in range(n):
         for j in range(n):
 
-            def at(di: float, dj: float) -> Array:
+            def at(di: float, dj: float, i: int = i, j: int = j) -> Array:
                 t = theta.copy()
                 t[..., i] += di
                 t[..., j] += dj
@@ -138,8 +138,10 @@ def fold(
 def shooting_elastica(
     lam: float, phi: float, psi: Callable[[Array], Array], k0: float
 ) -> tuple[float, float]:
-    """Continuum elastica by shooting: theta'' = -lam sin(phi - theta - psi(s)), theta(0) = 0,
-    theta'(1) = 0, from the initial slope guess ``k0``. Returns (theta(1), theta'(0)).
+    """Continuum elastica by shooting; returns (theta(1), theta'(0)).
+
+    theta'' = -lam sin(phi - theta - psi(s)), theta(0) = 0, theta'(1) = 0, from the initial
+    slope guess ``k0``.
     """
 
     def end(k: float) -> tuple[float, float]:
@@ -164,8 +166,9 @@ def shooting_elastica(
 def constrained_min(
     robot: Robot, phi: float, tip: float, rng: np.random.Generator, starts: int = 4
 ) -> float:
-    """E*(phi, tip): scipy.optimize.minimize over theta_1..n-1 with theta_n = tip; the lowest of
-    several starts (straight ramp, then random perturbations).
+    """E*(phi, tip): scipy.optimize.minimize over theta_1..n-1 with theta_n = tip.
+
+    The lowest of several starts (straight ramp, then random perturbations).
     """
     n = robot.n
     mu = mu_of(robot)

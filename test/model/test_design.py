@@ -1,5 +1,7 @@
-"""Design tools: calibration to the 123 deg of model.md, the psi_tip scan and its plateau,
-pattern comparison, and the fixation mold (geometry and files).
+"""Design tools.
+
+Calibration to the 123 deg of model.md, the psi_tip scan and its plateau, pattern
+comparison, and the fixation mold (geometry and files).
 """
 
 from __future__ import annotations

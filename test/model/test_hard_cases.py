@@ -1,5 +1,7 @@
-"""Hard cases of model.md: the pitchfork at phi = pi, folds, extreme Lambda and n, phi far
-beyond +-360 deg, long sweeps.
+"""Hard cases of model.md.
+
+The pitchfork at phi = pi, folds, extreme Lambda and n, phi far beyond +-360 deg, long
+sweeps.
 """
 
 from __future__ import annotations
@@ -203,8 +205,10 @@ def test_far_unwrapped_field_directions(robot: Robot, turns: int, tol) -> None:
 
 
 def test_1e5_step_sweep_back_and_forth_has_no_drift(robot: Robot, tol) -> None:
-    """0 -> 250 -> -250 -> 250 -> 0 deg in 0.0125 deg steps (1.2e5 waypoints, 7 snaps): every
-    phi of leg 3 with phi >= 0 and all of leg 4 are on the branch of leg 1 and leg 2 there.
+    """0 -> 250 -> -250 -> 250 -> 0 deg in 0.0125 deg steps (1.2e5 waypoints, 7 snaps).
+
+    Every phi of leg 3 with phi >= 0 and all of leg 4 are on the branch of leg 1 and leg 2
+    there.
     """
     step = 0.0125
     phis = sweep_path([0, 250, -250, 250, 0], step)

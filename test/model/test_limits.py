@@ -86,7 +86,7 @@ def test_single_segment_is_analytic(discretization: str, lam: float, tol, ref) -
         assert abs(th - lam * w * np.sin(phi - th - psi)) < tol.n1_analytic * max(1.0, lam)
         assert 1.0 + lam * w * np.cos(phi - th - psi) > 0  # stable
         if lam * w < 1:
-            f = lambda t: t - lam * w * np.sin(phi - t - psi)  # noqa: E731
+            f = lambda t, phi=phi: t - lam * w * np.sin(phi - t - psi)  # noqa: E731
             assert abs(th - brentq(f, -lam - 1, lam + 1, xtol=1e-15)) < tol.n1_analytic
 
 

@@ -1,5 +1,6 @@
-"""Reduced energy maps E*(phi, theta_n) against direct constrained minimization and against the
-stable equilibria of the response.
+"""Reduced energy maps E*(phi, theta_n).
+
+Against direct constrained minimization and against the stable equilibria of the response.
 """
 
 from __future__ import annotations
@@ -35,8 +36,9 @@ def test_map_equals_direct_constrained_minimization(coarse, robot: Robot, tol, r
 
 
 def test_map_at_an_equilibrium_tip_is_its_energy(robot: Robot, tol, ref) -> None:
-    """E*(phi, tip of a stable equilibrium) = the equilibrium's energy (the inner problem is its
-    restriction), on a grid that contains that tip exactly.
+    """E*(phi, tip of a stable equilibrium) = the equilibrium's energy.
+
+    The inner problem is its restriction; the grid contains that tip exactly.
     """
     for phi in (0.7, 2.6, -1.9):
         eq = equilibrium(robot, phi)

@@ -28,7 +28,7 @@ def test_branch_follower_one_update_at_a_time_equals_respond(robot_: Robot, tol)
     np.testing.assert_allclose(follower.theta, res.theta[-1], rtol=0, atol=tol.round_off)
     assert len(res.snaps) == 4
     assert [s.kind for s in snaps] == [s.kind for s in res.events]
-    for a, b in zip(snaps, res.events):
+    for a, b in zip(snaps, res.events, strict=True):
         assert a.phi_rad == pytest.approx(b.phi_rad, abs=tol.fold_phi)
         assert a.tip_before_rad == pytest.approx(b.tip_before_rad, abs=tol.round_off)
         assert a.tip_after_rad == pytest.approx(b.tip_after_rad, abs=tol.round_off)

@@ -83,9 +83,10 @@ def test_straight_saddle_at_other_odd_multiples_of_pi(phi: float, tol, ref) -> N
 def _check_saddle_relaxation(
     discretization: str, n: int, factor: float, phi: float, tol, ref
 ) -> None:
-    """Uniform robot, field behind it, Lambda above the buckling threshold: the straight rod is a
-    saddle (an equilibrium with an indefinite Hessian); equilibrium() must leave it toward a
-    positive tip angle, the same way every time.
+    """Uniform robot, field behind it, Lambda above the buckling threshold.
+
+    The straight rod is a saddle (an equilibrium with an indefinite Hessian); equilibrium()
+    must leave it toward a positive tip angle, the same way every time.
     """
     lam_c = buckling_lambda(Robot(n=n, discretization=discretization))
     robot = ref.robot_lam(factor * lam_c, n=n, discretization=discretization)

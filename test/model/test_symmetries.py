@@ -47,7 +47,7 @@ def test_negated_pattern_mirrors_the_response(seed: int, tol) -> None:
     assert a.snaps, "the sweep must pass folds"
     np.testing.assert_allclose(b.theta, -a.theta, rtol=0, atol=tol.round_off)
     assert len(a.snaps) == len(b.snaps)
-    for sa, sb in zip(a.snaps, b.snaps):
+    for sa, sb in zip(a.snaps, b.snaps, strict=True):
         assert sb.phi_rad == pytest.approx(-sa.phi_rad, abs=tol.fold_phi, nan_ok=True)
         assert sb.tip_after_rad == pytest.approx(-sa.tip_after_rad, abs=tol.round_off)
 
@@ -62,7 +62,7 @@ def test_offset_pattern_shifts_the_response_in_field_direction(seed: int, tol) -
     b = respond(shifted, phis + c)
     np.testing.assert_allclose(b.theta, a.theta, rtol=0, atol=tol.round_off)
     assert len(a.snaps) == len(b.snaps)
-    for sa, sb in zip(a.snaps, b.snaps):
+    for sa, sb in zip(a.snaps, b.snaps, strict=True):
         assert sb.phi_rad == pytest.approx(sa.phi_rad + c, abs=tol.fold_phi, nan_ok=True)
 
 

@@ -5,6 +5,7 @@ No test asserts a time: the numbers depend on the machine and its load.
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import threading
@@ -88,7 +89,7 @@ def test_paced_calls_in_order_and_stops() -> None:
     seen: list[int] = []
     times = bench.paced(2000.0, 20, seen.append)
     assert seen == list(range(20)) and len(times) == 20
-    assert all(b >= a for a, b in zip(times, times[1:]))
+    assert all(b >= a for a, b in itertools.pairwise(times))
     stop = threading.Event()
     stop.set()
     assert bench.paced(1000.0, 5, seen.append, stop) == []

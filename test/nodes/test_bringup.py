@@ -1,5 +1,6 @@
-"""`amscr rig`: the whole graph as separate processes on loopback, a tiny experiment,
-the bag recorded and compared (the README's main job, shortened).
+"""`amscr rig`: the whole graph as separate processes on loopback.
+
+A tiny experiment, the bag recorded and compared (the README's main job, shortened).
 """
 
 from __future__ import annotations

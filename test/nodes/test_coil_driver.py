@@ -87,7 +87,7 @@ def test_currents_equal_k_inverse_h(graph) -> None:
         )
         # unwrapped near the request: 400 deg stays 400 deg (a wrapped 40 deg would never match)
         applied = graph.wait_for(
-            lambda: (
+            lambda phi=phi: (
                 (m := graph.probe.last(topics.FIELD_APPLIED))
                 and abs(m.direction_rad - phi) < 1e-6
                 and m
@@ -120,11 +120,10 @@ def test_no_input_commands_more_than_the_limit(graph) -> None:
         (1e308, -math.inf),
         (math.nan, math.nan),
     ]
-    for i, (mag, phi) in enumerate(
-        bad
-    ):  # one at a time: a burst could overflow the queue (depth 10)
+    # one at a time: a burst could overflow the queue (depth 10)
+    for i, (mag, phi) in enumerate(bad):
         request(graph, mag, phi)
-        graph.wait_for(lambda: node._rejected == i + 1, what=f"rejection of ({mag}, {phi})")
+        graph.wait_for(lambda i=i: node._rejected == i + 1, what=f"rejection of ({mag}, {phi})")
     request(graph, 50_000.0, 0.0)  # the largest valid request: exactly 20 A on one coil
     wait_currents(graph, K_INV @ in_plane_field(50_000.0, 0.0))
     msgs = graph.probe.got(topics.COIL_CURRENTS)

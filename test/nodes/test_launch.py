@@ -93,7 +93,7 @@ def test_launch_description_structure(monkeypatch: pytest.MonkeyPatch) -> None:
 
     declared = {
         e.args[0]: e.kwargs["default_value"]
-        for e, kind in zip(entities, kinds)
+        for e, kind in zip(entities, kinds, strict=True)
         if kind == "DeclareLaunchArgument"
     }
     assert declared == ARGUMENTS

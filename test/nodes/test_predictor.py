@@ -29,8 +29,10 @@ TIP_TOL_RAD = 1e-9
 
 
 def history() -> tuple[np.ndarray, np.ndarray]:
-    """Directions (rad) and magnitudes (A/m): ramp up at 0 deg, +240 -> -240 -> 0 deg (four snaps), then
-    a few fields at other magnitudes (the live continuation instead of the table).
+    """Directions (rad) and magnitudes (A/m) of the fields sent.
+
+    Ramp up at 0 deg, +240 -> -240 -> 0 deg (four snaps), then a few fields at other
+    magnitudes (the live continuation instead of the table).
     """
     deg = np.concatenate(
         [np.arange(0, 241, 5), np.arange(235, -241, -5), np.arange(-235, 1, 5), [10, 20, 30, 30]]
@@ -91,13 +93,12 @@ def test_postures_follow_respond_with_snaps_and_marker(graph) -> None:
     node, postures, pub = start(graph)
     phis, mags = history()
     sent = []
-    for k, (phi, mag) in enumerate(zip(phis, mags)):
+    for k, (phi, mag) in enumerate(zip(phis, mags, strict=True)):
         t = time.perf_counter()
         pub.publish(field_state(graph, float(mag), float(phi)))
         sent.append(t)
-        graph.wait_for(
-            lambda: len(postures) > k, what=f"posture {k}"
-        )  # one field in flight: none dropped
+        # one field in flight: none dropped
+        graph.wait_for(lambda k=k: len(postures) > k, what=f"posture {k}")
     got = [msg for _, msg in postures.items]
     assert len(got) == phis.size
 

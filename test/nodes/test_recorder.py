@@ -114,7 +114,8 @@ class Publishers:
                 before = node.counts()[topic]
                 self.publish(topic, k)
                 self.graph.wait_for(
-                    lambda: node.counts()[topic] > before, what=f"{topic} message {k} recorded"
+                    lambda topic=topic, before=before: node.counts()[topic] > before,
+                    what=f"{topic} message {k} recorded",
                 )
 
 

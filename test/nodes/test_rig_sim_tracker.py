@@ -77,7 +77,7 @@ def test_tracker_follows_the_true_tip_through_a_sweep(graph) -> None:
         pub.publish(currents_msg(probe.node, phi))
         # the first true posture at the new field, then the first frame rendered after it
         posture = graph.wait_for(
-            lambda: next(
+            lambda phi=phi: next(
                 (
                     p
                     for p in probe.got(topics.TRUE_POSTURE)
@@ -89,7 +89,9 @@ def test_tracker_follows_the_true_tip_through_a_sweep(graph) -> None:
             what=f"true posture at {deg} deg",
         )
         meas = graph.wait_for(
-            lambda: next((m for m in probe.got(topics.TRACKER_TIP) if ns(m) > ns(posture)), None),
+            lambda posture=posture: next(
+                (m for m in probe.got(topics.TRACKER_TIP) if ns(m) > ns(posture)), None
+            ),
             what=f"tip measured after the posture at {deg} deg",
         )
         assert meas.valid, meas.reason

@@ -109,7 +109,7 @@ def test_requests_follow_the_plan_events_in_order_and_the_recording(
         + [ExperimentEvent.KIND_PHASE] * len(plan)
         + [ExperimentEvent.KIND_END]
     )
-    for ev, seg in zip(events[1:-1], plan):
+    for ev, seg in zip(events[1:-1], plan, strict=True):
         assert (ev.phase, ev.step_index, ev.repeat_index) == (
             seg.phase,
             seg.step_index,

@@ -138,7 +138,7 @@ def test_field_nonuniformity_changes_only_the_weights(robot) -> None:
     ideal = drive(RobotPlant(robot), phis)
     states = drive(plant, phis)
     # a stronger field toward the tip bends the robot further toward the field; |H| reported at the clamp
-    assert all(abs(s.tip_rad) > abs(i.tip_rad) for s, i in zip(states[1:], ideal[1:]))
+    assert all(abs(s.tip_rad) > abs(i.tip_rad) for s, i in zip(states[1:], ideal[1:], strict=True))
     assert states[-1].magnitude == pytest.approx(FIELD)
     zero = drive(
         RobotPlant(robot, scene=scene_with(FieldNonuniformity(gradient_per_mm=0.0))), phis
