@@ -204,11 +204,13 @@ def cmd_workspace(args: argparse.Namespace) -> dict[str, Any]:
                 "no snap within the limit"
                 if d[f"snap_{side}_phi_deg"] is None
                 else (
-                    f"snaps at phi = {d[f'snap_{side}_phi_deg']:.4f} deg with tip {d[f'snap_{side}_tip_deg']:.3f} deg"
+                    f"snaps at phi = {d[f'snap_{side}_phi_deg']:.4f} deg "
+                    f"with tip {d[f'snap_{side}_tip_deg']:.3f} deg"
                 )
             )
             print(
-                f"  theta_max{'+' if side == 'plus' else '-'}         : {d[f'max_{side}_deg']:8.3f} deg ({snap})"
+                f"  theta_max{'+' if side == 'plus' else '-'}         : "
+                f"{d[f'max_{side}_deg']:8.3f} deg ({snap})"
             )
         print(f"  usable workspace    : +-{d['usable_deg']:.3f} deg")
     return out
@@ -229,7 +231,8 @@ def cmd_calibrate(args: argparse.Namespace) -> dict[str, Any]:
     if not args.json:
         print(
             f"Lambda = {cal.lam:.10g}, M = {cal.magnetization_a_per_m:.8g} A/m at |H| = "
-            f"{robot.params.field_a_per_m:g} A/m (theta_max+ = {np.degrees(cal.achieved_rad):.6f} deg)"
+            f"{robot.params.field_a_per_m:g} A/m "
+            f"(theta_max+ = {np.degrees(cal.achieved_rad):.6f} deg)"
         )
     return out
 
@@ -294,7 +297,8 @@ def cmd_response(args: argparse.Namespace) -> dict[str, Any]:
         for s in res.snaps:
             d = s.as_dict()
             print(
-                f"  snap at phi = {d['phi_deg']:9.4f} deg: tip {d['tip_before_deg']:8.3f} -> {d['tip_after_deg']:8.3f} deg"
+                f"  snap at phi = {d['phi_deg']:9.4f} deg: "
+                f"tip {d['tip_before_deg']:8.3f} -> {d['tip_after_deg']:8.3f} deg"
             )
         if not res.snaps:
             print("  no snaps")
@@ -353,8 +357,8 @@ def cmd_map(args: argparse.Namespace) -> dict[str, Any]:
     }
     if not args.json:
         print(
-            f"{robot.describe()}\n  map {tips.size} x {phis.size} in {dt:.2f} s; {mp.size} stable minima; "
-            f"snaps of the 0 -> +360 -> -360 -> 0 sweep: "
+            f"{robot.describe()}\n  map {tips.size} x {phis.size} in {dt:.2f} s; "
+            f"{mp.size} stable minima; snaps of the 0 -> +360 -> -360 -> 0 sweep: "
             + ", ".join(f"{s.as_dict()['phi_deg']:.2f}" for s in res.snaps)
             + " deg"
         )
@@ -426,7 +430,8 @@ def cmd_design(args: argparse.Namespace) -> dict[str, Any]:
     if not args.json:
         print(f"{pattern} pattern, {tips.size} psi_tip values in {dt:.2f} s")
         print(
-            f"  optimum psi_tip = {out['optimal_tip_deg']:.1f} deg: theta_max- = {out['optimal_max_minus_deg']:.3f} deg "
+            f"  optimum psi_tip = {out['optimal_tip_deg']:.1f} deg: "
+            f"theta_max- = {out['optimal_max_minus_deg']:.3f} deg "
             f"(conventional {out['conventional_max_minus_deg']:.3f} deg)"
         )
         print(f"  plateau (within 0.1 deg): {plateau[0]:.1f} .. {plateau[1]:.1f} deg")
@@ -434,7 +439,8 @@ def cmd_design(args: argparse.Namespace) -> dict[str, Any]:
         for k, v in comparison.items():
             d = v.as_dict()
             print(
-                f"    {k:12s} theta_max- = {d['max_minus_deg']:8.3f}  theta_max+ = {d['max_plus_deg']:8.3f} deg"
+                f"    {k:12s} theta_max- = {d['max_minus_deg']:8.3f}  "
+                f"theta_max+ = {d['max_plus_deg']:8.3f} deg"
             )
         for f in out.get("files", []) + ([out["report"]] if "report" in out else []):
             print(f"  wrote {f}")
@@ -447,7 +453,8 @@ def cmd_mold(args: argparse.Namespace) -> dict[str, Any]:
     robot = robot_from_args(args)
     if robot.pattern.name == "uniform":
         raise CliError(
-            "mold needs a non-uniform pattern (--pattern NAME --tip-deg DEG); a uniform sample needs no mold"
+            "mold needs a non-uniform pattern (--pattern NAME --tip-deg DEG); "
+            "a uniform sample needs no mold"
         )
     m = mold(robot, span=args.span, points=args.points)
     folder = _out_dir(args.out, "out/mold")
@@ -643,8 +650,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if os.environ.get("AMSCR_DEBUG"):
             raise
         print(
-            f"amscr: internal error: {type(err).__name__}: {err} (set AMSCR_DEBUG=1 for the traceback; "
-            "please report it)",
+            f"amscr: internal error: {type(err).__name__}: {err} "
+            "(set AMSCR_DEBUG=1 for the traceback; please report it)",
             file=sys.stderr,
         )
         return EXIT_INTERNAL

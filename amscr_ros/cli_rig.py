@@ -209,8 +209,8 @@ def run_rig(
             for node, proc in procs.items():
                 if node != "sweep" and proc.poll() is not None:
                     raise RigError(
-                        f"node {node} stopped with status {proc.returncode} during the experiment; "
-                        f"see {logs / (node + '.log')}"
+                        f"node {node} stopped with status {proc.returncode} "
+                        f"during the experiment; see {logs / (node + '.log')}"
                     )
             elapsed = time.monotonic() - t_start
             if elapsed > budget:

@@ -79,8 +79,8 @@ def design_report(
     add(f"Robot: {base.describe()}.\n")
     add("## Workspace on the branch that starts at phi = 0\n")
     add(
-        "| robot | pattern | tip at phi=0 (deg) | theta_max+ (deg) | theta_max- (deg) | snap+ phi / tip (deg) "
-        "| snap- phi / tip (deg) | usable (deg) |"
+        "| robot | pattern | tip at phi=0 (deg) | theta_max+ (deg) | theta_max- (deg) "
+        "| snap+ phi / tip (deg) | snap- phi / tip (deg) | usable (deg) |"
     )
     add("|---|---|---|---|---|---|---|---|")
     ws_of: dict[str, Workspace] = {}
@@ -88,9 +88,10 @@ def design_report(
         ws = conventional if key == "conventional" else workspace(r)
         ws_of[key] = ws
         add(
-            f"| {key} | {r.pattern.describe()} | {_deg(ws.tip_at_zero)} | {_deg(ws.max_plus)} | {_deg(ws.max_minus)} "
-            f"| {_deg(ws.snap_plus_phi)} / {_deg(ws.snap_plus_tip)} | {_deg(ws.snap_minus_phi)} / "
-            f"{_deg(ws.snap_minus_tip)} | +-{_deg(ws.usable)} |"
+            f"| {key} | {r.pattern.describe()} | {_deg(ws.tip_at_zero)} "
+            f"| {_deg(ws.max_plus)} | {_deg(ws.max_minus)} "
+            f"| {_deg(ws.snap_plus_phi)} / {_deg(ws.snap_plus_tip)} "
+            f"| {_deg(ws.snap_minus_phi)} / {_deg(ws.snap_minus_tip)} | +-{_deg(ws.usable)} |"
         )
     gain = abs(ws_of["optimal"].max_minus) - abs(ws_of["conventional"].max_minus)
     add(
@@ -122,9 +123,11 @@ def design_report(
 
     add(f"## Energy maps ({map_step_deg:g} deg grid over +-360 deg)\n")
     add(
-        f"The inner minimization (tip angle held) is strictly convex for Lambda < 4 n^2 sin^2(pi/2n) = "
-        f"{convexity_limit(base.n):.3f}; here Lambda = {base.lam:.3f}, so each map point is the unique inner "
-        "minimum. White dots: local minima of E*(phi, .) (stable postures); red: the sweep; orange arrows: snaps.\n"
+        "The inner minimization (tip angle held) is strictly convex for "
+        f"Lambda < 4 n^2 sin^2(pi/2n) = {convexity_limit(base.n):.3f}; "
+        f"here Lambda = {base.lam:.3f}, so each map point is the unique inner minimum. "
+        "White dots: local minima of E*(phi, .) (stable postures); red: the sweep; "
+        "orange arrows: snaps.\n"
     )
     grid = grid_deg(-360.0, 360.0, map_step_deg, "report map")
     for key, r in robots.items():
@@ -172,7 +175,8 @@ def design_report(
     svg = m.write_svg(folder / "mold_optimal.svg")
     png = plots.plot_mold(m, folder / "mold_optimal.png", title=optimal.pattern.describe())
     add(
-        f"Groove centreline `{csv.name}` (CSV, mm) and outline `{svg.name}` (SVG, mm, for 3D printing); "
+        f"Groove centreline `{csv.name}` (CSV, mm) and outline `{svg.name}` "
+        "(SVG, mm, for 3D printing); "
         f"the pattern spans the free {base.params.free_length_m * 1e3:g} mm after a straight "
         f"{base.params.clamped_length_m * 1e3:g} mm lead-in for the clamped part.\n"
     )

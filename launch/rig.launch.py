@@ -1,7 +1,8 @@
-"""The whole simulated rig and one scripted experiment, recorded (ROS 2 Jazzy).
+r"""The whole simulated rig and one scripted experiment, recorded (ROS 2 Jazzy).
 
     ros2 launch amscr_ros rig.launch.py
-    ros2 launch amscr_ros rig.launch.py experiment:=short_sweep scene:=noisy_coils bag_dir:=/data/bags
+    ros2 launch amscr_ros rig.launch.py experiment:=short_sweep scene:=noisy_coils \
+        bag_dir:=/data/bags
     ros2 launch amscr_ros rig.launch.py record:=false
 
 Starts coil_driver, rig_sim, tracker, predictor, recorder (only with ``record:=true``)

@@ -92,7 +92,8 @@ def test_core_imports_without_rclpy(module: str) -> None:
         "import sys\n"
         "sys.modules['rclpy'] = None  # any `import rclpy` now raises ImportError\n"
         f"import {module}\n"
-        "loaded = sorted(m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rosidl_runtime_py'))\n"
+        "ros = ('rclpy', 'rosidl_runtime_py')\n"
+        "loaded = sorted(m for m in sys.modules if m.split('.')[0] in ros)\n"
         "assert loaded == ['rclpy'], loaded\n"
     )
     result = subprocess.run(

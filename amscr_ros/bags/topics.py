@@ -5,21 +5,21 @@ constants from here (it imports nothing but the standard library, so a node does
 in rosbags or mcap by importing it), and the recorder and the offline tools use
 :data:`DEFAULT_TOPICS` as the list of topics recorded by default.
 
-=====================  ===================================  ===========  =================
-constant               topic                                QoS kind     message type
-=====================  ===================================  ===========  =================
-FIELD_REQUEST          ``/field/request``                   reliable     amscr_msgs/FieldRequest
-FIELD_APPLIED          ``/field/applied``                   reliable     amscr_msgs/FieldState
-COIL_CURRENTS          ``/coils/currents``                  reliable     amscr_msgs/CoilCurrents
-TRUE_POSTURE           ``/rig/true_posture``                reliable     amscr_msgs/Posture
-CAMERA_IMAGE           ``/camera/image_raw``                sensor_data  sensor_msgs/Image
-CAMERA_INFO            ``/camera/camera_info``              sensor_data  sensor_msgs/CameraInfo
-TRACKER_TIP            ``/tracker/tip``                     reliable     amscr_msgs/TipMeasurement
-PREDICTED_POSTURE      ``/predictor/posture``               reliable     amscr_msgs/Posture
-PREDICTOR_MARKER       ``/predictor/marker``                reliable     visualization_msgs/Marker
-EXPERIMENT_EVENTS      ``/experiment/events``               reliable     amscr_msgs/ExperimentEvent
-DIAGNOSTICS            ``/diagnostics``                     reliable     diagnostic_msgs/DiagnosticArray
-=====================  ===================================  ===========  =================
+=====================  =========================  ===========  ===============================
+constant               topic                      QoS kind     message type
+=====================  =========================  ===========  ===============================
+FIELD_REQUEST          ``/field/request``         reliable     amscr_msgs/FieldRequest
+FIELD_APPLIED          ``/field/applied``         reliable     amscr_msgs/FieldState
+COIL_CURRENTS          ``/coils/currents``        reliable     amscr_msgs/CoilCurrents
+TRUE_POSTURE           ``/rig/true_posture``      reliable     amscr_msgs/Posture
+CAMERA_IMAGE           ``/camera/image_raw``      sensor_data  sensor_msgs/Image
+CAMERA_INFO            ``/camera/camera_info``    sensor_data  sensor_msgs/CameraInfo
+TRACKER_TIP            ``/tracker/tip``           reliable     amscr_msgs/TipMeasurement
+PREDICTED_POSTURE      ``/predictor/posture``     reliable     amscr_msgs/Posture
+PREDICTOR_MARKER       ``/predictor/marker``      reliable     visualization_msgs/Marker
+EXPERIMENT_EVENTS      ``/experiment/events``     reliable     amscr_msgs/ExperimentEvent
+DIAGNOSTICS            ``/diagnostics``           reliable     diagnostic_msgs/DiagnosticArray
+=====================  =========================  ===========  ===============================
 
 QoS kinds (rig.md: images use the sensor-data QoS, commands and states are reliable):
 

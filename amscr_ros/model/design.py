@@ -146,8 +146,9 @@ def calibrate(
     f_lo, f_hi = extreme(lo) - target, extreme(hi) - target
     if f_lo * f_hi > 0:
         raise ModelInputError(
-            f"target tip angle {np.degrees(target):.4g} deg is outside the range reached for Lambda in "
-            f"[{lo:g}, {hi:g}] ({np.degrees(f_lo + target):.4g} .. {np.degrees(f_hi + target):.4g} deg)"
+            f"target tip angle {np.degrees(target):.4g} deg is outside the range reached "
+            f"for Lambda in [{lo:g}, {hi:g}] "
+            f"({np.degrees(f_lo + target):.4g} .. {np.degrees(f_hi + target):.4g} deg)"
         )
     lam = brentq(lambda x: extreme(x) - target, lo, hi, xtol=xtol)
     fitted = robot.with_(params=robot.params.with_lambda(lam))
@@ -214,10 +215,14 @@ class Mold:
         svg = (
             f'<svg xmlns="http://www.w3.org/2000/svg" width="{w:.4f}mm" height="{h:.4f}mm" '
             f'viewBox="0 0 {w:.4f} {h:.4f}">\n'
-            f"  <title>amscr_ros fixation mold groove ({self.arc_length_mm[-1]:.3g} mm sample)</title>\n"
-            f'  <rect id="block" x="0" y="0" width="{w:.4f}" height="{h:.4f}" fill="none" stroke="black" stroke-width="0.1"/>\n'
-            f'  <polygon id="groove" points="{pts(ring)}" fill="none" stroke="red" stroke-width="0.05"/>\n'
-            f'  <polyline id="centreline" points="{pts(centre)}" fill="none" stroke="blue" stroke-width="0.03" stroke-dasharray="0.3,0.2"/>\n'
+            "  <title>amscr_ros fixation mold groove "
+            f"({self.arc_length_mm[-1]:.3g} mm sample)</title>\n"
+            f'  <rect id="block" x="0" y="0" width="{w:.4f}" height="{h:.4f}" '
+            'fill="none" stroke="black" stroke-width="0.1"/>\n'
+            f'  <polygon id="groove" points="{pts(ring)}" '
+            'fill="none" stroke="red" stroke-width="0.05"/>\n'
+            f'  <polyline id="centreline" points="{pts(centre)}" '
+            'fill="none" stroke="blue" stroke-width="0.03" stroke-dasharray="0.3,0.2"/>\n'
             "</svg>\n"
         )
         path.write_text(svg)

@@ -70,7 +70,8 @@ class Pattern:
             vals = validate_finite("custom pattern samples (rad)", self.samples_rad)
             if vals.ndim != 1 or vals.size < 2:
                 raise ModelInputError(
-                    f"custom pattern samples (rad) must be a list of at least 2 numbers, got {vals.size}"
+                    "custom pattern samples (rad) must be a list of at least 2 numbers, "
+                    f"got {vals.size}"
                 )
             object.__setattr__(self, "samples_rad", tuple(float(v) for v in vals))
         elif self.samples_rad:

@@ -470,7 +470,10 @@ def _image_messages(count: int = 30) -> list[Any]:
 def _one_at_a_time(
     pub: Any, rec: _Receipts, stamps: _Stamps, phis: Sequence[float], timeout_s: float = 1.0
 ) -> tuple[dict[str, float], int]:
-    """FieldStates one at a time, each after the reply to the previous; (latency summary, timeouts)."""
+    """FieldStates one at a time, each after the reply to the previous.
+
+    Returns (latency summary, timeouts).
+    """
     sent: list[tuple[int, int]] = []
     timeouts = 0
     for phi in phis:
@@ -517,7 +520,9 @@ from amscr_ros.nodes.common import qos_for
 
 rclpy.init(args=sys.argv)
 node = Node("bench_echo")
-posture = node.create_publisher(Posture, topics.PREDICTED_POSTURE, qos_for(topics.PREDICTED_POSTURE))
+posture = node.create_publisher(
+    Posture, topics.PREDICTED_POSTURE, qos_for(topics.PREDICTED_POSTURE)
+)
 tip = node.create_publisher(TipMeasurement, topics.TRACKER_TIP, qos_for(topics.TRACKER_TIP))
 
 def on_field(msg):
@@ -572,9 +577,10 @@ def _bench_floor(b: _Bench, quick: bool) -> list[Row]:
     return [
         row(
             "loopback floor: echo node (header copy, rclpy.spin) round trip, median",
-            f"FieldState -> Posture {_ms(lat['median_ms'])} (p95 {_ms(lat['p95_ms'])}, N = {lat['n']}); "
-            f"640x480 Image -> TipMeasurement {_ms(lat_img['median_ms'])} (p95 {_ms(lat_img['p95_ms'])}, "
-            f"{lat_img['n']} of {n_frames})",
+            f"FieldState -> Posture {_ms(lat['median_ms'])} "
+            f"(p95 {_ms(lat['p95_ms'])}, N = {lat['n']}); "
+            f"640x480 Image -> TipMeasurement {_ms(lat_img['median_ms'])} "
+            f"(p95 {_ms(lat_img['p95_ms'])}, {lat_img['n']} of {n_frames})",
         )
     ]
 
@@ -642,9 +648,12 @@ def _bench_predictor(b: _Bench, quick: bool) -> list[Row]:
     rows.append(
         row(
             f"predictor throughput, fields at 1 kHz for {window_s:g} s",
-            f"{received / window:.0f} postures/s, {_pct(1 - frac)} lost (sent {n_tp} at {_rate(send):.0f} Hz{handled}; "
-            f"latency median {_ms(under_load['median_ms'])}, p95 {_ms(under_load['p95_ms'])}; CPU: node "
-            f"{_pct((cpu1 - cpu0) / (window + SETTLE_S))}, measuring process {_pct((own1 - own0) / (window + SETTLE_S))}"
+            f"{received / window:.0f} postures/s, {_pct(1 - frac)} lost "
+            f"(sent {n_tp} at {_rate(send):.0f} Hz{handled}; "
+            f"latency median {_ms(under_load['median_ms'])}, "
+            f"p95 {_ms(under_load['p95_ms'])}; "
+            f"CPU: node {_pct((cpu1 - cpu0) / (window + SETTLE_S))}, "
+            f"measuring process {_pct((own1 - own0) / (window + SETTLE_S))}"
             " of a core)",
             ">= 99 % of 1 kHz within window + 0.5 s",
             frac >= 0.99 and _rate(send) >= 990.0,
@@ -719,7 +728,8 @@ def _bench_coil_driver(b: _Bench, quick: bool) -> list[Row]:
     individually = len({j for _, j in decoded if 0 <= j < n}) / n
     return [
         row(
-            "coil driver latency request -> /coils/currents reflecting it, median (requests at 1 kHz, rate_hz 1000)",
+            "coil driver latency request -> /coils/currents reflecting it, median "
+            "(requests at 1 kHz, rate_hz 1000)",
             _ms(lat["median_ms"]),
             "<= 2 ms at 1 kHz",
             lat["median_ms"] <= 2.0 and unreflected == 0,
@@ -731,8 +741,9 @@ def _bench_coil_driver(b: _Bench, quick: bool) -> list[Row]:
         ),
         row(
             f"coil driver keeps up (requests at {_rate(send):.0f} Hz for {window_s:g} s)",
-            f"/coils/currents at {currents_rate:.0f} Hz; {_pct(individually)} of the requests appear in some "
-            f"currents message (the others were superseded within one step); node CPU "
+            f"/coils/currents at {currents_rate:.0f} Hz; "
+            f"{_pct(individually)} of the requests appear in some "
+            "currents message (the others were superseded within one step); node CPU "
             f"{_pct((cpu1 - cpu0) / (window_s + SETTLE_S))} of a core",
             "currents >= 99 % of 1 kHz",
             currents_rate >= 990.0,
@@ -774,14 +785,17 @@ def _bench_tracker(b: _Bench, quick: bool) -> list[Row]:
     )  # alone: nothing else of the benchmark runs now
     return [
         row(
-            f"tracker measure_tip per 640x480 frame, median (bench_tracker, {tb['n_frames']} frames)",
-            f"{_ms(tb['median_ms'])} (p95 {_ms(tb['p95_ms'])}; {_pct(tb['valid_fraction'])} valid)",
+            "tracker measure_tip per 640x480 frame, median "
+            f"(bench_tracker, {tb['n_frames']} frames)",
+            f"{_ms(tb['median_ms'])} "
+            f"(p95 {_ms(tb['p95_ms'])}; {_pct(tb['valid_fraction'])} valid)",
             "<= 5 ms per frame",
             tb["median_ms"] <= 5.0,
         ),
         row(
             f"tracker node frame -> /tracker/tip, median (640x480 mono8 at 30 fps, {n} frames)",
-            f"{_ms(lat['median_ms'])} (p95 {_ms(lat['p95_ms'])}; {lat['n']} of {n} tips, {valid} valid; "
+            f"{_ms(lat['median_ms'])} "
+            f"(p95 {_ms(lat['p95_ms'])}; {lat['n']} of {n} tips, {valid} valid; "
             f"node CPU {_pct(node_cpu)} of a core)",
             "<= 5 ms per frame",
             lat["median_ms"] <= 5.0 and lat["n"] == n,
@@ -914,7 +928,8 @@ def _bench_recorder(b: _Bench, quick: bool, compression: str) -> list[Row]:
             row(
                 f"{label}: throughput",
                 f"{in_bytes / elapsed / 1e6:.1f} MB/s in, {disk / elapsed / 1e6:.2f} MB/s to disk "
-                f"(bag {disk / 1e6:.1f} MB); node CPU {_pct((cpu1 - cpu0) / (elapsed + SETTLE_S))} of a core",
+                f"(bag {disk / 1e6:.1f} MB); "
+                f"node CPU {_pct((cpu1 - cpu0) / (elapsed + SETTLE_S))} of a core",
             ),
         ]
     finally:

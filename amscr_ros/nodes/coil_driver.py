@@ -197,7 +197,8 @@ class CoilDriverNode(Node):
         if auto_enable:
             self.driver.enable()
         self.get_logger().info(
-            f"coil driver on backend {backend_name!r} (scene {scene_name!r}), {rate:g} Hz, limit {limit:g} A, "
+            f"coil driver on backend {backend_name!r} (scene {scene_name!r}), {rate:g} Hz, "
+            f"limit {limit:g} A, "
             f"{'enabled' if auto_enable else 'disabled (call ~/enable)'}"
         )
 
@@ -235,8 +236,10 @@ class CoilDriverNode(Node):
                 self._direction_ref = phi
                 if bool(limited.saturated):
                     self.get_logger().warning(
-                        f"field request {mag:g} A/m at {math.degrees(phi):.1f} deg needs more than "
-                        f"{self.driver.config.current_limit_a:g} A: scaled by {float(limited.scale):.3f} "
+                        f"field request {mag:g} A/m at {math.degrees(phi):.1f} deg "
+                        "needs more than "
+                        f"{self.driver.config.current_limit_a:g} A: "
+                        f"scaled by {float(limited.scale):.3f} "
                         "(direction kept)",
                         throttle_duration_sec=1.0,
                     )

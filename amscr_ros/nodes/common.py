@@ -178,10 +178,11 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
 
 
 def camera_parameters(node: Node, *, robot_width_mm: float = 1.0, fps: float = 30.0) -> Any:
-    """Declare the read-only camera parameters (defaults of :data:`~amscr_ros.rig.camera.DEFAULT_CAMERA`).
+    """Declare the read-only camera parameters.
 
-    Shared by rig_sim and the tracker so that both describe the camera with the same
-    names and defaults. Returns the validated :class:`CameraSpec` (CameraError if not).
+    Their defaults are those of :data:`~amscr_ros.rig.camera.DEFAULT_CAMERA`. Shared by
+    rig_sim and the tracker so that both describe the camera with the same names and
+    defaults. Returns the validated :class:`CameraSpec` (CameraError if not).
     """
     from amscr_ros.rig.camera import DEFAULT_CAMERA, CameraSpec
 

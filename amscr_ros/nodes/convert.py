@@ -181,7 +181,10 @@ _IMAGE_CHANNELS = {
     "rgba8": 4,
     "8UC4": 4,
 }
-"""8-bit encodings the tracker can read, with their channel counts (sensor_msgs/image_encodings)."""
+"""8-bit encodings the tracker can read, with their channel counts.
+
+Names as in sensor_msgs/image_encodings.
+"""
 
 
 def image_mono8(image: NDArray[np.uint8], stamp: Time, frame_id: str = "camera") -> Any:

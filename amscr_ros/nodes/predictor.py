@@ -109,11 +109,13 @@ class PredictorNode(Node):
             self,
             "field_topic",
             topics.FIELD_APPLIED,
-            f"field to follow: {topics.FIELD_APPLIED} (FieldState) or {topics.FIELD_REQUEST} (FieldRequest)",
+            f"field to follow: {topics.FIELD_APPLIED} (FieldState) "
+            f"or {topics.FIELD_REQUEST} (FieldRequest)",
         )
         if field_topic not in FIELD_TOPICS:
             raise PredictorConfigError(
-                f"parameter field_topic must be one of {', '.join(FIELD_TOPICS)}, got {field_topic!r}"
+                f"parameter field_topic must be one of {', '.join(FIELD_TOPICS)}, "
+                f"got {field_topic!r}"
             )
         self._publish_margin = common.bool_param(
             self,
@@ -142,10 +144,14 @@ class PredictorNode(Node):
         folds = (
             "periodic, no folds"
             if table.periodic
-            else f"folds at {math.degrees(table.fold_minus_rad):.2f} / {math.degrees(table.fold_plus_rad):.2f} deg"
+            else (
+                f"folds at {math.degrees(table.fold_minus_rad):.2f} / "
+                f"{math.degrees(table.fold_plus_rad):.2f} deg"
+            )
         )
         log.info(
-            f"branch table of {self.robot.name} at {magnitude:g} A/m {source} in {elapsed * 1e3:.1f} ms "
+            f"branch table of {self.robot.name} at {magnitude:g} A/m {source} "
+            f"in {elapsed * 1e3:.1f} ms "
             f"({table.phi_rad.size} points, {folds})"
         )
 
@@ -191,7 +197,8 @@ class PredictorNode(Node):
                     self._snaps += 1
                     self.get_logger().info(
                         f"snap at phi = {math.degrees(snap.phi_rad):.2f} deg: tip "
-                        f"{math.degrees(snap.tip_before_rad):.2f} -> {math.degrees(snap.tip_after_rad):.2f} deg "
+                        f"{math.degrees(snap.tip_before_rad):.2f} -> "
+                        f"{math.degrees(snap.tip_after_rad):.2f} deg "
                         f"(branch {pred.branch})"
                     )
         stamp = msg.header.stamp
@@ -249,7 +256,8 @@ class PredictorNode(Node):
             else ""
         )
         self.get_logger().info(
-            f"predictor shut down: {self._count} fields, {self._snaps} snaps, {self._rejected} rejected{timing}"
+            f"predictor shut down: {self._count} fields, {self._snaps} snaps, "
+            f"{self._rejected} rejected{timing}"
         )
 
 

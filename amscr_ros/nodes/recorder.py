@@ -10,10 +10,11 @@ each topic), so ``ros2 bag info``, Foxglove, rosbags and the mcap tools read it.
 
 Recording
 ---------
-With ``autostart`` (default) a bag is opened when the node starts spinning. Otherwise, and for every further
-bag, call ``~/start``; ``~/stop`` finishes the bag (MCAP summary and ``metadata.yaml``)
-and logs the message count per topic. Subscriptions exist from the start, so the graph
-is connected before the first bag opens; messages outside a recording are dropped.
+With ``autostart`` (default) a bag is opened when the node starts spinning. Otherwise,
+and for every further bag, call ``~/start``; ``~/stop`` finishes the bag (MCAP summary
+and ``metadata.yaml``) and logs the message count per topic. Subscriptions exist from the
+start, so the graph is connected before the first bag opens; messages outside a recording
+are dropped.
 
 The bag is ``output_dir/bag_name``; an empty ``bag_name`` (default) is
 ``amscr_<YYYYmmdd_HHMMSS>`` at the start time; a name already taken gets ``_2``, ``_3``...
@@ -268,7 +269,8 @@ class RecorderNode(Node):
                 writer.finish()
         per_topic = ", ".join(f"{name}: {n}" for name, n in counts.items())
         self.get_logger().info(
-            f"bag {writer.path} finished: {sum(counts.values())} messages in {duration_s:.1f} s ({per_topic})"
+            f"bag {writer.path} finished: {sum(counts.values())} messages "
+            f"in {duration_s:.1f} s ({per_topic})"
         )
         return writer.path, counts
 
@@ -365,7 +367,10 @@ class RecorderNode(Node):
 
     # -- shutdown ---------------------------------------------------------------------
     def close(self) -> None:
-        """Finish the bag if one is open; refuse new ones. Safe to call twice, and while spinning."""
+        """Finish the bag if one is open; refuse new ones.
+
+        Safe to call twice, and while spinning.
+        """
         if self._writer is not None:
             try:
                 self.stop()

@@ -142,7 +142,8 @@ class RigSimNode(Node):
         self._plant_timer = self.create_timer(1.0 / plant_rate, self._on_plant)
         self._camera_timer = self.create_timer(1.0 / fps, self._on_camera)
         self.get_logger().info(
-            f"simulated rig: robot {robot.name!r} ({self.plant.rod.n} segments), scene {self.scene.name!r} "
+            f"simulated rig: robot {robot.name!r} ({self.plant.rod.n} segments), "
+            f"scene {self.scene.name!r} "
             f"(robot effects: {', '.join(self.plant.parts) or 'none'}; camera effects: "
             f"{', '.join(self._camera_effects) or 'none'}), {fps:g} fps, plant {plant_rate:g} Hz"
         )
@@ -174,7 +175,8 @@ class RigSimNode(Node):
             state = self.plant.update(self._field, (now.nanoseconds - self._t0_ns) * 1e-9)
         except Exception as err:  # noqa: BLE001 - keep the last posture, keep the rig running
             self.get_logger().error(
-                f"plant update failed for the field {self._field.tolist()} A/m: {type(err).__name__}: {err}",
+                f"plant update failed for the field {self._field.tolist()} A/m: "
+                f"{type(err).__name__}: {err}",
                 throttle_duration_sec=1.0,
             )
             return

@@ -13,8 +13,8 @@ The node runs it once on the node clock and then ends its process with status 0:
    target field. When a segment ends, its target is published once exactly (so every
    step's end field is requested, whatever the sampling), then the next samples;
 4. at the end publishes the final field and KIND_END, keeps requesting that field for
-   ``stop_delay_s`` so that the last messages reach the recorder, calls ``/recorder/stop`` (only if it started the
-   recording), logs a summary and shuts its context down.
+   ``stop_delay_s`` so that the last messages reach the recorder, calls ``/recorder/stop``
+   (only if it started the recording), logs a summary and shuts its context down.
 
 Interrupted (Ctrl-C, SIGTERM, or :meth:`SweepNode.close` before the end) it publishes
 KIND_ABORT and a zero-field request, and stops the recording it started.
@@ -75,8 +75,10 @@ class SweepSummary:
         state = "completed" if self.completed else "ABORTED"
         rate = self.requests / self.elapsed_s if self.elapsed_s > 0 else 0.0
         return (
-            f"sweep {self.experiment!r} {state}: {self.elapsed_s:.2f} s of {self.planned_s:.2f} s planned, "
-            f"{self.phases} phases, {self.requests} field requests ({rate:.0f} Hz); recording: {self.recording}"
+            f"sweep {self.experiment!r} {state}: "
+            f"{self.elapsed_s:.2f} s of {self.planned_s:.2f} s planned, "
+            f"{self.phases} phases, {self.requests} field requests ({rate:.0f} Hz); "
+            f"recording: {self.recording}"
         )
 
 
@@ -224,7 +226,8 @@ class SweepNode(Node):
         self._clients_by_name = {name: self.create_client(Trigger, name) for name in wanted}
         self._timer = self.create_timer(1.0 / self._rate_hz, self._on_tick)
         self.get_logger().info(
-            f"sweep {self.experiment.name!r}: {len(self.segments)} phases, {self.experiment.duration_s:.2f} s, "
+            f"sweep {self.experiment.name!r}: {len(self.segments)} phases, "
+            f"{self.experiment.duration_s:.2f} s, "
             f"{self._rate_hz:g} Hz; starting in {self._start_delay_s:g} s"
         )
 
@@ -325,7 +328,8 @@ class SweepNode(Node):
             "start",
             first,
             detail=(
-                f"{len(self.segments)} phases, {self.experiment.duration_s:.3f} s planned, {self._rate_hz:g} Hz"
+                f"{len(self.segments)} phases, {self.experiment.duration_s:.3f} s planned, "
+                f"{self._rate_hz:g} Hz"
             ),
         )
 
@@ -401,9 +405,10 @@ class SweepNode(Node):
 
     # -- shutdown ---------------------------------------------------------------------
     def close(self) -> None:
-        """Abort a sweep that has not finished: KIND_ABORT, zero field, stop the recording it started.
+        """Abort a sweep that has not finished.
 
-        Safe to call twice and after the end (then it does nothing).
+        Publishes KIND_ABORT and a zero field, and stops the recording it started. Safe to
+        call twice and after the end (then it does nothing).
         """
         with self._lock:
             if self._state in ("done", "aborted"):
@@ -453,7 +458,8 @@ def _describe_segment(seg: Segment) -> str:
     (m0, d0), (m1, d1) = seg.start, seg.end
     how = "set" if seg.duration_s == 0 else f"ramp over {seg.duration_s:.3f} s"
     return (
-        f"{how}: {m0:g} A/m, {math.degrees(d0):.2f} deg -> {m1:g} A/m, {math.degrees(d1):.2f} deg; "
+        f"{how}: {m0:g} A/m, {math.degrees(d0):.2f} deg -> "
+        f"{m1:g} A/m, {math.degrees(d1):.2f} deg; "
         f"hold {seg.dwell_s:.3f} s"
     )
 
@@ -479,7 +485,10 @@ def sweep() -> SweepNode:
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    """Entry point of ``ros2 run amscr_ros sweep``: runs the experiment once, returns 0 when done."""
+    """Entry point of ``ros2 run amscr_ros sweep``.
+
+    Runs the experiment once, returns 0 when done.
+    """
     return common.run_node(sweep, args)
 
 

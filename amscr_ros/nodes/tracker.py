@@ -131,8 +131,10 @@ class TrackerNode(Node):
                 common.qos_for(topics.CAMERA_INFO),
             )
         self.get_logger().info(
-            f"tracker: {self.camera.width_px} x {self.camera.height_px} px at {self.camera.px_per_mm:g} px/mm"
-            f"{', camera_info' if use_info else ''}{', compressed frames too' if compressed else ''}"
+            f"tracker: {self.camera.width_px} x {self.camera.height_px} px "
+            f"at {self.camera.px_per_mm:g} px/mm"
+            f"{', camera_info' if use_info else ''}"
+            f"{', compressed frames too' if compressed else ''}"
         )
 
     # -- options ----------------------------------------------------------------------

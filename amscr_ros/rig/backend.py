@@ -645,7 +645,10 @@ class SimulatedCoilBackend:
         return currents
 
     def true_field(self, t: float) -> FloatArray:
-        """The field the robot really sees at ``t``: ``K_true`` times the actual currents (A/m, (3,))."""
+        """The field the robot really sees at ``t`` (A/m, (3,)).
+
+        That is ``K_true`` times the actual currents.
+        """
         return self.k_true @ self.actual_currents(t)
 
     def status(self, t: float) -> BackendStatus:

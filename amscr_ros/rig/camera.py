@@ -592,7 +592,8 @@ def render_robot(shape_xy_m: ArrayLike, spec: CameraSpec | None = None) -> NDArr
         raise CameraError(f"shape_xy_m must have shape (k, 2) with k >= 2, got {pts.shape}")
     if np.hypot(*pts[0]) > SHAPE_START_TOLERANCE_M:
         raise CameraError(
-            f"shape_xy_m must start at the clamp exit (0, 0) within {SHAPE_START_TOLERANCE_M:g} m, "
+            "shape_xy_m must start at the clamp exit (0, 0) "
+            f"within {SHAPE_START_TOLERANCE_M:g} m, "
             f"got ({pts[0, 0]:g}, {pts[0, 1]:g}) m"
         )
     image = _background(spec).copy()

@@ -602,7 +602,8 @@ def apply_camera_effects(
             or getattr(effect, "effect_name", None) not in CAMERA_EFFECT_ORDER
         ):
             raise CameraError(
-                f"not a camera effect: {effect!r}; known camera effects: {', '.join(CAMERA_EFFECT_ORDER)}"
+                f"not a camera effect: {effect!r}; "
+                f"known camera effects: {', '.join(CAMERA_EFFECT_ORDER)}"
             )
     if not chain:
         return image

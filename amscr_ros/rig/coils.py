@@ -63,7 +63,8 @@ def validate_calibration_matrix(
     cond = float(np.linalg.cond(arr)) if np.any(arr) else np.inf
     if not np.isfinite(cond) or cond > MAX_CONDITION_NUMBER:
         raise CoilError(
-            f"{name} must be invertible with condition number <= {MAX_CONDITION_NUMBER:g}, got {cond:g}"
+            f"{name} must be invertible with condition number <= {MAX_CONDITION_NUMBER:g}, "
+            f"got {cond:g}"
         )
     out = arr.copy()
     out.flags.writeable = False

@@ -345,7 +345,8 @@ class CoilDriver:
             self._latch(f"backend fault: {status.fault}")
         elif status.temperature_c is not None and status.temperature_c > cfg.temperature_limit_c:
             self._latch(
-                f"over-temperature: {status.temperature_c:.1f} degC > limit {cfg.temperature_limit_c:g} degC"
+                f"over-temperature: {status.temperature_c:.1f} degC "
+                f"> limit {cfg.temperature_limit_c:g} degC"
             )
         elif status.power_w is not None and status.power_w > cfg.power_limit_w:
             self._latch(f"over-power: {status.power_w:.0f} W > limit {cfg.power_limit_w:g} W")

@@ -133,7 +133,10 @@ class Experiment:
         raise ExperimentError(f"experiment {self.name!r} has no steps")  # pragma: no cover
 
     def timeline(self, rate_hz: float) -> tuple[Array, Array, Array, NDArray[np.int64]]:
-        """Requested field sampled at ``rate_hz``: t (s), magnitude (A/m), direction (rad), segment index."""
+        """Requested field sampled at ``rate_hz``.
+
+        Returns t (s), magnitude (A/m), direction (rad) and segment index.
+        """
         if not np.isfinite(rate_hz) or rate_hz <= 0:
             raise ExperimentError(f"timeline rate must be > 0 Hz, got {rate_hz!r}")
         segs = self.segments()
@@ -229,7 +232,8 @@ def parse_experiment(data: object, *, source: str = "<experiment>") -> Experimen
         bad = set(target) - _FIELD_KEYS
         if bad:
             raise ExperimentError(
-                f"{where}: unknown field key(s) {sorted(bad)}; known: {', '.join(sorted(_FIELD_KEYS))}"
+                f"{where}: unknown field key(s) {sorted(bad)}; "
+                f"known: {', '.join(sorted(_FIELD_KEYS))}"
             )
         mag = target.get("magnitude_a_per_m")
         dirn = target.get("direction_deg")

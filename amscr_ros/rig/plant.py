@@ -133,7 +133,10 @@ class PlantRod:
         return self.robot.shape(theta)
 
     def smooth_shape(self, theta: FloatArray, *, samples: int = 201) -> FloatArray:
-        """(..., samples, 2) corner-free centreline (m) for drawing; its tip tangent is ``theta[-1]``."""
+        """(..., samples, 2) corner-free centreline (m) for drawing.
+
+        Its tip tangent is ``theta[-1]``.
+        """
         return self.robot.smooth_shape(theta, samples=samples)
 
 
@@ -272,7 +275,8 @@ class FieldNonuniformity:
         factor = 1.0 + self.gradient_per_mm * robot.s_nodes * length_mm
         if np.any(factor <= 0.0):
             raise SceneError(
-                f"effect robot.field_nonuniformity: gradient_per_mm={self.gradient_per_mm:g} 1/mm makes the field "
+                "effect robot.field_nonuniformity: "
+                f"gradient_per_mm={self.gradient_per_mm:g} 1/mm makes the field "
                 f"reverse along the {length_mm:g} mm robot; allowed: > {-1.0 / length_mm:g} 1/mm"
             )
         builder.weights = builder.weights * factor
@@ -476,4 +480,7 @@ class RobotPlant:
         )
 
     def __repr__(self) -> str:
-        return f"RobotPlant(robot={self.model_robot.name!r}, scene={self.scene.name!r}, parts={self.parts!r})"
+        return (
+            f"RobotPlant(robot={self.model_robot.name!r}, scene={self.scene.name!r}, "
+            f"parts={self.parts!r})"
+        )

@@ -4,7 +4,8 @@
 
     name: conventional
     description: Uniformly magnetized robot of the reference study (CMSCR).
-    pattern: {name: uniform}            # or {name: linear, tip_deg: 102.4}, {name: custom, samples_deg: [...]}
+    pattern: {name: uniform}            # or {name: linear, tip_deg: 102.4},
+                                        # or {name: custom, samples_deg: [...]}
     n: 10
     discretization: paper
     params:                              # physical units; lengths in mm as the keys say
@@ -74,7 +75,8 @@ def robot_from_dict(data: object, *, source: str = "<robot>") -> Robot:
     bad = set(data) - {"name", "description", "pattern", "n", "discretization", "params", "lambda"}
     if bad:
         raise RobotConfigError(
-            f"{source}: unknown key(s) {sorted(bad)}; known: description, discretization, lambda, n, name, params, pattern"
+            f"{source}: unknown key(s) {sorted(bad)}; "
+            "known: description, discretization, lambda, n, name, params, pattern"
         )
     raw = data.get("params", {}) or {}
     if not isinstance(raw, dict):

@@ -126,7 +126,10 @@ def known_effects(group: str | None = None) -> dict[str, list[str]]:
 
 
 def effect_class(group: str, name: str) -> type:
-    """The dataclass registered as ``group``/``name``; :class:`SceneError` listing the known ones."""
+    """The dataclass registered as ``group``/``name``.
+
+    Raises :class:`SceneError` listing the known ones.
+    """
     _check_group(group, where="effect_class")
     try:
         return _REGISTRY[group][name]
@@ -154,7 +157,8 @@ def check_parameter(effect: object, param: str, ok: bool, allowed: str) -> None:
         check_parameter(self, "sigma_a", 0.0 <= self.sigma_a < 1.0, "[0, 1) A")
     """
     if not ok:
-        key = f"{getattr(effect, 'effect_group', '?')}.{getattr(effect, 'effect_name', type(effect).__name__)}"
+        group = getattr(effect, "effect_group", "?")
+        key = f"{group}.{getattr(effect, 'effect_name', type(effect).__name__)}"
         value = getattr(effect, param, None)
         raise SceneError(
             f"effect {key}: parameter {param}={value!r} out of range; allowed: {allowed}"
@@ -175,7 +179,9 @@ def check_number(
     value = getattr(effect, param)
     lb = "(" if (low_open or low is None) else "["
     rb = ")" if (high_open or high is None) else "]"
-    allowed = f"{lb}{'-inf' if low is None else f'{low:g}'}, {'inf' if high is None else f'{high:g}'}{rb}"
+    low_s = "-inf" if low is None else f"{low:g}"
+    high_s = "inf" if high is None else f"{high:g}"
+    allowed = f"{lb}{low_s}, {high_s}{rb}"
     if unit:
         allowed += f" {unit}"
     ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
@@ -211,7 +217,8 @@ def _freeze_effects(
             cls = effect_class(group, name)
             if not isinstance(effect, cls):
                 raise SceneError(
-                    f"Scene: effect {group}.{name} must be a {cls.__qualname__}, got {type(effect).__qualname__}"
+                    f"Scene: effect {group}.{name} must be a {cls.__qualname__}, "
+                    f"got {type(effect).__qualname__}"
                 )
             checked[name] = effect
         if checked:
@@ -394,7 +401,8 @@ def build_effect(
     for param, value in params.items():
         if param not in fields:
             raise SceneError(
-                f"{prefix}{key}: unknown parameter {param!r}; known parameters: {', '.join(fields)}"
+                f"{prefix}{key}: unknown parameter {param!r}; "
+                f"known parameters: {', '.join(fields)}"
             )
         try:
             kwargs[param] = _coerce(value, hints.get(param, typing.Any), f"{key}.{param}")

@@ -1,7 +1,7 @@
-"""Small shims over OpenCV API differences (the project runs on opencv-python-headless 4.x and 5.x).
+"""Small shims over OpenCV API differences.
 
-Imported by the vision code and by the rig's camera effects, so that both undistort
-points the same way.
+The project runs on opencv-python-headless 4.x and 5.x. Imported by the vision code and
+by the rig's camera effects, so that both undistort points the same way.
 """
 
 from __future__ import annotations

@@ -15,4 +15,7 @@ class VisionError(AmscrError):
 
 
 class TrackerOptionsError(VisionError, InputError):
-    """An invalid tracker option or camera description; the message names it and the allowed range."""
+    """An invalid tracker option or camera description.
+
+    The message names it and the allowed range.
+    """

@@ -315,9 +315,10 @@ def _sample(
 
 
 def _runs(profile: list[float], level: float) -> list[tuple[float, float, bool]]:
-    """Runs of ``profile > level``: (left, right) sub-sample crossings, and whether the run touches an end.
+    """Runs of ``profile > level``.
 
-    A plain scan over a short Python list (a cross-section has ~70 samples), cheaper
+    Each run is (left, right) sub-sample crossings, and whether the run touches an end. A
+    plain scan over a short Python list (a cross-section has ~70 samples), cheaper
     than a dozen numpy calls.
     """
     out = []
@@ -723,7 +724,8 @@ def measure_tip(
             peak0 = peak
             if peak0 < options.min_contrast:
                 return _invalid(
-                    f"no robot at the clamp exit (darkness {peak0:.2f} < min_contrast {options.min_contrast:g})"
+                    "no robot at the clamp exit "
+                    f"(darkness {peak0:.2f} < min_contrast {options.min_contrast:g})"
                 )
             ref = peak0
         if peak < max(0.5 * options.min_contrast, 0.3 * ref):
@@ -766,7 +768,8 @@ def measure_tip(
         width_px = (b - a) * 0.5
         if touches or width_px > options.max_width_ratio * w_px:
             return _invalid(
-                f"centreline ambiguous at s = {s_px / s:.1f} mm: cross-section {width_px / s:.2f} mm wide "
+                f"centreline ambiguous at s = {s_px / s:.1f} mm: "
+                f"cross-section {width_px / s:.2f} mm wide "
                 "(robot touches itself or a dark object)",
                 partial(),
             )
@@ -777,7 +780,8 @@ def measure_tip(
         th_new = theta + _wrap(math.atan2(-ddu, -ddv) - theta)
         if abs(th_new - theta) > max_turn:
             return _invalid(
-                f"centreline ambiguous at s = {s_px / s:.1f} mm: turns {math.degrees(th_new - theta):.0f} deg in one step",
+                f"centreline ambiguous at s = {s_px / s:.1f} mm: "
+                f"turns {math.degrees(th_new - theta):.0f} deg in one step",
                 partial(),
             )
         kappa = (th_new - theta) / step if len(pts_u) > 1 else 0.0
@@ -861,7 +865,8 @@ def measure_tip(
         dl = length_mm - options.expected_length_mm
         if abs(dl) > options.length_tolerance_mm:
             return _invalid(
-                f"visible length {length_mm:.1f} mm differs from the expected {options.expected_length_mm:g} mm "
+                f"visible length {length_mm:.1f} mm differs "
+                f"from the expected {options.expected_length_mm:g} mm "
                 f"by more than {options.length_tolerance_mm:g} mm (tip occluded or out of view?)",
                 xy,
             )

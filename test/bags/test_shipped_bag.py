@@ -78,7 +78,8 @@ def test_recomputed_predictions_match_the_recorded_ones(
     d = json.loads(capsys.readouterr().out)
     assert d["prediction_source"] == "recomputed"
     table = d["table_deg"]
-    # the model, recomputed offline from the recorded field, meets the tracker within 1 deg at the postures
+    # the model, recomputed offline from the recorded field, meets the tracker within 1 deg
+    # at the postures
     assert (
         np.nanmax(
             np.abs(np.array(table["model prediction"]) - np.array(table["measurement (tracker)"]))

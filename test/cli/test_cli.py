@@ -1,4 +1,7 @@
-"""The ``amscr`` command line: JSON keys, files, and one-line errors (in-process and as a console script)."""
+"""The ``amscr`` command line: JSON keys, files, and one-line errors.
+
+In-process and as a console script.
+"""
 
 from __future__ import annotations
 

@@ -22,7 +22,10 @@ from amscr_ros.model import energy as E
 Array = NDArray[np.float64]
 
 SOFT = RobotParams(youngs_modulus_pa=3.0e4)
-"""A 100x softer rod: reaches Lambda = 1e4 with M ~ 1e6 A/m (the default geometry caps M at 1e8)."""
+"""A 100x softer rod: reaches Lambda = 1e4 with M ~ 1e6 A/m.
+
+The default geometry caps M at 1e8.
+"""
 
 
 def robot_lam(lam: float, **kw: object) -> Robot:
@@ -111,10 +114,11 @@ def min_eig(theta: Array, phi: float, robot: Robot, lam: float | None = None) ->
 def fold(
     robot: Robot, theta0: Array, phi0: float, lam: float | None = None
 ) -> tuple[float, Array, float]:
-    """Fold of the branch through (theta0, phi0): solve g = 0, H v = 0, |v| = 1 for (theta, v, phi).
+    """Fold of the branch through (theta0, phi0).
 
-    Returns (phi_fold, theta_fold, residual). Started from the last stable state before the
-    snap with v the eigenvector of its smallest Hessian eigenvalue.
+    Solves g = 0, H v = 0, |v| = 1 for (theta, v, phi). Returns (phi_fold, theta_fold,
+    residual). Started from the last stable state before the snap with v the eigenvector of
+    its smallest Hessian eigenvalue.
     """
     n = robot.n
     psi = robot.psi

@@ -216,7 +216,8 @@ def test_1e5_step_sweep_back_and_forth_has_no_drift(robot: Robot, tol) -> None:
     assert phis.size == 6 * k + 1
     res = respond(robot, phis)
     assert res.stable.all()
-    # + 208.5 on leg 1; + 151.5 and - 208.5 on leg 2; - 151.5 and + 208.5 on leg 3; + 151.5 on leg 4
+    # + 208.5 on leg 1; + 151.5 and - 208.5 on leg 2; - 151.5 and + 208.5 on leg 3;
+    # + 151.5 on leg 4
     assert len(res.snaps) == 6
     th, ph = res.theta, res.phi_rad
     leg1 = slice(0, k + 1)  # 0 -> 250

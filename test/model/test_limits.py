@@ -1,4 +1,7 @@
-"""Analytic and continuum limits: zero field, linear theory, n = 1, buckling, convergence orders."""
+"""Analytic and continuum limits.
+
+Zero field, linear theory, n = 1, buckling, convergence orders.
+"""
 
 from __future__ import annotations
 

@@ -1,4 +1,7 @@
-"""Equilibrium solvers: zero gradient, positive-definite Hessian, the saddle at phi = pi, n_free."""
+"""Equilibrium solvers.
+
+Zero gradient, positive-definite Hessian, the saddle at phi = pi, n_free.
+"""
 
 from __future__ import annotations
 

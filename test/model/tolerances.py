@@ -87,7 +87,10 @@ class Tolerances:
     parabola: float = 1e-12
     """refine_extreme on exact parabolas (round-off of three-point divided differences)."""
     map_energy_abs: float = 1e-9
-    """E* vs scipy.optimize.minimize (BFGS, gtol 1e-12): energies O(1), quadratic near a minimum."""
+    """E* vs scipy.optimize.minimize (BFGS, gtol 1e-12).
+
+    Energies are O(1), quadratic near a minimum.
+    """
     circle_residual_mm: float = 1e-6
     arc_fine_mm: float = 1e-6
     csv_mm: float = 1e-6

@@ -1,8 +1,9 @@
-"""Fixtures for the in-process node tests: one rclpy context per module, a spinning executor, a probe node.
+"""Fixtures for the in-process node tests.
 
-Every node of a test runs in one :class:`rclpy.executors.SingleThreadedExecutor` spun in a
-background thread; the test thread publishes through a probe node and waits on
-conditions with timeouts (:meth:`Graph.wait_for`), never on fixed sleeps.
+One rclpy context per module, a spinning executor, a probe node. Every node of a test runs
+in one :class:`rclpy.executors.SingleThreadedExecutor` spun in a background thread; the
+test thread publishes through a probe node and waits on conditions with timeouts
+(:meth:`Graph.wait_for`), never on fixed sleeps.
 """
 
 from __future__ import annotations

@@ -1,6 +1,7 @@
-"""nodes/bench (``amscr bench --only nodes``): the pure helpers, and the rows of a quick run (slow).
+"""nodes/bench (``amscr bench --only nodes``).
 
-No test asserts a time: the numbers depend on the machine and its load.
+The pure helpers, and the rows of a quick run (slow). No test asserts a time: the numbers
+depend on the machine and its load.
 """
 
 from __future__ import annotations
@@ -36,7 +37,8 @@ def test_latency_summary_in_ms_and_empty() -> None:
 
 def test_assign_latencies_first_output_reflecting_the_command_or_a_later_one() -> None:
     send = [0, 10, 20, 30, 40]
-    # output at 15 reflects command 1 (so 0 too), at 25 still 1, at 47 command 3 (2 superseded), 4 never
+    # output at 15 reflects command 1 (so 0 too), at 25 still 1, at 47 command 3
+    # (2 superseded), 4 never
     receipts = [(5, -1), (15, 1), (25, 1), (47, 3)]
     assert bench.assign_latencies(send, receipts) == [15, 5, 27, 17, None]
     assert bench.assign_latencies(send, []) == [None] * 5

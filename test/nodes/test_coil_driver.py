@@ -1,4 +1,7 @@
-"""coil_driver node: currents K^-1 H, the 20 A limit under any input, saturation, e-stop, watchdog, diagnostics."""
+"""coil_driver node.
+
+Currents K^-1 H, the 20 A limit under any input, saturation, e-stop, watchdog, diagnostics.
+"""
 
 from __future__ import annotations
 

@@ -1,6 +1,7 @@
-"""launch/rig.launch.py: compiles; its structure against stand-ins of launch / launch_ros; the real API if installed.
+"""launch/rig.launch.py.
 
-launch and launch_ros are not pip-installable here, so the structure test replaces them
+It compiles; its structure against stand-ins of launch / launch_ros; the real API if
+installed. launch and launch_ros are not pip-installable here, so the structure test replaces them
 (and ament_index_python) with recording stand-ins: every class stores its arguments, and
 the test checks what the file builds (nodes, parameter files, arguments, the shutdown
 when the sweep exits). Where the real packages are importable, the file is also loaded
@@ -154,7 +155,8 @@ def test_launch_description_with_the_real_launch_api() -> None:
         get_package_share_directory("amscr_ros")
     except (ImportError, PackageNotFoundError):
         pytest.skip(
-            "amscr_ros is not installed in an ament prefix (colcon build, then source install/setup.bash)"
+            "amscr_ros is not installed in an ament prefix "
+            "(colcon build, then source install/setup.bash)"
         )
     ld = load(LAUNCH_FILE).generate_launch_description()
     assert isinstance(ld, LaunchDescription)

@@ -1,4 +1,7 @@
-"""predictor node: postures equal model.respond for the same field history, snaps flagged, marker, latency."""
+"""predictor node.
+
+Postures equal model.respond for the same field history, snaps flagged, marker, latency.
+"""
 
 from __future__ import annotations
 

@@ -1,4 +1,8 @@
-"""recorder node: raw CDR straight into a rosbag2 MCAP bag, start/stop services, finished on shutdown and SIGTERM."""
+"""recorder node.
+
+Raw CDR straight into a rosbag2 MCAP bag, start/stop services, finished on shutdown and
+SIGTERM.
+"""
 
 from __future__ import annotations
 
@@ -108,7 +112,10 @@ class Publishers:
         self.pubs[topic].publish(msg)
 
     def publish_all(self, node: RecorderNode, counts: dict[str, int]) -> None:
-        """Publish ``counts`` messages per topic, each acknowledged by the recorder before the next."""
+        """Publish ``counts`` messages per topic.
+
+        Each is acknowledged by the recorder before the next.
+        """
         for topic, n in counts.items():
             for k in range(n):
                 before = node.counts()[topic]
@@ -236,7 +243,10 @@ def test_unknown_topic_names_the_parameter(ros_context) -> None:
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 def test_signal_finishes_the_bag(tmp_path: Path, sig: int) -> None:
-    """``recorder`` as its own process (main / run_node) ends cleanly on SIGTERM and Ctrl-C, bag finished."""
+    """``recorder`` as its own process (main / run_node) ends cleanly on SIGTERM and Ctrl-C.
+
+    The bag is finished.
+    """
     bag = tmp_path / "killed"
     cmd = [
         sys.executable,

@@ -1,4 +1,7 @@
-"""rig_sim + tracker on the ideal scene: the tracked tip follows the true one; bad frames never stop the tracker."""
+"""rig_sim + tracker on the ideal scene.
+
+The tracked tip follows the true one; bad frames never stop the tracker.
+"""
 
 from __future__ import annotations
 

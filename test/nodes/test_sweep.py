@@ -1,4 +1,8 @@
-"""sweep node: field requests follow the plan, events in order, recorder started and stopped, exits by itself."""
+"""sweep node.
+
+Field requests follow the plan, events in order, recorder started and stopped, exits by
+itself.
+"""
 
 from __future__ import annotations
 

@@ -1,4 +1,8 @@
-"""Camera effects: each changes the frame only as named; the pipeline order; lens distortion with a matching CameraInfo."""
+"""Camera effects.
+
+Each changes the frame only as named; the pipeline order; lens distortion with a matching
+CameraInfo.
+"""
 
 from __future__ import annotations
 

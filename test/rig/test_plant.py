@@ -1,4 +1,7 @@
-"""Simulated robot plant: the ideal plant is the model's response; each robot effect changes only its part."""
+"""Simulated robot plant.
+
+The ideal plant is the model's response; each robot effect changes only its part.
+"""
 
 from __future__ import annotations
 
@@ -137,7 +140,8 @@ def test_field_nonuniformity_changes_only_the_weights(robot) -> None:
     phis = np.radians([0.0, 60.0, 120.0])
     ideal = drive(RobotPlant(robot), phis)
     states = drive(plant, phis)
-    # a stronger field toward the tip bends the robot further toward the field; |H| reported at the clamp
+    # a stronger field toward the tip bends the robot further toward the field;
+    # |H| reported at the clamp
     assert all(abs(s.tip_rad) > abs(i.tip_rad) for s, i in zip(states[1:], ideal[1:], strict=True))
     assert states[-1].magnitude == pytest.approx(FIELD)
     zero = drive(
@@ -218,7 +222,8 @@ def test_scene_file_with_robot_effects_loads(tmp_path, robot) -> None:
     path = tmp_path / "robotfx.yaml"
     path.write_text(
         "name: robotfx\nseed: 3\neffects:\n  robot:\n"
-        "    relaxation: {tau_s: 0.02}\n    true_discretization: {n_true: 30, discretization: paper}\n"
+        "    relaxation: {tau_s: 0.02}\n"
+        "    true_discretization: {n_true: 30, discretization: paper}\n"
     )
     plant = RobotPlant(robot, scene=load_scene(path))
     assert plant.parts == ("true_discretization", "relaxation")

@@ -93,7 +93,8 @@ def test_known_effects_lists_every_group() -> None:
     [
         (
             "effects:\n  coils:\n    curent_noise: {}\n",
-            r"effects\.coils\.curent_noise: unknown coils effect 'curent_noise'; known coils effects: "
+            r"effects\.coils\.curent_noise: unknown coils effect 'curent_noise'; "
+            r"known coils effects: "
             r"calibration_mismatch, coil_response, command_latency, current_noise",
         ),
         (
@@ -102,7 +103,8 @@ def test_known_effects_lists_every_group() -> None:
         ),
         (
             "effects:\n  coils:\n    current_noise: {sigma_a: -0.1}\n",
-            r"current_noise: effect coils\.current_noise: parameter sigma_a=-0\.1 out of range; allowed: \[0, 1\] A",
+            r"current_noise: effect coils\.current_noise: parameter sigma_a=-0\.1 out of range; "
+            r"allowed: \[0, 1\] A",
         ),
         (
             "effects:\n  coils:\n    current_noise: {sigma_a: big}\n",
@@ -234,7 +236,8 @@ def test_config_dir_is_the_repo_config(monkeypatch: pytest.MonkeyPatch, tmp_path
 def test_rig_core_imports_without_rclpy() -> None:
     code = (
         "import sys; sys.modules['rclpy'] = None\n"
-        "import amscr_ros.rig.coils, amscr_ros.rig.driver, amscr_ros.rig.backend, amscr_ros.rig.scene\n"
+        "import amscr_ros.rig.coils, amscr_ros.rig.driver, amscr_ros.rig.backend\n"
+        "import amscr_ros.rig.scene\n"
         "amscr_ros.rig.scene.load_scene('noisy_coils')\n"
     )
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])}

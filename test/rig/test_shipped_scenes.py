@@ -1,4 +1,7 @@
-"""Every scene shipped in config/scenes loads, builds only what it names, and names real effects."""
+"""Every scene shipped in config/scenes loads.
+
+Each builds only what it names, and names real effects.
+"""
 
 from __future__ import annotations
 
