@@ -22,6 +22,7 @@ Speed targets live here, not in unit tests.
 
 from __future__ import annotations
 
+import functools
 import os
 import platform
 import statistics
@@ -87,7 +88,7 @@ def bench_targets(quick: bool) -> list[dict[str, Any]]:
     robot = Robot()
     rep = 1 if quick else 3
     grid = grid_deg(-360.0, 360.0, 0.5, "map")
-    rows = []
+    rows: list[dict[str, Any]] = []
     t_map, _ = _median_time(lambda: energy_map(robot, grid, grid), rep)
     rows.append(
         {
@@ -205,7 +206,7 @@ def bench_accuracy(quick: bool) -> dict[str, Any]:
         for n in ns:
             r = robot.with_(n=n, discretization=disc)
             reps = 3 if n <= 80 else 1
-            t, ws = _median_time(lambda r=r: workspace(r), reps)
+            t, ws = _median_time(functools.partial(workspace, r), reps)
             rows.append(
                 {
                     "discretization": disc,
@@ -219,7 +220,7 @@ def bench_accuracy(quick: bool) -> dict[str, Any]:
     maps = []
     for step in (4.0, 2.0, 1.0) if quick else (4.0, 2.0, 1.0, 0.5):
         grid = grid_deg(-360.0, 360.0, step, "map")
-        t, emap = _median_time(lambda g=grid: energy_map(robot, g, g), 1)
+        t, emap = _median_time(functools.partial(energy_map, robot, grid, grid), 1)
         _, tips, end = trace_branch(emap)
         maps.append(
             {
@@ -426,8 +427,9 @@ def run_benchmarks(
                     f"Not run: rclpy is not importable here ({err}).",
                 ]
             )
-            bench_nodes = None
-        rows = bench_nodes(quick=quick) if bench_nodes is not None else []
+            rows = []
+        else:
+            rows = bench_nodes(quick=quick)
         if rows:
             result["nodes"] = rows
             say(

@@ -31,6 +31,7 @@ from amscr_ros.bags.errors import BagReadError
 from amscr_ros.bags.types import deserialize_cdr
 
 if TYPE_CHECKING:
+    from mcap.records import Channel, Message, Schema
     from rosbags.typesys.store import Typestore
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -272,7 +273,7 @@ def _storage_from_metadata(folder: Path) -> Path:
 
 
 def _open_complete(bag_path: Path, target: Path, storage_path: Path, note: str) -> Bag:
-    from rosbags.interfaces import MessageDefinitionFormat, QosReliability
+    from rosbags.interfaces import ConnectionExtRosbag2, MessageDefinitionFormat, QosReliability
     from rosbags.rosbag2 import Reader
 
     with Reader(target) as reader:
@@ -289,7 +290,7 @@ def _open_complete(bag_path: Path, target: Path, storage_path: Path, note: str) 
     typestore = _typestore_for(bag_path, schemas.values())
     topics: dict[str, BagTopic] = {}
     for conn in connections:
-        qos = conn.ext.offered_qos_profiles if hasattr(conn.ext, "offered_qos_profiles") else []
+        qos = conn.ext.offered_qos_profiles if isinstance(conn.ext, ConnectionExtRosbag2) else []
         reliability = "unknown"
         if qos and qos[0].reliability in (QosReliability.RELIABLE, QosReliability.BEST_EFFORT):
             reliability = qos[0].reliability.name.lower()
@@ -475,9 +476,13 @@ class _Scan:
             self.error = f"{type(err).__name__}: {err}" if str(err) else type(err).__name__
 
     def _take(
-        self, records: list[Any], schema_cls: type, channel_cls: type, message_cls: type
-    ) -> list[Any]:
-        messages = []
+        self,
+        records: list[Any],
+        schema_cls: type[Schema],
+        channel_cls: type[Channel],
+        message_cls: type[Message],
+    ) -> list[Message]:
+        messages: list[Message] = []
         for record in records:
             if isinstance(record, schema_cls):
                 self.schemas[record.id] = _Schema(

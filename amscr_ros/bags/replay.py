@@ -337,7 +337,7 @@ def load_run(
         (field_topic, field_t),
     ):
         if times.size:
-            sample_source, t = source, times
+            sample_source, sample_t = source, times
             break
     else:
         raise BagReadError(
@@ -346,14 +346,14 @@ def load_run(
         )
     return Run(
         path=Path(path),
-        t_ns=_frozen(t, np.int64),
+        t_ns=_frozen(sample_t, np.int64),
         sample_source=str(sample_source),
         field_source=field_topic,
-        field_magnitude=_frozen(zoh(field_t, field_mag, t)),
-        field_direction=_frozen(zoh(field_t, field_dir, t)),
-        measured=_frozen(zoh(meas_t, meas, t) if sample_source != T.TRACKER_TIP else meas),
-        predicted=_frozen(zoh(pred_t, pred, t)),
-        true=_frozen(zoh(true_t, true, t)),
+        field_magnitude=_frozen(zoh(field_t, field_mag, sample_t)),
+        field_direction=_frozen(zoh(field_t, field_dir, sample_t)),
+        measured=_frozen(zoh(meas_t, meas, sample_t) if sample_source != T.TRACKER_TIP else meas),
+        predicted=_frozen(zoh(pred_t, pred, sample_t)),
+        true=_frozen(zoh(true_t, true, sample_t)),
         field_t_ns=_frozen(field_t, np.int64),
         field_magnitude_all=_frozen(field_mag),
         field_direction_all=_frozen(field_dir),

@@ -45,7 +45,7 @@ MSG_PACKAGE = "amscr_msgs"
 MSG_DIR_ENV = "AMSCR_MSG_DIR"
 """Environment variable that overrides where the ``.msg`` files are found."""
 
-_NUMPY_DTYPES: Mapping[str, type] = {
+_NUMPY_DTYPES: Mapping[str, type[np.generic]] = {
     "bool": np.bool_,
     "byte": np.uint8,
     "char": np.uint8,
@@ -278,7 +278,8 @@ def deserialize_cdr(store: Typestore, data: bytes | bytearray | memoryview, msgt
     from rosbags.serde import SerdeError
 
     try:
-        return store.deserialize_cdr(data, msgtype)
+        # rosbags reads any buffer; its annotation names only bytes and memoryview
+        return store.deserialize_cdr(data, msgtype)  # type: ignore[arg-type]
     except SerdeError as err:
         if "size mismatch" not in str(err):
             raise
@@ -649,7 +650,8 @@ def make_line_strip_marker(
     ]
     r, g, b, a = (float(c) for c in rgba)
     store = get_typestore()
-    marker_cls = store.types["visualization_msgs/msg/Marker"]
+    # the generated class: its constants are not in rosbags' MsgType annotation
+    marker_cls: Any = store.types["visualization_msgs/msg/Marker"]
     pose = make_message(
         "geometry_msgs/msg/Pose", orientation=make_message("geometry_msgs/msg/Quaternion", w=1.0)
     )

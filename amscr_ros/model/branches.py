@@ -301,6 +301,7 @@ class BranchPredictor:
         if (
             tbl is not None
             and self._turns is not None
+            and self._x is not None  # set together with _turns
             and lam == self._table_lam == self.follower.lam
         ):
             lo, hi = tbl.window()

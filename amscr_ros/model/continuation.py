@@ -193,7 +193,7 @@ def advance(
     done = units == 0
     stopped = np.zeros(bsz, dtype=bool)
     events: list[BranchEvent] = []
-    rec: list[tuple[Array, ...]] = []
+    rec: list[tuple[NDArray[np.generic], ...]] = []  # member indices, then floats
 
     everyone = np.arange(bsz)
     phi_c, lam_c, alpha, mu = path.at(everyone, t)
@@ -403,7 +403,7 @@ def solve_fold(
     return th, t, ok
 
 
-def _two_smallest(hdiag: Array) -> Array:
+def _two_smallest(hdiag: Array) -> NDArray[np.floating]:
     m, n = hdiag.shape
     if n == 1:
         return np.column_stack([hdiag[:, 0], np.full(m, np.inf)])
@@ -609,8 +609,8 @@ def follow(
         mu = lams[i + 1 : j + 1, None] * wn
         corr = newton_correct(pred, alpha, mu, xtol=options.xtol, max_iter=8)
         solves += 1
-        prev = np.vstack([th_i[None, :], corr.theta[:-1]])
-        jump = np.max(np.abs(corr.theta - prev), axis=1)
+        before = np.vstack([th_i[None, :], corr.theta[:-1]])
+        jump = np.max(np.abs(corr.theta - before), axis=1)
         ok = corr.converged & corr.stable & (jump <= options.jump_tol)
         n_ok = int(np.argmin(ok)) if not np.all(ok) else ok.size
         if n_ok:

@@ -229,7 +229,8 @@ def trace_branch(
     j = int(np.argmin(np.abs(emap.phi_rad)))
     step = 1 if direction > 0 else -1
     tip = start_tip_rad
-    phis, tips = [], []
+    phis: list[float] = []
+    tips: list[float] = []
     end = float("nan")
     while 0 <= j < emap.phi_rad.size:
         cand = np.flatnonzero(is_min[:, j])

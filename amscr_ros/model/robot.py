@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -175,10 +176,10 @@ class Robot:
             raise TypeError("pattern must be a Pattern")
 
     @classmethod
-    def from_lambda(cls, lam: float, **kw: object) -> Robot:
+    def from_lambda(cls, lam: float, **kw: Any) -> Robot:
         """A robot of the default geometry whose Lambda at the working field is ``lam``."""
-        params = kw.pop("params", RobotParams())
-        return cls(params=params.with_lambda(lam), **kw)  # type: ignore[arg-type]
+        params: RobotParams = kw.pop("params", RobotParams())
+        return cls(params=params.with_lambda(lam), **kw)
 
     @property
     def lam(self) -> float:

@@ -17,6 +17,7 @@ largest one and are then solved exactly (Newton on d tip / d phi = 0, see
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -313,7 +314,7 @@ def workspace_batch(
     )
     bounds = np.searchsorted(mem, np.arange(nside * bsz + 1))
     # interior extremes: parabola vertex first, then Newton on d tip / d phi = 0 (batched)
-    peak = {"m": [], "theta": [], "x": [], "lo": [], "hi": []}
+    peak: dict[str, list[Any]] = {"m": [], "theta": [], "x": [], "lo": [], "hi": []}
     for m in range(nside * bsz):
         x = ph[bounds[m] : bounds[m + 1]]
         y = tip[bounds[m] : bounds[m + 1]]

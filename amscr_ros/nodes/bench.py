@@ -53,7 +53,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -468,7 +468,7 @@ def _image_messages(count: int = 30) -> list[Any]:
 
 
 def _one_at_a_time(
-    pub: Any, rec: _Receipts, stamps: _Stamps, phis: Sequence[float], timeout_s: float = 1.0
+    pub: Any, rec: _Receipts, stamps: _Stamps, phis: Iterable[float], timeout_s: float = 1.0
 ) -> tuple[dict[str, float], int]:
     """FieldStates one at a time, each after the reply to the previous.
 

@@ -316,7 +316,12 @@ class CoilDriverNode(Node):
                 changes[p.name] = float(p.value)
         if changes:
             with self._lock:
-                self.driver.config = dataclasses.replace(self.driver.config, **changes)
+                cfg = self.driver.config
+                self.driver.config = dataclasses.replace(
+                    cfg,
+                    ramp_tau_s=changes.get("ramp_tau_s", cfg.ramp_tau_s),
+                    command_timeout_s=changes.get("command_timeout_s", cfg.command_timeout_s),
+                )
 
     # -- shutdown ---------------------------------------------------------------------
     def close(self) -> None:

@@ -154,7 +154,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     from amscr_ros.errors import AmscrError
 
-    rclpy.init(args=args)
+    rclpy.init(args=None if args is None else list(args))
     node = None
     status = 0
     try:

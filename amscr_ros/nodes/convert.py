@@ -6,7 +6,7 @@ Angles in rad, fields in A/m, currents in A, positions in m (Posture) or mm
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from amscr_msgs.msg import CoilCurrents, FieldRequest, FieldState, Posture, TipMeasurement
@@ -254,7 +254,7 @@ def compressed_image_array(msg: Any) -> tuple[NDArray[np.uint8] | None, str]:
         )
     if img.dtype != np.uint8:
         return None, f"compressed image decodes to {img.dtype}, expected 8-bit"
-    return img, ""
+    return cast(NDArray[np.uint8], img), ""  # its dtype checked just above
 
 
 def camera_info(info: dict[str, Any], stamp: Time, frame_id: str = "camera") -> Any:

@@ -204,9 +204,9 @@ class RigSimNode(Node):
         # not the polyline of n straight segments that /rig/true_posture carries
         shape = self.plant.rod.smooth_shape(self.plant.state.theta)
         try:
-            frame = render_robot(shape, self.camera)
+            ideal = render_robot(shape, self.camera)
             frame = apply_camera_effects(
-                frame,
+                ideal,
                 self._camera_effects,
                 self._camera_rng,
                 (now.nanoseconds - self._t0_ns) * 1e-9,

@@ -324,7 +324,7 @@ class CoilResponse:
     def install_on_backend(self, builder: BackendBuilder) -> None:
         """Replace the ideal coil plant by the L/R model."""
         builder.plant = _LRPlant(self)
-        builder.reporters.append(builder.plant.report)  # type: ignore[attr-defined]
+        builder.reporters.append(builder.plant.report)
         builder.parts.append("coil_response")
 
 
@@ -517,10 +517,11 @@ class CalibrationMismatch:
             "3 rows of 3 numbers, off-diagonal in (-0.5, 0.5), diagonal 0",
         )
         check_number(self, "rotation_z_rad", low=-math.pi, high=math.pi, unit="rad")
-        object.__setattr__(self, "gain_error", tuple(float(g) for g in gain))  # type: ignore[union-attr]
+        assert gain is not None and coupling is not None  # check_parameter raised otherwise
+        object.__setattr__(self, "gain_error", tuple(float(g) for g in gain))
         object.__setattr__(
             self, "cross_coupling", tuple(tuple(float(c) for c in row) for row in coupling)
-        )  # type: ignore[union-attr]
+        )
 
     def true_matrix(self, k_model: ArrayLike) -> FloatArray:
         """K_true ((A/m)/A, shape (3, 3)) for a model K."""

@@ -34,7 +34,7 @@ import functools
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import cv2
 import numpy as np
@@ -190,9 +190,10 @@ class DefocusBlur:
         """The blurred frame (borders replicated)."""
         if self.radius_px == 0.0:
             return image.copy()
-        return cv2.filter2D(
+        blurred = cv2.filter2D(
             image, -1, _disc_kernel(float(self.radius_px)), borderType=cv2.BORDER_REPLICATE
         )
+        return cast(NDArray[np.uint8], blurred)  # ddepth -1: the input's dtype
 
 
 @functools.lru_cache(maxsize=16)
@@ -254,7 +255,8 @@ class MotionBlur:
         if self.length_px == 0.0:
             return image.copy()
         kernel = _line_kernel(float(self.length_px), float(self.angle_deg) % 180.0)
-        return cv2.filter2D(image, -1, kernel, borderType=cv2.BORDER_REPLICATE)
+        blurred = cv2.filter2D(image, -1, kernel, borderType=cv2.BORDER_REPLICATE)
+        return cast(NDArray[np.uint8], blurred)  # ddepth -1: the input's dtype
 
 
 @register_effect("camera", "lens_distortion")
@@ -318,7 +320,8 @@ class LensDistortion:
         if not np.any(self.coefficients):
             return image.copy()
         map1, map2 = _distortion_maps(camera, tuple(self.coefficients.tolist()), image.shape)
-        return cv2.remap(image, map1, map2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        out = cv2.remap(image, map1, map2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        return cast(NDArray[np.uint8], out)  # remap keeps the source's dtype
 
 
 def _corner_radius(camera: CameraSpec) -> float:

@@ -22,7 +22,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 import yaml
@@ -114,7 +114,7 @@ def currents_for_field(k: ArrayLike, field_a_per_m: ArrayLike) -> FloatArray:
         sol = np.linalg.solve(k_arr, flat.T).T
     except np.linalg.LinAlgError as err:
         raise CoilError("coil calibration K ((A/m)/A) must be invertible") from err
-    return sol.reshape(h_arr.shape)
+    return cast(FloatArray, sol.reshape(h_arr.shape))  # float64 in, float64 out
 
 
 def in_plane_field(magnitude_a_per_m: ArrayLike, direction_rad: ArrayLike) -> FloatArray:

@@ -41,8 +41,10 @@ def undistort_pixels(uv: ArrayLike, k: ArrayLike, d: ArrayLike) -> NDArray[np.fl
     pts = np.ascontiguousarray(np.asarray(uv, dtype=np.float64).reshape(-1, 1, 2))
     k = np.asarray(k, dtype=np.float64)
     d = np.asarray(d, dtype=np.float64)
+    # opencv-python's stubs are those of the installed 4.x: they do not allow R=None in
+    # undistortPointsIter (OpenCV does, an identity rotation) and lack 5.x's criteria
     if hasattr(cv2, "undistortPointsIter"):
-        out = cv2.undistortPointsIter(pts, k, d, None, k, _CRITERIA)
+        out = cv2.undistortPointsIter(pts, k, d, None, k, _CRITERIA)  # type: ignore[call-overload]
     else:
-        out = cv2.undistortPoints(pts, k, d, P=k, criteria=_CRITERIA)
+        out = cv2.undistortPoints(pts, k, d, P=k, criteria=_CRITERIA)  # type: ignore[call-overload]
     return np.asarray(out, dtype=np.float64).reshape(-1, 2)

@@ -53,7 +53,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Literal, Protocol
+from typing import Literal, Protocol, cast
 
 import cv2
 import numpy as np
@@ -66,17 +66,29 @@ __all__ = ["CameraGeometry", "TipResult", "TrackerOptions", "measure_tip"]
 
 
 class CameraGeometry(Protocol):
-    """What the tracker reads of the camera (a ``CameraSpec`` has all of it)."""
+    """What the tracker reads of the camera (a ``CameraSpec`` has all of it).
 
-    width_px: int
-    height_px: int
-    px_per_mm: float
-    base_u_px: float
-    base_v_px: float
-    focal_px: float
-    robot_width_mm: float
-    clamp_block_width_mm: float
-    clamp_block_length_mm: float
+    Read-only: a frozen dataclass such as ``CameraSpec`` satisfies it.
+    """
+
+    @property
+    def width_px(self) -> int: ...
+    @property
+    def height_px(self) -> int: ...
+    @property
+    def px_per_mm(self) -> float: ...
+    @property
+    def base_u_px(self) -> float: ...
+    @property
+    def base_v_px(self) -> float: ...
+    @property
+    def focal_px(self) -> float: ...
+    @property
+    def robot_width_mm(self) -> float: ...
+    @property
+    def clamp_block_width_mm(self) -> float: ...
+    @property
+    def clamp_block_length_mm(self) -> float: ...
 
 
 _GEOMETRY_FIELDS = (
@@ -268,7 +280,7 @@ def _darkness(gray: NDArray[np.uint8], robot_width_px: float) -> tuple[NDArray[n
     dark = cv2.divide(
         cv2.subtract(bg, gray, dtype=cv2.CV_16S), bg.astype(np.int16), dtype=cv2.CV_32F
     )
-    return dark, bg_level
+    return cast(NDArray[np.float32], dark), bg_level  # CV_32F asked for
 
 
 def _remove_clamp(
@@ -304,7 +316,7 @@ def _sample(
     dark: NDArray[np.float32], u: NDArray[np.float64], v: NDArray[np.float64]
 ) -> NDArray[np.float32]:
     """Bilinear samples of ``dark`` at (u, v) (any equal shapes, 2-D); 0 outside."""
-    return cv2.remap(
+    out = cv2.remap(
         dark,
         u.astype(np.float32),
         v.astype(np.float32),
@@ -312,6 +324,7 @@ def _sample(
         borderMode=cv2.BORDER_CONSTANT,
         borderValue=0.0,
     )
+    return cast(NDArray[np.float32], out)  # remap keeps the source's dtype
 
 
 def _runs(profile: list[float], level: float) -> list[tuple[float, float, bool]]:
@@ -802,8 +815,8 @@ def measure_tip(
     # ---- the free end: half-level crossing along the extrapolated centreline
     level = 0.5 * float(np.mean(peaks[-2:]))
     th_end = theta + 0.5 * kappa * h
-    a = np.arange(0.0, h + 2.0 * w_px + 2.0, 0.25)
-    th_a = th_end + kappa * a
+    a_grid = np.arange(0.0, h + 2.0 * w_px + 2.0, 0.25)
+    th_a = th_end + kappa * a_grid
     steps_u = -np.sin(th_a) * 0.25
     steps_v = -np.cos(th_a) * 0.25
     lu = pts_u[-1] + np.concatenate([[0.0], np.cumsum(steps_u[:-1])])
@@ -820,7 +833,7 @@ def measure_tip(
         a_edge = 0.0
     else:
         p0, p1 = float(along[i - 1]), float(along[i])
-        a_edge = a[i - 1] + 0.25 * (p0 - level) / (p0 - p1)
+        a_edge = a_grid[i - 1] + 0.25 * (p0 - level) / (p0 - p1)
     cap = r_px if options.tip_cap == "round" else 0.0
     a_tip = a_edge - cap
     # tip point on the extrapolated arc (short: straight-line step is enough to 0.01 px)
