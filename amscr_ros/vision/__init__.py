@@ -2,7 +2,7 @@
 
 :func:`measure_tip` turns one mono8 frame into a :class:`TipResult` (tip angle,
 position, confidence, or the reason the frame is unusable). Its benchmark on rendered
-frames lives with the renderer, in :mod:`amscr_ros.rig.tracker_bench`.
+frames lives with the benchmarks, in :mod:`amscr_ros.bench.tracker`.
 """
 
 from __future__ import annotations

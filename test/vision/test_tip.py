@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 import pytest
 
+from amscr_ros.bench.tracker import bench_tracker
 from amscr_ros.rig.camera import (
     DEFAULT_CAMERA,
     CameraSpec,
@@ -34,7 +35,6 @@ from amscr_ros.rig.camera_effects import (
     apply_camera_effects,
     distortion_coefficients,
 )
-from amscr_ros.rig.tracker_bench import bench_tracker
 from amscr_ros.vision import TipResult, TrackerOptions, TrackerOptionsError, measure_tip
 
 # tolerances of this module, in one place

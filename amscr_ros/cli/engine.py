@@ -1,189 +1,22 @@
-"""The ``amscr`` command line: the energy-model engine at the terminal.
-
-Every subcommand takes ``--json`` and then prints exactly one JSON object on stdout;
-without it, a short human summary. Long runs show progress on stderr. Errors are one
-line on stderr and exit status 2, never a traceback.
-"""
+"""Engine commands of ``amscr``: workspace, map, response, design, mold, calibrate."""
 
 from __future__ import annotations
 
 import argparse
-import json
-import math
-import os
-import sys
 import time
-from collections.abc import Callable, Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from amscr_ros.errors import AmscrError, InputError
-
-EXIT_OK = 0
-EXIT_ERROR = 2
-EXIT_INTERNAL = 3
-
-
-class CliError(InputError):
-    """A command-line option is invalid."""
-
-
-class _Parser(argparse.ArgumentParser):
-    """argparse with one-line errors."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        raise CliError(f"{self.prog}: {message}")
-
-
-# --- robot options -----------------------------------------------------------------
-
-
-def _add_robot_options(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("robot (default: the calibrated conventional robot)")
-    g.add_argument(
-        "--robot", metavar="NAME|FILE", help="robot file: config/robots/NAME.yaml or a YAML path"
-    )
-    g.add_argument(
-        "--pattern",
-        metavar="NAME",
-        help="uniform, linear, square, exponential, sinusoidal, custom",
-    )
-    g.add_argument(
-        "--tip-deg", type=float, metavar="DEG", help="tip magnetization angle psi_tip (deg)"
-    )
-    g.add_argument(
-        "--samples-deg", metavar="A,B,...", help="custom pattern: psi at equally spaced s (deg)"
-    )
-    g.add_argument(
-        "--samples-file", metavar="FILE", help="custom pattern: psi samples (deg), one per line"
-    )
-    g.add_argument("--n", type=int, metavar="N", help="number of segments (default 10)")
-    g.add_argument("--discretization", metavar="NAME", help="paper (default) or trapezoid")
-    g.add_argument(
-        "--lambda", dest="lam", type=float, metavar="VALUE", help="magneto-elastic number Lambda"
-    )
-    g.add_argument("--youngs-modulus-pa", type=float, metavar="PA")
-    g.add_argument("--magnetization-a-per-m", type=float, metavar="A/M")
-    g.add_argument(
-        "--field-a-per-m", type=float, metavar="A/M", help="working field (default 30000)"
-    )
-    g.add_argument("--free-length-mm", type=float, metavar="MM")
-    g.add_argument("--width-mm", type=float, metavar="MM", help="cross-section out of the plane")
-    g.add_argument(
-        "--thickness-mm", type=float, metavar="MM", help="cross-section in the bending plane"
-    )
-
-
-def robot_from_args(args: argparse.Namespace) -> Any:
-    """The robot the options describe (a :class:`amscr_ros.model.Robot`)."""
-    from dataclasses import replace
-
-    from amscr_ros.model import Pattern, Robot
-    from amscr_ros.rig.robot_config import load_robot
-
-    robot = load_robot(args.robot) if args.robot else Robot(name="conventional")
-    params = robot.params
-    physical = {
-        "youngs_modulus_pa": (args.youngs_modulus_pa, 1.0),
-        "magnetization_a_per_m": (args.magnetization_a_per_m, 1.0),
-        "field_a_per_m": (args.field_a_per_m, 1.0),
-        "free_length_m": (args.free_length_mm, 1e-3),
-        "width_m": (args.width_mm, 1e-3),
-        "thickness_m": (args.thickness_mm, 1e-3),
-    }
-    changes = {k: v * s for k, (v, s) in physical.items() if v is not None}
-    if changes:
-        params = replace(params, **changes)
-    if args.lam is not None:
-        if args.magnetization_a_per_m is not None:
-            raise CliError("give either --lambda or --magnetization-a-per-m, not both")
-        params = params.with_lambda(args.lam)
-    pattern = robot.pattern
-    if args.samples_deg or args.samples_file:
-        if args.pattern not in (None, "custom"):
-            raise CliError("--samples-deg/--samples-file go with --pattern custom")
-        pattern = Pattern.custom(np.radians(_read_samples(args)))
-    elif args.pattern is not None or args.tip_deg is not None:
-        name = args.pattern or (pattern.name if pattern.name != "uniform" else "linear")
-        if name == "custom":
-            raise CliError("--pattern custom needs --samples-deg or --samples-file")
-        tip = (
-            args.tip_deg
-            if args.tip_deg is not None
-            else (np.degrees(pattern.tip_rad) if pattern.name == name else 90.0)
-        )
-        pattern = Pattern(name, float(np.radians(tip)))
-    kw: dict[str, Any] = {"params": params, "pattern": pattern}
-    if args.n is not None:
-        kw["n"] = args.n
-    if args.discretization is not None:
-        kw["discretization"] = args.discretization
-    if pattern is not robot.pattern and not args.robot:
-        kw["name"] = pattern.name if pattern.name != "uniform" else "conventional"
-    return robot.with_(**kw)
-
-
-def _read_samples(args: argparse.Namespace) -> np.ndarray:
-    try:
-        if args.samples_file:
-            text = Path(args.samples_file).read_text()
-            vals = [float(x) for x in text.replace(",", " ").split()]
-        else:
-            vals = [float(x) for x in args.samples_deg.split(",") if x.strip()]
-    except OSError as err:
-        raise CliError(
-            f"cannot read --samples-file {args.samples_file!r}: {err.strerror}"
-        ) from err
-    except ValueError as err:
-        raise CliError(f"custom pattern samples must be numbers (deg): {err}") from err
-    return np.asarray(vals)
-
-
-def _robot_json(robot: Any) -> dict[str, Any]:
-    p = robot.params
-    return {
-        "name": robot.name,
-        "pattern": robot.pattern.name,
-        "tip_deg": float(np.degrees(robot.pattern.tip_rad)),
-        "n": robot.n,
-        "discretization": robot.discretization,
-        "lambda": robot.lam,
-        "magnetization_a_per_m": p.magnetization_a_per_m,
-        "field_a_per_m": p.field_a_per_m,
-    }
-
-
-# --- progress --------------------------------------------------------------------
-
-
-def _progress(
-    total: int, desc: str, enabled: bool
-) -> tuple[Callable[[int], None], Callable[[], None]]:
-    """A progress bar on stderr (tqdm) that is updated with absolute counts."""
-    if not enabled:
-        return (lambda k: None), (lambda: None)
-    from tqdm import tqdm
-
-    bar = tqdm(total=total, desc=desc, file=sys.stderr, leave=False, mininterval=0.3)
-
-    def update(k: int) -> None:
-        bar.update(k - bar.n)
-
-    return update, bar.close
-
-
-def _out_dir(path: str | None, default: str) -> Path:
-    out = Path(path or default)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise CliError(f"cannot create output folder {str(out)!r}: {err.strerror}") from err
-    return out
-
-
-# --- subcommands ---------------------------------------------------------------
+from amscr_ros.cli.common import (
+    AddCommand,
+    CliError,
+    Handler,
+    out_dir,
+    progress_bar,
+    robot_from_args,
+    robot_json,
+)
 
 
 def cmd_workspace(args: argparse.Namespace) -> dict[str, Any]:
@@ -194,7 +27,7 @@ def cmd_workspace(args: argparse.Namespace) -> dict[str, Any]:
     ws = workspace(
         robot, phi_limit_rad=np.radians(args.phi_limit_deg), step_rad=np.radians(args.step_deg)
     )
-    out = ws.as_dict() | {"robot": _robot_json(robot), "time_ms": 1e3 * (time.perf_counter() - t0)}
+    out = ws.as_dict() | {"robot": robot_json(robot), "time_ms": 1e3 * (time.perf_counter() - t0)}
     if not args.json:
         d = ws.as_dict()
         print(robot.describe())
@@ -226,7 +59,7 @@ def cmd_calibrate(args: argparse.Namespace) -> dict[str, Any]:
         "magnetization_a_per_m": cal.magnetization_a_per_m,
         "target_deg": args.target_deg,
         "achieved_deg": float(np.degrees(cal.achieved_rad)),
-        "robot": _robot_json(cal.robot),
+        "robot": robot_json(cal.robot),
     }
     if not args.json:
         print(
@@ -264,7 +97,7 @@ def cmd_response(args: argparse.Namespace) -> dict[str, Any]:
     res = respond(robot, phis, mags)
     dt = time.perf_counter() - t0
     out: dict[str, Any] = {
-        "robot": _robot_json(robot),
+        "robot": robot_json(robot),
         "sweep": label,
         "phi_deg": np.degrees(res.phi_rad).tolist(),
         "magnitude_a_per_m": res.magnitude_a_per_m.tolist(),
@@ -278,7 +111,7 @@ def cmd_response(args: argparse.Namespace) -> dict[str, Any]:
     if args.out:
         from amscr_ros.plots import plot_response
 
-        folder = _out_dir(args.out, "out/response")
+        folder = out_dir(args.out, "out/response")
         data = np.column_stack(
             [np.degrees(res.phi_rad), res.magnitude_a_per_m, np.degrees(res.tip_rad), res.branch]
         )
@@ -315,7 +148,7 @@ def cmd_map(args: argparse.Namespace) -> dict[str, Any]:
     tips = grid_deg(
         args.tip_range_deg[0], args.tip_range_deg[1], args.tip_step_deg, "map tip angle"
     )
-    update, close = _progress(tips.size, "energy map rows", not args.no_progress)
+    update, close = progress_bar(tips.size, "energy map rows", not args.no_progress)
     t0 = time.perf_counter()
     try:
         emap = energy_map(robot, phis, tips, progress=update)
@@ -326,7 +159,7 @@ def cmd_map(args: argparse.Namespace) -> dict[str, Any]:
     legs = [0.0, min(hi, 360.0), max(lo, -360.0), 0.0]
     res = respond(robot, sweep_path(legs, 0.5))
     mp, mt = emap.minima()
-    folder = _out_dir(args.out, "out/map")
+    folder = out_dir(args.out, "out/map")
     np.savez_compressed(
         folder / "energy_map.npz",
         phi_rad=emap.phi_rad,
@@ -343,7 +176,7 @@ def cmd_map(args: argparse.Namespace) -> dict[str, Any]:
 
         files.append(str(plot_energy_map(emap, folder / "energy_map.png", response=res)))
     out = {
-        "robot": _robot_json(robot),
+        "robot": robot_json(robot),
         "shape": [int(tips.size), int(phis.size)],
         "phi_step_deg": args.phi_step_deg,
         "tip_step_deg": args.tip_step_deg,
@@ -386,7 +219,7 @@ def cmd_design(args: argparse.Namespace) -> dict[str, Any]:
     comparison = compare_patterns(base, np.radians(args.compare_tip_deg))
     plateau = np.degrees(scan.plateau)
     out: dict[str, Any] = {
-        "robot": _robot_json(base),
+        "robot": robot_json(base),
         "pattern": pattern,
         "optimal_tip_deg": float(np.degrees(scan.optimal_tip)),
         "optimal_max_minus_deg": float(np.degrees(scan.optimal_max_minus)),
@@ -404,7 +237,7 @@ def cmd_design(args: argparse.Namespace) -> dict[str, Any]:
     if not args.no_plot:
         from amscr_ros.plots import plot_design_curve, plot_pattern_comparison
 
-        folder = _out_dir(args.out, "out/design")
+        folder = out_dir(args.out, "out/design")
         out["files"] = [
             str(plot_design_curve(scan, folder / f"design_{pattern}.png", conventional=conv)),
             str(
@@ -422,7 +255,7 @@ def cmd_design(args: argparse.Namespace) -> dict[str, Any]:
                 scan,
                 comparison,
                 conv,
-                _out_dir(args.report, "out/report"),
+                out_dir(args.report, "out/report"),
                 compare_tip_deg=args.compare_tip_deg,
                 progress=not args.no_progress,
             )
@@ -457,7 +290,7 @@ def cmd_mold(args: argparse.Namespace) -> dict[str, Any]:
             "a uniform sample needs no mold"
         )
     m = mold(robot, span=args.span, points=args.points)
-    folder = _out_dir(args.out, "out/mold")
+    folder = out_dir(args.out, "out/mold")
     stem = f"mold_{robot.pattern.name}_{np.degrees(robot.pattern.tip_rad):g}deg"
     files = [str(m.write_csv(folder / f"{stem}.csv")), str(m.write_svg(folder / f"{stem}.svg"))]
     if not args.no_plot:
@@ -465,7 +298,7 @@ def cmd_mold(args: argparse.Namespace) -> dict[str, Any]:
 
         files.append(str(plot_mold(m, folder / f"{stem}.png", title=robot.pattern.describe())))
     out = {
-        "robot": _robot_json(robot),
+        "robot": robot_json(robot),
         "span": args.span,
         "length_mm": float(m.arc_length_mm[-1]),
         "end_mm": [float(m.x_mm[-1]), float(m.y_mm[-1])],
@@ -481,41 +314,8 @@ def cmd_mold(args: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
-def cmd_bench(args: argparse.Namespace) -> dict[str, Any]:
-    from amscr_ros.benchmarks import run_benchmarks
-
-    return run_benchmarks(
-        out_md=Path(args.out),
-        quick=args.quick,
-        baseline_points=args.baseline_points,
-        echo=not args.json,
-        sections=args.only,
-    )
-
-
-COMMANDS: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
-    "workspace": cmd_workspace,
-    "map": cmd_map,
-    "response": cmd_response,
-    "design": cmd_design,
-    "mold": cmd_mold,
-    "calibrate": cmd_calibrate,
-    "bench": cmd_bench,
-}
-
-
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="amscr", description=__doc__.splitlines()[0] if __doc__ else None)
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    sub.required = True
-
-    def add(name: str, help_text: str, robot: bool = True) -> argparse.ArgumentParser:
-        p = sub.add_parser(name, help=help_text, description=help_text)
-        p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-        if robot:
-            _add_robot_options(p)
-        return p
-
+def register(add: AddCommand) -> dict[str, Handler]:
+    """Add the engine's subcommands; return their handlers."""
     p = add("workspace", "extreme tip angles and snaps on the branch that starts at phi = 0")
     p.add_argument(
         "--phi-limit-deg", type=float, default=720.0, help="sweep each side this far (deg)"
@@ -584,103 +384,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("calibrate", "Lambda and M that give a target extreme tip angle theta_max+")
     p.add_argument("--target-deg", type=float, required=True)
 
-    p = add(
-        "bench",
-        "benchmarks: what accuracy costs in time (tables + docs/benchmarks.md)",
-        robot=False,
-    )
-    p.add_argument("--out", default="docs/benchmarks.md", help="Markdown page to write")
-    p.add_argument(
-        "--quick", action="store_true", help="fewer repetitions and a smaller baseline sample"
-    )
-    p.add_argument(
-        "--baseline-points",
-        type=int,
-        default=400,
-        help="map points solved by the general optimizer",
-    )
-    p.add_argument("--only", nargs="+", metavar="SECTION", help="run only these sections")
-    _register_extra_commands(sub, add)
-    return parser
-
-
-def _register_extra_commands(sub: Any, add: Callable[..., argparse.ArgumentParser]) -> None:
-    """Subcommands of the rig side (bring-up, replay), when their modules exist."""
-    try:
-        from amscr_ros import cli_rig
-    except ImportError:
-        return
-    cli_rig.register(add, COMMANDS)
-
-
-def _finite_args(args: argparse.Namespace) -> None:
-    for key, value in vars(args).items():
-        vals = value if isinstance(value, (list, tuple)) else [value]
-        for v in vals:
-            if isinstance(v, float) and not np.isfinite(v):
-                raise CliError(f"--{key.replace('_', '-')} must be finite, got {v}")
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``amscr`` console script."""
-    parser = build_parser()
-    try:
-        args = parser.parse_args(argv)
-        _finite_args(args)
-        out = COMMANDS[args.command](args)
-        if args.json:
-            json.dump(_finite_json(out), sys.stdout, allow_nan=False, default=_json_default)
-            sys.stdout.write("\n")
-        return EXIT_OK
-    except AmscrError as err:
-        print(f"amscr: error: {err}", file=sys.stderr)
-        return EXIT_ERROR
-    except KeyboardInterrupt:
-        print("amscr: interrupted", file=sys.stderr)
-        return 130
-    except OSError as err:
-        print(
-            f"amscr: error: {err.strerror or err}: {getattr(err, 'filename', '') or ''}".rstrip(
-                ": "
-            ),
-            file=sys.stderr,
-        )
-        return EXIT_ERROR
-    except Exception as err:  # noqa: BLE001 - the promise: one line, never a traceback
-        if os.environ.get("AMSCR_DEBUG"):
-            raise
-        print(
-            f"amscr: internal error: {type(err).__name__}: {err} "
-            "(set AMSCR_DEBUG=1 for the traceback; please report it)",
-            file=sys.stderr,
-        )
-        return EXIT_INTERNAL
-
-
-def _finite_json(obj: Any) -> Any:
-    """NaN and infinities become null: "no value" (a side that never snaps, say)."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite_json(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite_json(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _finite_json(obj.tolist())
-    if isinstance(obj, np.floating):
-        return _finite_json(float(obj))
-    return obj
-
-
-def _json_default(obj: Any) -> Any:
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, Path):
-        return str(obj)
-    raise TypeError(f"not JSON serializable: {type(obj).__name__}")
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    return {
+        "workspace": cmd_workspace,
+        "map": cmd_map,
+        "response": cmd_response,
+        "design": cmd_design,
+        "mold": cmd_mold,
+        "calibrate": cmd_calibrate,
+    }

@@ -1,4 +1,4 @@
-"""nodes/bench (``amscr bench --only nodes``).
+"""bench/nodes (``amscr bench --only nodes``).
 
 The pure helpers, and the rows of a quick run (slow). No test asserts a time: the numbers
 depend on the machine and its load.
@@ -16,7 +16,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from amscr_ros.nodes import bench  # noqa: E402
+from amscr_ros.bench import nodes as bench  # noqa: E402
 from amscr_ros.rig.coils import in_plane_field, limit_currents, load_rig_config  # noqa: E402
 
 pytestmark = pytest.mark.ros

@@ -24,7 +24,7 @@ Measured (:func:`bench_nodes`):
    of a request is the time to the first ``/coils/currents`` whose ``requested_a`` is this
    request's or a later one's (the driver publishes on its timer, so the timer phase is
    part of it); the currents rate says whether the timer keeps up.
-4. tracker: :func:`amscr_ros.rig.tracker_bench.bench_tracker` (``measure_tip`` alone) and the
+4. tracker: :func:`amscr_ros.bench.tracker.bench_tracker` (``measure_tip`` alone) and the
    node end to end: rendered 640 x 480 mono8 frames at 30 fps (sensor-data QoS), frame
    -> ``/tracker/tip``.
 5. recorder: frames at 30 fps plus ``/coils/currents`` and ``/field/applied`` at 200 Hz
@@ -756,8 +756,8 @@ def _bench_tracker(b: _Bench, quick: bool) -> list[Row]:
     from amscr_msgs.msg import TipMeasurement
 
     from amscr_ros.bags import topics
+    from amscr_ros.bench.tracker import bench_tracker
     from amscr_ros.nodes.common import SENSOR_QOS, qos_for
-    from amscr_ros.rig.tracker_bench import bench_tracker
 
     fps = 30.0
     n = 60 if quick else 90
@@ -1005,3 +1005,22 @@ def bench_nodes(*, quick: bool = False) -> list[dict[str, str]]:
         ),
     )
     return rows
+
+
+def section_nodes(options: Any) -> Any:
+    """``amscr bench --only nodes``: the rows of :func:`bench_nodes` as a Markdown block."""
+    from amscr_ros.bench.common import SectionResult
+
+    rows = bench_nodes(quick=options.quick)
+    lines = [
+        "## Node round trips on loopback (ROS 2)",
+        "",
+        "Each node runs as its own process with its config file; a measuring node in "
+        "the bench process sends the inputs and times the outputs "
+        "(loopback DDS, a private domain).",
+        "",
+        "| measurement | value | target | met |",
+        "|---|---|---|---|",
+    ]
+    lines += [f"| {r['what']} | {r['value']} | {r['target']} | {r['met']} |" for r in rows]
+    return SectionResult(lines, rows)

@@ -1,9 +1,8 @@
-"""The rig side of the ``amscr`` command line: bring-up, replay and the demo.
+"""Rig commands of ``amscr``: the bring-up of the simulated rig and the demo.
 
 ``amscr rig``     starts the six nodes on loopback (one process each, as a launch file
                   would), runs the experiment, records the bag under bags/, stops the
                   graph and prints the offline comparison;
-``amscr replay``  reads a bag without ROS and compares it with the model;
 ``amscr demo``    the README's main job: ``rig`` for the conventional and the optimal
                   linear-pattern robot, one after the other.
 """
@@ -16,19 +15,19 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from amscr_ros.errors import InputError
+from amscr_ros.cli.bags import replay_bag
+from amscr_ros.cli.common import AddCommand, Handler
+from amscr_ros.errors import AmscrError
 
 NODES = ("coil_driver", "rig_sim", "tracker", "predictor", "recorder", "sweep")
+
 MAX_DOMAIN_ID = 101
 
 
-class RigError(InputError):
+class BringupError(AmscrError):
     """The bring-up could not run (a node failed to start, the sweep never finished)."""
 
 
@@ -36,91 +35,6 @@ def _repo_config() -> Path:
     from amscr_ros.config_paths import config_dir
 
     return config_dir()
-
-
-def _predict_callable(robot: Any) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
-    """predict(magnitudes, directions) -> tips: the model's answer to a recorded field history."""
-    from amscr_ros.model.branches import BranchPredictor, load_or_build_table
-
-    def predict(mags: np.ndarray, dirs: np.ndarray) -> np.ndarray:
-        table = load_or_build_table(robot)
-        pred = BranchPredictor(robot, table=table)
-        return np.array(
-            [pred.update(float(d), float(m)).tip_rad for m, d in zip(mags, dirs, strict=True)]
-        )
-
-    return predict
-
-
-def replay_bag(
-    bag: Path,
-    *,
-    out: Path | None,
-    robot_name: str | None,
-    recompute: bool,
-    echo: bool,
-    allow_partial: bool = True,
-) -> dict[str, Any]:
-    """Replay a bag against predictions; print the table; write the hysteresis PNG."""
-    from amscr_ros.bags import replay
-    from amscr_ros.bags.errors import BagError
-    from amscr_ros.rig.robot_config import load_robot
-
-    try:
-        run = replay.load_run(bag, allow_partial=allow_partial)
-    except BagError as err:
-        raise RigError(str(err)) from err
-    if run.partial and echo:
-        print(
-            f"amscr: warning: {run.warning or 'the bag is damaged'}; replaying what could be read",
-            file=sys.stderr,
-        )
-    predict = _predict_callable(load_robot(robot_name or "conventional")) if recompute else None
-    comp = replay.compare(run, predict=predict)
-    table = replay.format_table(comp)
-    folder = out or Path("out") / "replay" / Path(bag).name
-    folder.mkdir(parents=True, exist_ok=True)
-    png = replay.plot_hysteresis(
-        run,
-        comp,
-        folder / "replay_hysteresis.png",
-        title=f"{Path(bag).name}" + (f" vs {robot_name}" if robot_name else ""),
-    )
-    if echo:
-        print(table)
-        print(f"  wrote {png}")
-    return {
-        "bag": str(bag),
-        "partial": bool(run.partial),
-        "warning": run.warning,
-        "samples": comp.n_samples,
-        "prediction_source": comp.prediction_source,
-        "postures": list(comp.postures),
-        "posture_phi_deg": np.asarray(comp.posture_phi_deg).tolist(),
-        "table_deg": {k: np.asarray(v).tolist() for k, v in comp.table_deg.items()},
-        "errors_deg": {k: np.asarray(v).tolist() for k, v in comp.errors_deg.items()},
-        "sweep": {
-            k: {"rms_deg": v.rms_deg, "max_deg": v.max_deg, "n": v.n}
-            for k, v in comp.sweep.items()
-        },
-        "sweep_all": {
-            k: {"rms_deg": v.rms_deg, "max_deg": v.max_deg, "n": v.n}
-            for k, v in comp.sweep_all.items()
-        },
-        "transition_samples": comp.transition_samples,
-        "snaps": [
-            {
-                "phi_before_deg": float(np.degrees(s.phi_before_rad)),
-                "phi_after_deg": float(np.degrees(s.phi_after_rad)),
-                "tip_before_deg": float(np.degrees(s.tip_before_rad)),
-                "tip_after_deg": float(np.degrees(s.tip_after_rad)),
-            }
-            for s in comp.snaps
-        ],
-        "notes": list(comp.notes),
-        "plot": str(png),
-        "table": table,
-    }
 
 
 def _domain_id() -> int:
@@ -165,7 +79,7 @@ def run_rig(
     bag_dir.mkdir(parents=True, exist_ok=True)
     bag_path = bag_dir / bag_name
     if bag_path.exists():
-        raise RigError(f"bag {bag_path} exists already; choose another --name")
+        raise BringupError(f"bag {bag_path} exists already; choose another --name")
     logs = Path("log") / "rig" / bag_name
     logs.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ)
@@ -208,13 +122,15 @@ def run_rig(
         while sweep.poll() is None:
             for node, proc in procs.items():
                 if node != "sweep" and proc.poll() is not None:
-                    raise RigError(
+                    raise BringupError(
                         f"node {node} stopped with status {proc.returncode} "
                         f"during the experiment; see {logs / (node + '.log')}"
                     )
             elapsed = time.monotonic() - t_start
             if elapsed > budget:
-                raise RigError(f"the experiment did not finish within {budget:.0f} s; see {logs}")
+                raise BringupError(
+                    f"the experiment did not finish within {budget:.0f} s; see {logs}"
+                )
             if echo and int(elapsed) // 5 != last:
                 last = int(elapsed) // 5
                 print(
@@ -224,7 +140,7 @@ def run_rig(
                 )
             time.sleep(0.2)
         if sweep.returncode != 0:
-            raise RigError(
+            raise BringupError(
                 f"sweep exited with status {sweep.returncode}; see {logs / 'sweep.log'}"
             )
     finally:
@@ -232,7 +148,7 @@ def run_rig(
         for f in files:
             f.close()
     if not (bag_path / "metadata.yaml").is_file():
-        raise RigError(f"no bag was written at {bag_path}; see {logs / 'recorder.log'}")
+        raise BringupError(f"no bag was written at {bag_path}; see {logs / 'recorder.log'}")
     result: dict[str, Any] = {
         "bag": str(bag_path),
         "logs": str(logs),
@@ -265,9 +181,6 @@ def _stop_all(procs: dict[str, subprocess.Popen[bytes]]) -> None:
             proc.wait()
 
 
-# --- command-line glue ------------------------------------------------------------
-
-
 def cmd_rig(args: argparse.Namespace) -> dict[str, Any]:
     return run_rig(
         robot=args.robot,
@@ -279,19 +192,6 @@ def cmd_rig(args: argparse.Namespace) -> dict[str, Any]:
         timeout_s=args.timeout_s,
         replay=not args.no_replay,
         out=Path(args.out) if args.out else None,
-    )
-
-
-def cmd_replay(args: argparse.Namespace) -> dict[str, Any]:
-    bag = Path(args.bag)
-    if not bag.exists():
-        raise RigError(f"bag {bag} not found")
-    return replay_bag(
-        bag,
-        out=Path(args.out) if args.out else None,
-        robot_name=args.robot,
-        recompute=args.recompute,
-        echo=not args.json,
     )
 
 
@@ -311,8 +211,8 @@ def cmd_demo(args: argparse.Namespace) -> dict[str, Any]:
     return {"runs": runs}
 
 
-def register(add: Callable[..., argparse.ArgumentParser], commands: dict[str, Any]) -> None:
-    """Add ``rig``, ``replay`` and ``demo`` to the ``amscr`` parser."""
+def register(add: AddCommand) -> dict[str, Handler]:
+    """Add ``rig`` and ``demo``; return their handlers."""
     p = add(
         "rig",
         "run an experiment on the simulated rig (all nodes, loopback), record it, compare",
@@ -330,18 +230,6 @@ def register(add: Callable[..., argparse.ArgumentParser], commands: dict[str, An
         "--timeout-s", type=float, help="give up after this long (default: plan + 60 s)"
     )
     p.add_argument("--no-replay", action="store_true", help="record only")
-    commands["rig"] = cmd_rig
-
-    p = add("replay", "compare a recorded bag with the model (no ROS needed)", robot=False)
-    p.add_argument("bag", help="bag folder (rosbag2 layout) or .mcap file")
-    p.add_argument("--out", help="folder of the plot (default: out/replay/BAGNAME)")
-    p.add_argument("--robot", help="robot of the recomputed predictions (with --recompute)")
-    p.add_argument(
-        "--recompute",
-        action="store_true",
-        help="recompute predictions from the recorded field instead of using the recorded ones",
-    )
-    commands["replay"] = cmd_replay
 
     p = add(
         "demo",
@@ -352,4 +240,4 @@ def register(add: Callable[..., argparse.ArgumentParser], commands: dict[str, An
     p.add_argument("--scene", default="ideal")
     p.add_argument("--experiment", default="reference_sweep")
     p.add_argument("--bag-dir", default="bags")
-    commands["demo"] = cmd_demo
+    return {"rig": cmd_rig, "demo": cmd_demo}

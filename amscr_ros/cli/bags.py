@@ -1,0 +1,122 @@
+"""Bag commands of ``amscr``: replay a recorded run against the model (no ROS needed)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from amscr_ros.cli.common import AddCommand, CliError, Handler
+
+
+def _predict_callable(robot: Any) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """predict(magnitudes, directions) -> tips: the model's answer to a recorded field history."""
+    from amscr_ros.model.branches import BranchPredictor, load_or_build_table
+
+    def predict(mags: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+        table = load_or_build_table(robot)
+        pred = BranchPredictor(robot, table=table)
+        return np.array(
+            [pred.update(float(d), float(m)).tip_rad for m, d in zip(mags, dirs, strict=True)]
+        )
+
+    return predict
+
+
+def replay_bag(
+    bag: Path,
+    *,
+    out: Path | None,
+    robot_name: str | None,
+    recompute: bool,
+    echo: bool,
+    allow_partial: bool = True,
+) -> dict[str, Any]:
+    """Replay a bag against predictions; print the table; write the hysteresis PNG."""
+    from amscr_ros.bags import replay
+    from amscr_ros.rig.robot_config import load_robot
+
+    run = replay.load_run(bag, allow_partial=allow_partial)  # a BagError names the problem
+    if run.partial and echo:
+        print(
+            f"amscr: warning: {run.warning or 'the bag is damaged'}; replaying what could be read",
+            file=sys.stderr,
+        )
+    predict = _predict_callable(load_robot(robot_name or "conventional")) if recompute else None
+    comp = replay.compare(run, predict=predict)
+    table = replay.format_table(comp)
+    folder = out or Path("out") / "replay" / Path(bag).name
+    folder.mkdir(parents=True, exist_ok=True)
+    png = replay.plot_hysteresis(
+        run,
+        comp,
+        folder / "replay_hysteresis.png",
+        title=f"{Path(bag).name}" + (f" vs {robot_name}" if robot_name else ""),
+    )
+    if echo:
+        print(table)
+        print(f"  wrote {png}")
+    return {
+        "bag": str(bag),
+        "partial": bool(run.partial),
+        "warning": run.warning,
+        "samples": comp.n_samples,
+        "prediction_source": comp.prediction_source,
+        "postures": list(comp.postures),
+        "posture_phi_deg": np.asarray(comp.posture_phi_deg).tolist(),
+        "table_deg": {k: np.asarray(v).tolist() for k, v in comp.table_deg.items()},
+        "errors_deg": {k: np.asarray(v).tolist() for k, v in comp.errors_deg.items()},
+        "sweep": {
+            k: {"rms_deg": v.rms_deg, "max_deg": v.max_deg, "n": v.n}
+            for k, v in comp.sweep.items()
+        },
+        "sweep_all": {
+            k: {"rms_deg": v.rms_deg, "max_deg": v.max_deg, "n": v.n}
+            for k, v in comp.sweep_all.items()
+        },
+        "transition_samples": comp.transition_samples,
+        "snaps": [
+            {
+                "phi_before_deg": float(np.degrees(s.phi_before_rad)),
+                "phi_after_deg": float(np.degrees(s.phi_after_rad)),
+                "tip_before_deg": float(np.degrees(s.tip_before_rad)),
+                "tip_after_deg": float(np.degrees(s.tip_after_rad)),
+            }
+            for s in comp.snaps
+        ],
+        "notes": list(comp.notes),
+        "plot": str(png),
+        "table": table,
+    }
+
+
+def cmd_replay(args: argparse.Namespace) -> dict[str, Any]:
+    bag = Path(args.bag)
+    if not bag.exists():
+        raise CliError(f"bag {bag} not found")
+    return replay_bag(
+        bag,
+        out=Path(args.out) if args.out else None,
+        robot_name=args.robot,
+        recompute=args.recompute,
+        echo=not args.json,
+    )
+
+
+def register(add: AddCommand) -> dict[str, Handler]:
+    """Add ``replay``; return its handler."""
+    p = add("replay", "compare a recorded bag with the model (no ROS needed)", robot=False)
+    p.add_argument("bag", help="bag folder (rosbag2 layout) or .mcap file")
+    p.add_argument("--out", help="folder of the plot (default: out/replay/BAGNAME)")
+    p.add_argument("--robot", help="robot of the recomputed predictions (with --recompute)")
+    p.add_argument(
+        "--recompute",
+        action="store_true",
+        help="recompute predictions from the recorded field instead of using the recorded ones",
+    )
+
+    return {"replay": cmd_replay}
