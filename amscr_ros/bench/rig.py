@@ -34,8 +34,7 @@ def bench_rig(quick: bool) -> list[dict[str, Any]]:
         }
     )
     try:
-        from amscr_ros.rig.backend import make_backend
-        from amscr_ros.rig.driver import CoilDriver
+        from amscr_ros.rig import CoilDriver, make_backend
 
         drv = CoilDriver(make_backend("simulated"))
         drv.enable()

@@ -2,7 +2,7 @@
 
 A thin adapter around :class:`amscr_ros.rig.driver.CoilDriver` (all the logic: states,
 vector limit, ramp, watchdog, faults) and a hardware backend from
-:func:`amscr_ros.rig.backend.make_backend` (the shipped one is simulated).
+:func:`amscr_ros.rig.backends.make_backend` (the shipped one is simulated).
 
 Topics
 ------
@@ -54,11 +54,17 @@ from std_srvs.srv import Trigger
 from amscr_ros.bags import topics
 from amscr_ros.errors import AmscrError
 from amscr_ros.nodes import common, convert
-from amscr_ros.rig.backend import make_backend
-from amscr_ros.rig.coils import field_magnitude_direction, load_rig_config
-from amscr_ros.rig.driver import CoilDriver, DriverMode, DriverState, Transition
-from amscr_ros.rig.errors import RigConfigError
-from amscr_ros.rig.scene import load_scene
+from amscr_ros.rig import (
+    CoilDriver,
+    DriverMode,
+    DriverState,
+    RigConfigError,
+    Transition,
+    field_magnitude_direction,
+    load_rig_config,
+    load_scene,
+    make_backend,
+)
 
 NODE_NAME = "coil_driver"
 

@@ -48,13 +48,19 @@ from sensor_msgs.msg import CameraInfo, Image
 
 from amscr_ros.bags import topics
 from amscr_ros.nodes import common, convert
-from amscr_ros.rig.backend import SimulatedCoilBackend
-from amscr_ros.rig.camera import DEFAULT_CAMERA, camera_info, render_robot
-from amscr_ros.rig.camera_effects import apply_camera_effects, distortion_coefficients
-from amscr_ros.rig.coils import load_rig_config
-from amscr_ros.rig.plant import PlantState, RobotPlant
-from amscr_ros.rig.robot_config import load_robot
-from amscr_ros.rig.scene import load_scene
+from amscr_ros.rig import (
+    DEFAULT_CAMERA,
+    PlantState,
+    RobotPlant,
+    SimulatedCoilBackend,
+    apply_camera_effects,
+    camera_info,
+    distortion_coefficients,
+    load_rig_config,
+    load_robot,
+    load_scene,
+    render_robot,
+)
 
 NODE_NAME = "rig_sim"
 CAMERA_FRAME = "camera"

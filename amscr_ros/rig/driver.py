@@ -3,7 +3,7 @@
 :class:`CoilDriver` turns field requests (magnitude A/m, direction rad, model.md
 convention) into coil currents ``I = K^-1 H``, limits them as a whole vector
 (:func:`~amscr_ros.rig.coils.limit_currents`), ramps the commanded currents toward the
-target with a first-order lag, and sends them to a :class:`~amscr_ros.rig.backend.CoilBackend`.
+target with a first-order lag, and sends them to a :class:`~amscr_ros.rig.backends.CoilBackend`.
 Time ``t`` (s, monotonic) is passed in; nothing here reads a clock, so tests and the
 ROS node (which calls :meth:`CoilDriver.step` from a timer) drive it the same way.
 
@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from amscr_ros.rig.backend import BackendStatus, CoilBackend, SimulatedCoilBackend
+from amscr_ros.rig.backends import BackendStatus, CoilBackend, SimulatedCoilBackend
 from amscr_ros.rig.coils import LimitedCurrents, RigConfig, in_plane_field, limit_currents
 from amscr_ros.rig.errors import CoilError, DriverError, RigInputError, validate_scalar
 

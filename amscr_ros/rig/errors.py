@@ -1,4 +1,6 @@
-"""Errors and boundary validation of the simulated rig (coils, driver, backends, scenes).
+"""Errors and boundary validation of the rig.
+
+Coils, driver, backends, scenes, robots and experiments share one root, :class:`RigError`.
 
 Every message names the culprit (argument, file, parameter), the value and the allowed
 range, in one line. Validation helpers in the style of scipy's ``validate_tol`` take the
@@ -14,7 +16,7 @@ from amscr_ros.errors import AmscrError, InputError
 
 
 class RigError(AmscrError):
-    """Root of the rig's errors."""
+    """Root of the rig's errors: every error raised on purpose in :mod:`amscr_ros.rig`."""
 
 
 class RigInputError(RigError, InputError):
@@ -35,6 +37,14 @@ class BackendError(RigInputError):
 
 class SceneError(RigInputError):
     """Invalid scene file or effect parameter; the message names the file and the culprit."""
+
+
+class RobotConfigError(RigInputError):
+    """A robot file (config/robots/*.yaml) is invalid; the message names the file and the key."""
+
+
+class ExperimentError(RigInputError):
+    """An experiment file is invalid; the message names the file, the step and the key."""
 
 
 class DriverError(RigError):

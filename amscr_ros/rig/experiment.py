@@ -33,17 +33,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from amscr_ros.config_paths import read_config_yaml
-from amscr_ros.errors import InputError
+from amscr_ros.rig.errors import ExperimentError
 
 Array = NDArray[np.float64]
 
 MAX_MAGNITUDE_A_PER_M = 1e6
 _STEP_KEYS = {"name", "set", "ramp", "dwell_s", "rate_deg_per_s", "duration_s"}
 _FIELD_KEYS = {"magnitude_a_per_m", "direction_deg"}
-
-
-class ExperimentError(InputError):
-    """An experiment file is invalid; the message names the file, the step and the key."""
 
 
 @dataclass(frozen=True)

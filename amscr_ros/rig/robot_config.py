@@ -27,6 +27,7 @@ import numpy as np
 from amscr_ros.config_paths import known_configs, read_config_yaml
 from amscr_ros.errors import InputError
 from amscr_ros.model import Pattern, Robot, RobotParams
+from amscr_ros.rig.errors import RobotConfigError
 
 _PARAM_KEYS = {
     "youngs_modulus_pa": ("youngs_modulus_pa", 1.0),
@@ -37,10 +38,6 @@ _PARAM_KEYS = {
     "magnetization_a_per_m": ("magnetization_a_per_m", 1.0),
     "field_a_per_m": ("field_a_per_m", 1.0),
 }
-
-
-class RobotConfigError(InputError):
-    """A robot file is invalid; the message names the file and the key."""
 
 
 def known_robots() -> list[str]:

@@ -45,7 +45,7 @@ GROUPS: tuple[str, ...] = ("coils", "robot", "camera")
 """Effect groups: the coil electronics, the robot plant, the camera."""
 
 EFFECT_MODULES: tuple[str, ...] = (
-    "amscr_ros.rig.backend",
+    "amscr_ros.rig.coil_effects",
     "amscr_ros.rig.camera_effects",
     "amscr_ros.rig.plant",
 )

@@ -7,7 +7,7 @@ coil_driver:
     command_timeout_s: 0.5    # watchdog: no /field/request for this long ramps to 0 A, s; rig.yaml's default
     # read-only (set at start only)
     current_limit_a: 20.0     # per-coil limit, A; must equal or be below rig.yaml's current_limit_a
-    backend: simulated        # coil hardware backend (amscr_ros.rig.backend.BACKENDS)
+    backend: simulated        # coil hardware backend (amscr_ros.rig.backends.BACKENDS)
     scene: ideal              # scene of the simulated rig: a name in config/scenes or a YAML path
     rig_config: ""            # rig calibration and limits; "" = the package's config/rig.yaml
     auto_enable: true         # enable at start (simulated rig); false on real hardware: call ~/enable

@@ -8,7 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from amscr_ros.rig.backend import CoilResponse, SimulatedCoilBackend, Thermal
+from amscr_ros.rig.backends import SimulatedCoilBackend
+from amscr_ros.rig.coil_effects import CoilResponse, Thermal
 from amscr_ros.rig.coils import CoilCalibration, RigConfig, in_plane_field
 from amscr_ros.rig.driver import CoilDriver, DriverMode
 from amscr_ros.rig.errors import CoilError, DriverError, RigInputError

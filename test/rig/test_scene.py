@@ -198,7 +198,7 @@ def test_register_effect_contract(scratch_registry: dict[str, dict[str, type]]) 
 
 
 def test_scene_in_code_checks_instances() -> None:
-    from amscr_ros.rig.backend import CurrentNoise, Thermal
+    from amscr_ros.rig.coil_effects import CurrentNoise, Thermal
 
     s = Scene(name="code", effects={"coils": {"current_noise": CurrentNoise(sigma_a=0.01)}})
     assert s.effect("coils", "current_noise") == CurrentNoise(sigma_a=0.01)
@@ -236,7 +236,7 @@ def test_config_dir_is_the_repo_config(monkeypatch: pytest.MonkeyPatch, tmp_path
 def test_rig_core_imports_without_rclpy() -> None:
     code = (
         "import sys; sys.modules['rclpy'] = None\n"
-        "import amscr_ros.rig.coils, amscr_ros.rig.driver, amscr_ros.rig.backend\n"
+        "import amscr_ros.rig.coils, amscr_ros.rig.driver, amscr_ros.rig.backends\n"
         "import amscr_ros.rig.scene\n"
         "amscr_ros.rig.scene.load_scene('noisy_coils')\n"
     )

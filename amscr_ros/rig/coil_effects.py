@@ -1,90 +1,64 @@
-"""Coil hardware backends: the interface the coil driver talks to, and the simulated rig.
+"""The simulated rig's coil effects, and the coil models they install.
 
-:class:`CoilBackend` is the small interface of a current amplifier rack: take current
-commands, report measured currents and a :class:`BackendStatus` (temperature, power,
-fault), close. :data:`BACKENDS` maps names to implementations; :func:`make_backend`
-builds one by name.
-
-:class:`SimulatedCoilBackend` is ideal by default (the measured current equals the last
-command, instantly). A scene's ``coils`` effects make it non-ideal; each effect
-registered here installs one part of the pipeline, and an effect the scene does not
-name is not built at all::
+Each effect is a frozen dataclass registered in the ``coils`` group of the scene
+registry (:func:`amscr_ros.rig.scene.register_effect`); a scene that does not name an
+effect does not build it. An effect takes part in the
+:class:`~amscr_ros.rig.backends.simulated.SimulatedCoilBackend` through its
+``install_on_backend(builder)``, which adds one part to the pipeline::
 
     command -> [dac_quantization] -> [command_latency] -> coil plant -> actual current
     actual current -> [current_noise] -> measured current
     actual current -> [thermal] (I^2 R heating, trip) -> status
     actual current -> K_true ([calibration_mismatch], else the model K) -> true field
 
-The coil plant is ideal, or :class:`CoilResponse` (L dI/dt = V - R I with the supply
-voltage limit, integrated exactly). Time ``t`` (s, monotonic) is passed in explicitly;
-a call stamped before the previous one is taken at the previous time (simulated time
-never goes back, and a late zero command still takes effect).
+The coil plant is ideal (:class:`IdealCoilPlant`) or :class:`LRCoilPlant`
+(``L dI/dt = V - R I`` with the supply voltage limit, integrated exactly by the kernel
+:func:`lr_current_step`). The camera's effects live in
+:mod:`amscr_ros.rig.camera_effects`, the robot's in :mod:`amscr_ros.rig.plant`.
 """
 
 from __future__ import annotations
 
-import collections
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from amscr_ros.rig.coils import CoilCalibration, validate_calibration_matrix
-from amscr_ros.rig.errors import BackendError, CoilError, validate_array
-from amscr_ros.rig.scene import Scene, check_number, check_parameter, register_effect
+from amscr_ros.rig.coils import validate_calibration_matrix
+from amscr_ros.rig.errors import BackendError, CoilError
+from amscr_ros.rig.scene import check_number, check_parameter, register_effect
+
+if TYPE_CHECKING:
+    from amscr_ros.rig.backends.simulated import BackendBuilder
 
 FloatArray = NDArray[np.float64]
 AXES = ("x", "y", "z")
 
+__all__ = [
+    "CalibrationMismatch",
+    "CoilResponse",
+    "CommandLatency",
+    "CurrentNoise",
+    "DacQuantization",
+    "IdealCoilPlant",
+    "LRCoilPlant",
+    "Thermal",
+    "ThermalModel",
+    "lr_current_step",
+    "quantize_currents",
+]
 
-# ------------------------------------------------------------------------- interface
-@dataclass(frozen=True)
-class BackendStatus:
-    """Health of the amplifiers and coils at one time.
 
-    Attributes
-    ----------
-    temperature_c : float or None
-        Hottest coil temperature, deg C (None: not measured by this backend).
-    power_w : float or None
-        Electrical power dissipated in the coils, sum of R I^2, W (None: not measured).
-    fault : str or None
-        A hardware fault in one line (e.g. a thermal trip), None if healthy.
+# ------------------------------------------------------------------------ coil models
+class IdealCoilPlant:
+    """Ideal coil: the actual current jumps to the command. Base of the coil plants.
+
+    ``observers`` are called ``(t0, t1, i0, i1)`` for every interval the plant advances
+    over (the thermal model heats with them).
     """
-
-    temperature_c: float | None = None
-    power_w: float | None = None
-    fault: str | None = None
-
-    @property
-    def ok(self) -> bool:
-        """True if the backend reports no fault."""
-        return self.fault is None
-
-
-@runtime_checkable
-class CoilBackend(Protocol):
-    """What the coil driver needs from the hardware (or its simulation)."""
-
-    def command(self, currents_a: ArrayLike, t: float) -> None:
-        """Command coil currents (A, shape (3,)) at time ``t`` (s, monotonic)."""
-
-    def measured_currents(self, t: float) -> FloatArray:
-        """Measured coil currents at time ``t`` (A, shape (3,))."""
-
-    def status(self, t: float) -> BackendStatus:
-        """Temperatures, power and fault at time ``t``."""
-
-    def close(self) -> None:
-        """Release the hardware; safe to call twice."""
-
-
-# ------------------------------------------------------------------ pipeline parts
-class _Plant:
-    """Ideal coil: the actual current jumps to the command. Base of the coil plants."""
 
     name = "ideal_coil"
 
@@ -175,7 +149,9 @@ def lr_current_step(
     return a + (i - a) * math.exp(-remaining / tau)
 
 
-class _LRPlant(_Plant):
+class LRCoilPlant(IdealCoilPlant):
+    """The L/R coil of :class:`CoilResponse`, integrated exactly per interval."""
+
     name = "coil_response"
 
     def __init__(self, effect: CoilResponse) -> None:
@@ -201,43 +177,7 @@ class _LRPlant(_Plant):
         info.setdefault("power_w", float(self.resistance_ohm * np.sum(self.current**2)))
 
 
-class _DirectTransport:
-    """Commands reach the plant at once."""
-
-    def __init__(self, plant: _Plant) -> None:
-        self.plant = plant
-
-    def submit(self, currents_a: FloatArray, t: float) -> None:
-        self.plant.advance_to(t)
-        self.plant.set_target(currents_a)
-
-    def release(self, t: float) -> None:
-        return None
-
-
-class _DelayedTransport:
-    """Commands reach the plant ``delay_s`` after they were sent, in order."""
-
-    name = "command_latency"
-
-    def __init__(self, plant: _Plant, delay_s: float) -> None:
-        self.plant = plant
-        self.delay_s = delay_s
-        self.queue: collections.deque[tuple[float, FloatArray]] = collections.deque()
-
-    def submit(self, currents_a: FloatArray, t: float) -> None:
-        self.release(t)
-        self.queue.append((t + self.delay_s, currents_a))
-
-    def release(self, t: float) -> None:
-        queue, plant = self.queue, self.plant
-        while queue and queue[0][0] <= t:
-            t_eff, currents = queue.popleft()
-            plant.advance_to(t_eff)
-            plant.set_target(currents)
-
-
-class _Thermal:
+class ThermalModel:
     """Per-coil temperature: C dT/dt = R I^2 - (T - T_amb) / R_th, exact per interval."""
 
     name = "thermal"
@@ -265,28 +205,6 @@ class _Thermal:
                 f"coil over-temperature: coil {AXES[hottest]} at {t_max:.1f} degC "
                 f"> trip {self.effect.trip_c:g} degC"
             )
-
-
-@dataclass
-class BackendBuilder:
-    """The parts of a :class:`SimulatedCoilBackend` while the scene's effects install them.
-
-    A coils effect takes part in the backend by defining ``install_on_backend(builder)``;
-    coils effects without it (consumed elsewhere, e.g. by the plant) are ignored here.
-    """
-
-    calibration: CoilCalibration
-    scene: Scene
-    command_filters: list[Callable[[FloatArray], FloatArray]] = field(default_factory=list)
-    plant: _Plant = field(default_factory=_Plant)
-    delay_s: float | None = None
-    observers: list[Callable[[float, float, FloatArray, FloatArray], None]] = field(
-        default_factory=list
-    )
-    sensors: list[Callable[[FloatArray], FloatArray]] = field(default_factory=list)
-    reporters: list[Callable[[dict[str, object]], None]] = field(default_factory=list)
-    k_true: FloatArray | None = None
-    parts: list[str] = field(default_factory=list)
 
 
 # --------------------------------------------------------------------- coil effects
@@ -323,7 +241,7 @@ class CoilResponse:
 
     def install_on_backend(self, builder: BackendBuilder) -> None:
         """Replace the ideal coil plant by the L/R model."""
-        builder.plant = _LRPlant(self)
+        builder.plant = LRCoilPlant(self)
         builder.reporters.append(builder.plant.report)
         builder.parts.append("coil_response")
 
@@ -439,7 +357,7 @@ class Thermal:
 
     def install_on_backend(self, builder: BackendBuilder) -> None:
         """Heat the coils with the actual currents; report temperature, power, trip."""
-        thermal = _Thermal(self)
+        thermal = ThermalModel(self)
         builder.observers.append(thermal.observe)
         builder.reporters.append(thermal.report)
         builder.parts.append("thermal")
@@ -548,147 +466,3 @@ def _is_numeric(value: object) -> bool:
     except (TypeError, ValueError):
         return False
     return bool(np.all(np.isfinite(arr)))
-
-
-# ------------------------------------------------------------------ the simulation
-class SimulatedCoilBackend:
-    """Simulated amplifiers and coils, ideal unless the scene names coils effects.
-
-    Parameters
-    ----------
-    scene : Scene, optional
-        Its ``coils`` effects with an ``install_on_backend`` method are built, in the
-        file's order; default the ideal scene.
-    calibration : CoilCalibration, optional
-        Model K (the one the driver inverts); the true K is this one unless the scene
-        has ``calibration_mismatch``. Default :class:`CoilCalibration`.
-
-    Attributes
-    ----------
-    parts : tuple of str
-        Names of the effects built (empty for the ideal backend).
-    k_true : ndarray, shape (3, 3)
-        The rig's true K, (A/m)/A.
-    """
-
-    def __init__(
-        self, *, scene: Scene | None = None, calibration: CoilCalibration | None = None
-    ) -> None:
-        self.scene = scene if scene is not None else Scene.ideal()
-        self.calibration = calibration if calibration is not None else CoilCalibration()
-        builder = BackendBuilder(calibration=self.calibration, scene=self.scene)
-        for effect in self.scene.effects_in("coils").values():
-            install = getattr(effect, "install_on_backend", None)
-            if install is not None:
-                install(builder)
-        self.parts: tuple[str, ...] = tuple(builder.parts)
-        self.k_true: FloatArray = (
-            builder.k_true if builder.k_true is not None else self.calibration.matrix
-        )
-        self._plant = builder.plant
-        self._plant.observers = list(builder.observers)
-        self._filters = tuple(builder.command_filters)
-        self._sensors = tuple(builder.sensors)
-        self._reporters = tuple(builder.reporters)
-        self._transport: _DirectTransport | _DelayedTransport = (
-            _DelayedTransport(self._plant, builder.delay_s)
-            if builder.delay_s is not None
-            else _DirectTransport(self._plant)
-        )
-        self._t: float | None = None
-        self._closed = False
-
-    # -- time -----------------------------------------------------------------------
-    def _advance(self, t: float, what: str) -> None:
-        if self._closed:
-            raise BackendError(f"{what}: the backend is closed")
-        if (
-            isinstance(t, bool)
-            or not isinstance(t, (int, float, np.integer, np.floating))
-            or not math.isfinite(t)
-        ):
-            raise BackendError(f"{what}: time t must be a finite number of seconds, got {t!r}")
-        # Simulated time never goes back: a call stamped before the last one (another
-        # consumer's clock read a moment earlier, or a stale e-stop stamp) acts at the
-        # last time, so that a zero command always goes through.
-        if self._t is None or t > self._t:
-            self._t = float(t)
-        self._transport.release(self._t)
-        self._plant.advance_to(self._t)
-
-    # -- interface ------------------------------------------------------------------
-    def command(self, currents_a: ArrayLike, t: float) -> None:
-        """Command coil currents (A, shape (3,), finite) at time ``t`` (s).
-
-        The backend does not limit currents (the driver does); it rejects non-finite ones.
-        """
-        currents = validate_array("commanded coil currents (A)", currents_a, error=BackendError)
-        if currents.shape != (3,):
-            raise BackendError(
-                f"commanded coil currents (A) must have shape (3,), got {currents.shape}"
-            )
-        self._advance(t, "command")
-        for apply in self._filters:
-            currents = apply(currents)
-        self._transport.submit(currents.copy(), self._t)  # type: ignore[arg-type]
-
-    def actual_currents(self, t: float) -> FloatArray:
-        """Currents really flowing at ``t`` (A, shape (3,)), before the sensors' noise."""
-        self._advance(t, "actual_currents")
-        return self._plant.current.copy()
-
-    def measured_currents(self, t: float) -> FloatArray:
-        """Currents as the amplifiers' sensors report them at ``t`` (A, shape (3,))."""
-        self._advance(t, "measured_currents")
-        currents = self._plant.current.copy()
-        for sense in self._sensors:
-            currents = sense(currents)
-        return currents
-
-    def true_field(self, t: float) -> FloatArray:
-        """The field the robot really sees at ``t`` (A/m, (3,)).
-
-        That is ``K_true`` times the actual currents.
-        """
-        return self.k_true @ self.actual_currents(t)
-
-    def status(self, t: float) -> BackendStatus:
-        """Temperature, power and fault at ``t`` (None where the scene models none)."""
-        self._advance(t, "status")
-        info: dict[str, object] = {"fault": None}
-        for report in self._reporters:
-            report(info)
-        return BackendStatus(**info)  # type: ignore[arg-type]
-
-    def close(self) -> None:
-        """Stop the simulation; later calls raise :class:`BackendError`. Safe to call twice."""
-        self._closed = True
-
-    @property
-    def closed(self) -> bool:
-        """True after :meth:`close`."""
-        return self._closed
-
-    def __repr__(self) -> str:
-        return f"SimulatedCoilBackend(scene={self.scene.name!r}, parts={self.parts!r})"
-
-
-BACKENDS: dict[str, type] = {"simulated": SimulatedCoilBackend}
-"""Backend implementations by name."""
-
-
-def make_backend(name: str, **kwargs: object) -> CoilBackend:
-    """Construct the backend registered as ``name`` with keyword options.
-
-    Raises
-    ------
-    BackendError
-        Unknown name; the message lists the known ones.
-    """
-    try:
-        cls = BACKENDS[name]
-    except (KeyError, TypeError):
-        raise BackendError(
-            f"unknown coil backend {name!r}; known backends: {', '.join(sorted(BACKENDS))}"
-        ) from None
-    return cls(**kwargs)

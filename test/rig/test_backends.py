@@ -7,19 +7,21 @@ import math
 import numpy as np
 import pytest
 
-from amscr_ros.rig.backend import (
+from amscr_ros.rig.backends import (
     BACKENDS,
     BackendStatus,
-    CalibrationMismatch,
     CoilBackend,
+    SimulatedCoilBackend,
+    make_backend,
+)
+from amscr_ros.rig.coil_effects import (
+    CalibrationMismatch,
     CoilResponse,
     CommandLatency,
     CurrentNoise,
     DacQuantization,
-    SimulatedCoilBackend,
     Thermal,
     lr_current_step,
-    make_backend,
 )
 from amscr_ros.rig.coils import CoilCalibration
 from amscr_ros.rig.errors import BackendError, SceneError
@@ -47,7 +49,7 @@ def test_ideal_backend_builds_nothing() -> None:
 def test_only_named_effects_are_built() -> None:
     b = backend_with(CurrentNoise(sigma_a=0.01))
     assert b.parts == ("current_noise",)
-    assert type(b._plant).__name__ == "_Plant"  # still the ideal coil
+    assert type(b._plant).__name__ == "IdealCoilPlant"  # still the ideal coil
     assert SimulatedCoilBackend(scene=load_scene("ideal")).parts == ()
     noisy = SimulatedCoilBackend(scene=load_scene("noisy_coils"))
     assert set(noisy.parts) == {

@@ -1,0 +1,70 @@
+"""The backend protocol: what the coil driver needs from the amplifiers or supplies.
+
+A backend knows its hardware (or its simulation), never ROS and never the driver's
+states. Currents are in A, shape (3,) in the coil order x, y, z; time ``t`` is in s,
+monotonic, passed in explicitly (nothing here reads a clock, so tests drive a backend
+the same way the driver does).
+
+The contract every backend keeps (the driver relies on it):
+
+- construction opens the hardware at 0 A;
+- :meth:`CoilBackend.command` raises only for programming errors (a wrong shape, a
+  closed backend); a hardware problem is reported in :attr:`BackendStatus.fault`;
+- :meth:`CoilBackend.close` is safe to call twice.
+
+The driver limits what it commands before a backend sees it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+AXES: tuple[str, str, str] = ("x", "y", "z")
+"""Coil axes in the order of every current vector."""
+
+
+@dataclass(frozen=True)
+class BackendStatus:
+    """Health of the amplifiers and coils at one time.
+
+    Attributes
+    ----------
+    temperature_c : float or None
+        Hottest coil temperature, deg C (None: not measured by this backend).
+    power_w : float or None
+        Electrical power dissipated in the coils, sum of R I^2, W (None: not measured).
+    fault : str or None
+        A hardware fault in one line (a thermal trip, an instrument error, a time-out, a
+        lost connection, the supply's watchdog), None if healthy.
+    """
+
+    temperature_c: float | None = None
+    power_w: float | None = None
+    fault: str | None = None
+
+    @property
+    def ok(self) -> bool:
+        """True if the backend reports no fault."""
+        return self.fault is None
+
+
+@runtime_checkable
+class CoilBackend(Protocol):
+    """What the coil driver needs from the hardware (or its simulation)."""
+
+    def command(self, currents_a: ArrayLike, t: float) -> None:
+        """Command coil currents (A, shape (3,)) at time ``t`` (s, monotonic)."""
+
+    def measured_currents(self, t: float) -> FloatArray:
+        """Measured coil currents at time ``t`` (A, shape (3,))."""
+
+    def status(self, t: float) -> BackendStatus:
+        """Temperatures, power and fault at time ``t``."""
+
+    def close(self) -> None:
+        """Switch the outputs off at 0 A and release the hardware; safe to call twice."""

@@ -1,0 +1,213 @@
+"""The simulated amplifiers and coils: ideal unless the scene names coils effects.
+
+:class:`SimulatedCoilBackend` builds the pipeline of
+:mod:`amscr_ros.rig.coil_effects` from the scene: every ``coils`` effect with an
+``install_on_backend(builder)`` adds its part to a :class:`BackendBuilder`, in the
+file's order; an effect the scene does not name is not built at all. The ideal backend
+measures exactly the last command, at once.
+
+Time ``t`` (s, monotonic) is passed in explicitly; a call stamped before the previous
+one is taken at the previous time (simulated time never goes back, and a late zero
+command still takes effect).
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from amscr_ros.rig.backends.base import BackendStatus
+from amscr_ros.rig.coil_effects import IdealCoilPlant
+from amscr_ros.rig.coils import CoilCalibration
+from amscr_ros.rig.errors import BackendError, validate_array
+from amscr_ros.rig.scene import Scene
+
+FloatArray = NDArray[np.float64]
+
+__all__ = ["BackendBuilder", "SimulatedCoilBackend"]
+
+
+class _DirectTransport:
+    """Commands reach the plant at once."""
+
+    def __init__(self, plant: IdealCoilPlant) -> None:
+        self.plant = plant
+
+    def submit(self, currents_a: FloatArray, t: float) -> None:
+        self.plant.advance_to(t)
+        self.plant.set_target(currents_a)
+
+    def release(self, t: float) -> None:
+        return None
+
+
+class _DelayedTransport:
+    """Commands reach the plant ``delay_s`` after they were sent, in order."""
+
+    name = "command_latency"
+
+    def __init__(self, plant: IdealCoilPlant, delay_s: float) -> None:
+        self.plant = plant
+        self.delay_s = delay_s
+        self.queue: collections.deque[tuple[float, FloatArray]] = collections.deque()
+
+    def submit(self, currents_a: FloatArray, t: float) -> None:
+        self.release(t)
+        self.queue.append((t + self.delay_s, currents_a))
+
+    def release(self, t: float) -> None:
+        queue, plant = self.queue, self.plant
+        while queue and queue[0][0] <= t:
+            t_eff, currents = queue.popleft()
+            plant.advance_to(t_eff)
+            plant.set_target(currents)
+
+
+@dataclass
+class BackendBuilder:
+    """The parts of a :class:`SimulatedCoilBackend` while the scene's effects install them.
+
+    A coils effect takes part in the backend by defining ``install_on_backend(builder)``;
+    coils effects without it (consumed elsewhere, e.g. by the plant) are ignored here.
+    """
+
+    calibration: CoilCalibration
+    scene: Scene
+    command_filters: list[Callable[[FloatArray], FloatArray]] = field(default_factory=list)
+    plant: IdealCoilPlant = field(default_factory=IdealCoilPlant)
+    delay_s: float | None = None
+    observers: list[Callable[[float, float, FloatArray, FloatArray], None]] = field(
+        default_factory=list
+    )
+    sensors: list[Callable[[FloatArray], FloatArray]] = field(default_factory=list)
+    reporters: list[Callable[[dict[str, object]], None]] = field(default_factory=list)
+    k_true: FloatArray | None = None
+    parts: list[str] = field(default_factory=list)
+
+
+# ------------------------------------------------------------------ the simulation
+class SimulatedCoilBackend:
+    """Simulated amplifiers and coils, ideal unless the scene names coils effects.
+
+    Parameters
+    ----------
+    scene : Scene, optional
+        Its ``coils`` effects with an ``install_on_backend`` method are built, in the
+        file's order; default the ideal scene.
+    calibration : CoilCalibration, optional
+        Model K (the one the driver inverts); the true K is this one unless the scene
+        has ``calibration_mismatch``. Default :class:`CoilCalibration`.
+
+    Attributes
+    ----------
+    parts : tuple of str
+        Names of the effects built (empty for the ideal backend).
+    k_true : ndarray, shape (3, 3)
+        The rig's true K, (A/m)/A.
+    """
+
+    def __init__(
+        self, *, scene: Scene | None = None, calibration: CoilCalibration | None = None
+    ) -> None:
+        self.scene = scene if scene is not None else Scene.ideal()
+        self.calibration = calibration if calibration is not None else CoilCalibration()
+        builder = BackendBuilder(calibration=self.calibration, scene=self.scene)
+        for effect in self.scene.effects_in("coils").values():
+            install = getattr(effect, "install_on_backend", None)
+            if install is not None:
+                install(builder)
+        self.parts: tuple[str, ...] = tuple(builder.parts)
+        self.k_true: FloatArray = (
+            builder.k_true if builder.k_true is not None else self.calibration.matrix
+        )
+        self._plant = builder.plant
+        self._plant.observers = list(builder.observers)
+        self._filters = tuple(builder.command_filters)
+        self._sensors = tuple(builder.sensors)
+        self._reporters = tuple(builder.reporters)
+        self._transport: _DirectTransport | _DelayedTransport = (
+            _DelayedTransport(self._plant, builder.delay_s)
+            if builder.delay_s is not None
+            else _DirectTransport(self._plant)
+        )
+        self._t: float | None = None
+        self._closed = False
+
+    # -- time -----------------------------------------------------------------------
+    def _advance(self, t: float, what: str) -> None:
+        if self._closed:
+            raise BackendError(f"{what}: the backend is closed")
+        if (
+            isinstance(t, bool)
+            or not isinstance(t, (int, float, np.integer, np.floating))
+            or not math.isfinite(t)
+        ):
+            raise BackendError(f"{what}: time t must be a finite number of seconds, got {t!r}")
+        # Simulated time never goes back: a call stamped before the last one (another
+        # consumer's clock read a moment earlier, or a stale e-stop stamp) acts at the
+        # last time, so that a zero command always goes through.
+        if self._t is None or t > self._t:
+            self._t = float(t)
+        self._transport.release(self._t)
+        self._plant.advance_to(self._t)
+
+    # -- interface ------------------------------------------------------------------
+    def command(self, currents_a: ArrayLike, t: float) -> None:
+        """Command coil currents (A, shape (3,), finite) at time ``t`` (s).
+
+        The backend does not limit currents (the driver does); it rejects non-finite ones.
+        """
+        currents = validate_array("commanded coil currents (A)", currents_a, error=BackendError)
+        if currents.shape != (3,):
+            raise BackendError(
+                f"commanded coil currents (A) must have shape (3,), got {currents.shape}"
+            )
+        self._advance(t, "command")
+        for apply in self._filters:
+            currents = apply(currents)
+        self._transport.submit(currents.copy(), self._t)  # type: ignore[arg-type]
+
+    def actual_currents(self, t: float) -> FloatArray:
+        """Currents really flowing at ``t`` (A, shape (3,)), before the sensors' noise."""
+        self._advance(t, "actual_currents")
+        return self._plant.current.copy()
+
+    def measured_currents(self, t: float) -> FloatArray:
+        """Currents as the amplifiers' sensors report them at ``t`` (A, shape (3,))."""
+        self._advance(t, "measured_currents")
+        currents = self._plant.current.copy()
+        for sense in self._sensors:
+            currents = sense(currents)
+        return currents
+
+    def true_field(self, t: float) -> FloatArray:
+        """The field the robot really sees at ``t`` (A/m, (3,)).
+
+        That is ``K_true`` times the actual currents.
+        """
+        return self.k_true @ self.actual_currents(t)
+
+    def status(self, t: float) -> BackendStatus:
+        """Temperature, power and fault at ``t`` (None where the scene models none)."""
+        self._advance(t, "status")
+        info: dict[str, object] = {"fault": None}
+        for report in self._reporters:
+            report(info)
+        return BackendStatus(**info)  # type: ignore[arg-type]
+
+    def close(self) -> None:
+        """Stop the simulation; later calls raise :class:`BackendError`. Safe to call twice."""
+        self._closed = True
+
+    @property
+    def closed(self) -> bool:
+        """True after :meth:`close`."""
+        return self._closed
+
+    def __repr__(self) -> str:
+        return f"SimulatedCoilBackend(scene={self.scene.name!r}, parts={self.parts!r})"
