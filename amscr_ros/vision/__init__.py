@@ -1,17 +1,25 @@
 """Vision: tip measurement from top-view camera frames (numpy + OpenCV, no ROS, no rig).
 
 :func:`measure_tip` turns one mono8 frame into a :class:`TipResult` (tip angle,
-position, confidence, or the reason the frame is unusable). Its benchmark on rendered
-frames lives with the benchmarks, in :mod:`amscr_ros.bench.tracker`.
+position, confidence, or the reason the frame is unusable); it is a thin driver over
+stages (:class:`Stages`: frame, march, end, refine, tangent, to-world, confidence), each
+in its own module. Its benchmark on rendered frames lives in
+:mod:`amscr_ros.bench.tracker`.
 """
 
 from __future__ import annotations
 
 from amscr_ros.vision.errors import TrackerOptionsError, VisionError
-from amscr_ros.vision.tip import CameraGeometry, TipResult, TrackerOptions, measure_tip
+from amscr_ros.vision.frame import CameraGeometry
+from amscr_ros.vision.options import TrackerOptions
+from amscr_ros.vision.result import Invalid, TipResult
+from amscr_ros.vision.tip import DEFAULT_STAGES, Stages, measure_tip
 
 __all__ = [
+    "DEFAULT_STAGES",
     "CameraGeometry",
+    "Invalid",
+    "Stages",
     "TipResult",
     "TrackerOptions",
     "TrackerOptionsError",
