@@ -9,11 +9,15 @@ library was underneath (the pattern of rosbags ``rosbag2/errors.py`` and mcap
 
 from __future__ import annotations
 
-from amscr_ros.errors import AmscrError
+from amscr_ros.errors import AmscrError, InputError
 
 
 class BagError(AmscrError):
     """Root of the errors raised by :mod:`amscr_ros.bags`."""
+
+
+class BagInputError(BagError, InputError):
+    """A bad argument or option of a bag function (also a ``ValueError``); names the culprit."""
 
 
 class BagTypeError(BagError):

@@ -505,15 +505,44 @@ class _Scan:
         return messages
 
 
+def _empty_partial(bag_path: Path, storage_path: Path, warning: str) -> Bag:
+    """An empty partial Bag: a recording that has written nothing but its header yet."""
+
+    def source(wanted: set[str]) -> Iterator[_Raw]:
+        return iter(())
+
+    return Bag(
+        bag_path,
+        storage_path,
+        MappingProxyType({}),
+        0,
+        None,
+        None,
+        True,
+        f"partial read: {warning}",
+        MappingProxyType({}),
+        None,
+        source,
+    )
+
+
 def _open_partial(bag_path: Path, storage_path: Path, reason: str) -> Bag | None:
     """A partial Bag from the readable beginning of an MCAP file, or None if nothing is."""
-    _, head, _ = _file_ends(storage_path)
+    size, head, _ = _file_ends(storage_path)
+    if size == 0:
+        return _empty_partial(bag_path, storage_path, f"{storage_path.name} is empty (0 bytes)")
     if head != MCAP_MAGIC:
         return None
     scan = _Scan(storage_path)
     for _ in scan.batches():
         pass
     if not scan.channels:
+        if scan.chunks == 0 and not scan.schemas:
+            # a writer that has just started: rosbags keeps Schema and Channel records in
+            # the pending chunk, so until the first flush the file is its header only
+            return _empty_partial(
+                bag_path, storage_path, f"{storage_path.name} holds no data yet ({size} bytes)"
+            )
         return None
     topics: dict[str, BagTopic] = {}
     for cid, (topic, sid, reliability) in scan.channels.items():

@@ -54,8 +54,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from amscr_ros.bags import topics as T
-from amscr_ros.bags.errors import BagReadError
-from amscr_ros.errors import InputError
+from amscr_ros.bags.errors import BagInputError, BagReadError
 
 POSTURES: tuple[str, ...] = ("theta_1", "theta_2", "theta_3", "theta_4", "theta_5")
 ROW_PREDICTION = "model prediction"
@@ -154,7 +153,7 @@ def detect_snaps(
         > 0.
     """
     if not (threshold_rad > 0 and math.isfinite(threshold_rad)):
-        raise InputError(f"snap threshold must be finite and > 0, got {threshold_rad!r}")
+        raise BagInputError(f"snap threshold must be finite and > 0, got {threshold_rad!r}")
     tip = np.asarray(tip, dtype=np.float64)
     valid = np.flatnonzero(np.isfinite(tip))
     if valid.size < 2:
@@ -269,14 +268,14 @@ def load_run(
     ------
     BagReadError
         Unreadable bag, or a bag with none of the series (no tip, posture or field topic).
-    InputError
+    BagInputError
         Unknown ``clock``.
     """
     from amscr_ros.bags.reader import open_bag
     from amscr_ros.bags.types import stamp_ns
 
     if clock not in ("header", "log"):
-        raise InputError(f"clock must be 'header' or 'log', got {clock!r}")
+        raise BagInputError(f"clock must be 'header' or 'log', got {clock!r}")
     bag = open_bag(path, allow_partial=allow_partial)
     field_topic = (
         T.FIELD_APPLIED
@@ -440,21 +439,21 @@ Predictor = Callable[[FloatArray, FloatArray], Any]
 def _recompute(run: Run, predict: Predictor, predict_on: str) -> FloatArray:
     if predict_on == "field":
         if run.field_t_ns.size == 0:
-            raise InputError("predict given but the bag has no field messages to predict from")
+            raise BagInputError("predict given but the bag has no field messages to predict from")
         magnitude, direction = run.field_magnitude_all, run.field_direction_all
     else:
         magnitude, direction = run.field_magnitude, run.field_direction
     finite = np.isfinite(magnitude) & np.isfinite(direction)
     start = int(np.argmax(finite)) if finite.any() else magnitude.size
     if not finite[start:].all():
-        raise InputError("the recorded field has gaps (NaN) after its first sample")
+        raise BagInputError("the recorded field has gaps (NaN) after its first sample")
     values = np.full(magnitude.shape, np.nan)
     if start < magnitude.size:
         out = np.asarray(
             predict(np.array(magnitude[start:]), np.array(direction[start:])), dtype=np.float64
         )
         if out.shape != (magnitude.size - start,):
-            raise InputError(
+            raise BagInputError(
                 f"predict returned shape {out.shape}, expected "
                 f"({magnitude.size - start},): one tip angle per field sample"
             )
@@ -509,13 +508,13 @@ def compare(
 
     Raises
     ------
-    InputError
+    BagInputError
         Bad option, or ``predict`` returned the wrong shape.
     """
     if predict_on not in ("field", "samples"):
-        raise InputError(f"predict_on must be 'field' or 'samples', got {predict_on!r}")
+        raise BagInputError(f"predict_on must be 'field' or 'samples', got {predict_on!r}")
     if not 0.0 < full_field_fraction <= 1.0:
-        raise InputError(f"full_field_fraction must be in (0, 1], got {full_field_fraction!r}")
+        raise BagInputError(f"full_field_fraction must be in (0, 1], got {full_field_fraction!r}")
     threshold = math.radians(float(snap_threshold_deg))
     notes = []
     if predict is not None:
@@ -576,7 +575,7 @@ def compare(
     rows = [ROW_PREDICTION] + ([ROW_TRUTH] if run.has_truth else []) + [ROW_MEASUREMENT]
     table = {name: _frozen(at(series[name])) for name in rows}
     if not (transition_window_s >= 0 and math.isfinite(transition_window_s)):
-        raise InputError(
+        raise BagInputError(
             f"transition_window_s must be finite and >= 0, got {transition_window_s!r}"
         )
     t_all = np.asarray(run.t_ns, dtype=np.int64)

@@ -33,8 +33,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from amscr_ros.bags.errors import BagTypeError
-from amscr_ros.errors import InputError
+from amscr_ros.bags.errors import BagInputError, BagTypeError
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
@@ -339,7 +338,7 @@ def _coerce(store: Typestore, desc: tuple[Any, Any], value: Any, where: str) -> 
         if sub[0] == Nodetype.BASE and sub[1][0] in _NUMPY_DTYPES:
             array = np.asarray(value, dtype=_NUMPY_DTYPES[sub[1][0]]).reshape(-1)
             if kind == Nodetype.ARRAY and array.size != count:
-                raise InputError(f"{where}: expected {count} values, got {array.size}")
+                raise BagInputError(f"{where}: expected {count} values, got {array.size}")
             return array
         return list(value)
     return value
@@ -360,7 +359,7 @@ def make_message(msgtype: str, *, typestore: Typestore | None = None, **fields: 
     ------
     BagTypeError
         Unknown type.
-    InputError
+    BagInputError
         A field name is not a field of the type, or an array has the wrong length.
     """
     store = typestore if typestore is not None else get_typestore()
@@ -369,7 +368,7 @@ def make_message(msgtype: str, *, typestore: Typestore | None = None, **fields: 
     names = [name for name, _ in fielddefs]
     unknown = sorted(set(fields) - set(names))
     if unknown:
-        raise InputError(f"{msgtype} has no field(s) {unknown}; its fields are {names}")
+        raise BagInputError(f"{msgtype} has no field(s) {unknown}; its fields are {names}")
     values = {}
     for name, desc in fielddefs:
         if name in fields:
@@ -381,10 +380,10 @@ def make_message(msgtype: str, *, typestore: Typestore | None = None, **fields: 
 
 def _check_ns(t_ns: int, name: str = "t_ns") -> int:
     if isinstance(t_ns, bool) or not isinstance(t_ns, (int, np.integer)):
-        raise InputError(f"{name} must be an integer number of ns, got {t_ns!r}")
+        raise BagInputError(f"{name} must be an integer number of ns, got {t_ns!r}")
     value = int(t_ns)
     if not 0 <= value < 2**63:
-        raise InputError(f"{name} must be in [0, 2**63) ns, got {value}")
+        raise BagInputError(f"{name} must be in [0, 2**63) ns, got {value}")
     return value
 
 
@@ -392,7 +391,7 @@ def _check_finite(value: float, name: str, *, minimum: float | None = None) -> f
     number = float(value)
     if not math.isfinite(number) or (minimum is not None and number < minimum):
         allowed = "finite" if minimum is None else f"finite and >= {minimum}"
-        raise InputError(f"{name} must be {allowed}, got {value!r}")
+        raise BagInputError(f"{name} must be {allowed}, got {value!r}")
     return number
 
 
@@ -401,7 +400,7 @@ def make_time(t_ns: int) -> Any:
     value = _check_ns(t_ns)
     sec, nanosec = divmod(value, 1_000_000_000)
     if sec >= 2**31:
-        raise InputError(f"t_ns={value} does not fit builtin_interfaces/Time (int32 seconds)")
+        raise BagInputError(f"t_ns={value} does not fit builtin_interfaces/Time (int32 seconds)")
     return make_message("builtin_interfaces/msg/Time", sec=sec, nanosec=nanosec)
 
 
@@ -574,7 +573,7 @@ def make_image(t_ns: int, pixels: ArrayLike, *, frame_id: str = "camera") -> Any
     """``sensor_msgs/msg/Image`` (mono8) from a 2-D uint8 array of shape (height, width)."""
     image = np.asarray(pixels)
     if image.ndim != 2 or image.dtype != np.uint8:
-        raise InputError(
+        raise BagInputError(
             f"pixels must be a 2-D uint8 array (mono8), got shape {image.shape} "
             f"dtype {image.dtype}"
         )
@@ -594,7 +593,7 @@ def make_image(t_ns: int, pixels: ArrayLike, *, frame_id: str = "camera") -> Any
 def image_pixels(msg: Any) -> NDArray[np.uint8]:
     """The pixels of a mono8 ``sensor_msgs/msg/Image`` as an array of shape (height, width)."""
     if msg.encoding != "mono8":
-        raise InputError(f"image encoding {msg.encoding!r} is not supported (mono8 only)")
+        raise BagInputError(f"image encoding {msg.encoding!r} is not supported (mono8 only)")
     rows = np.asarray(msg.data, dtype=np.uint8).reshape(msg.height, msg.step)
     return rows[:, : msg.width]
 
@@ -643,7 +642,7 @@ def make_line_strip_marker(
     xs = np.asarray(x_m, dtype=np.float64).reshape(-1)
     ys = np.asarray(y_m, dtype=np.float64).reshape(-1)
     if xs.shape != ys.shape:
-        raise InputError(f"x_m and y_m must have the same length, got {xs.size} and {ys.size}")
+        raise BagInputError(f"x_m and y_m must have the same length, got {xs.size} and {ys.size}")
     points = [
         make_message("geometry_msgs/msg/Point", x=float(x), y=float(y), z=0.0)
         for x, y in zip(xs, ys, strict=True)

@@ -22,10 +22,9 @@ from pathlib import Path
 from types import TracebackType
 from typing import TYPE_CHECKING, Literal
 
-from amscr_ros.bags.errors import BagError, BagWriteError
+from amscr_ros.bags.errors import BagError, BagInputError, BagWriteError
 from amscr_ros.bags.topics import QOS_KINDS, QOS_RELIABLE, QOS_SENSOR_DATA, TopicSpec
 from amscr_ros.bags.types import _check_ns, get_typestore, msgtype_of, serialize
-from amscr_ros.errors import InputError
 
 if TYPE_CHECKING:
     from rosbags.interfaces import Connection, Qos
@@ -52,7 +51,7 @@ def qos_profile(kind: str) -> Qos:
 
     Raises
     ------
-    InputError
+    BagInputError
         Unknown kind.
     """
     from rosbags.interfaces import (
@@ -65,7 +64,7 @@ def qos_profile(kind: str) -> Qos:
     )
 
     if kind not in QOS_KINDS:
-        raise InputError(f"qos must be one of {list(QOS_KINDS)}, got {kind!r}")
+        raise BagInputError(f"qos must be one of {list(QOS_KINDS)}, got {kind!r}")
     infinite = QosTime(*_INFINITE)
     depth, reliability = {
         QOS_RELIABLE: (10, QosReliability.RELIABLE),
@@ -140,7 +139,7 @@ class BagWriter:
         if compression == "none":
             compression = None
         if compression not in COMPRESSIONS:
-            raise InputError(
+            raise BagInputError(
                 f"compression must be one of {list(COMPRESSIONS)}, got {compression!r}"
             )
         self._path = Path(path)
@@ -228,11 +227,11 @@ class BagWriter:
         ------
         BagWriteError
             Bag finished, topic added twice, or the type is unknown.
-        InputError
+        BagInputError
             Bad topic name or QoS kind.
         """
         if not isinstance(name, str) or not name.startswith("/") or len(name) < 2:
-            raise InputError(
+            raise BagInputError(
                 f"topic name must be an absolute name like '/field/request', got {name!r}"
             )
         profile = qos_profile(qos) if isinstance(qos, str) else qos

@@ -60,10 +60,9 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
+from amscr_ros.bags import BagError, BagWriteError, BagWriter
 from amscr_ros.bags import topics as topic_table
-from amscr_ros.bags.errors import BagError, BagWriteError
 from amscr_ros.bags.topics import DEFAULT_TOPICS, TopicSpec
-from amscr_ros.bags.writer import BagWriter
 from amscr_ros.errors import InputError
 from amscr_ros.nodes import common
 

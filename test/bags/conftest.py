@@ -18,9 +18,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from amscr_ros.bags import BagWriter
 from amscr_ros.bags import topics as T
 from amscr_ros.bags import types as M
-from amscr_ros.bags.writer import BagWriter
 
 
 @dataclass(frozen=True)

@@ -10,11 +10,9 @@ import numpy as np
 import pytest
 import yaml
 
+from amscr_ros.bags import BagError, BagReadError, BagWriteError, BagWriter, open_bag
 from amscr_ros.bags import topics as T
 from amscr_ros.bags import types as M
-from amscr_ros.bags.errors import BagError, BagReadError, BagWriteError
-from amscr_ros.bags.reader import open_bag
-from amscr_ros.bags.writer import BagWriter
 
 T0 = 1_700_000_000_000_000_000
 FRAMES = 3
@@ -377,3 +375,32 @@ def test_damaged_chunk_in_the_middle(tmp_path: Path) -> None:
     assert bag.message_count == 20
     with pytest.raises(BagReadError, match=r"cannot read bag .*d: "):
         list(bag.messages())
+
+
+def test_header_only_file_is_an_empty_partial_bag(tmp_path: Path) -> None:
+    """A recording that has not flushed yet (0 bytes, or only the MCAP header) is empty.
+
+    Not an error: ``allow_partial=True`` is what a reader of a running recording uses.
+    """
+    writer = BagWriter(tmp_path / "fresh", topics=T.DEFAULT_TOPICS)
+    try:
+        bag = open_bag(tmp_path / "fresh", allow_partial=True)
+        assert bag.partial and bag.message_count == 0 and list(bag.messages()) == []
+        assert "empty" in bag.warning or "no data yet" in bag.warning or bag.topics
+        with pytest.raises(BagReadError):
+            open_bag(tmp_path / "fresh")  # unfinished: refused without allow_partial
+    finally:
+        writer._abort()
+    (tmp_path / "zero").mkdir()
+    (tmp_path / "zero" / "zero.mcap").write_bytes(b"")
+    bag = open_bag(tmp_path / "zero", allow_partial=True)
+    assert bag.partial and bag.message_count == 0 and "empty" in bag.warning
+    assert (bag.start_ns, bag.end_ns, bag.duration_ns) == (None, None, 0)
+    from mcap.writer import Writer
+
+    (tmp_path / "header").mkdir()
+    with (tmp_path / "header" / "header.mcap").open("wb") as stream:
+        Writer(stream).start(profile="ros2", library="test")  # the header, nothing else
+    assert (tmp_path / "header" / "header.mcap").stat().st_size < 64
+    bag = open_bag(tmp_path / "header", allow_partial=True)
+    assert bag.partial and bag.message_count == 0 and "no data yet" in bag.warning

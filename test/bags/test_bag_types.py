@@ -110,3 +110,23 @@ def test_no_ros_needed() -> None:
         "assert not ros, ros\n"
     )
     subprocess.run([sys.executable, "-c", code], cwd=REPO, check=True, timeout=60)
+
+
+def test_public_surface() -> None:
+    """Everything a caller needs comes from ``amscr_ros.bags``; every error is a BagError."""
+    import amscr_ros.bags as bags
+    from amscr_ros.errors import AmscrError
+
+    assert set(bags.__all__) == set(bags._EXPORTS) | {
+        name for name in bags.__all__ if name.startswith("Bag") and name.endswith("Error")
+    }
+    for name in bags.__all__:
+        assert getattr(bags, name) is not None, name
+    assert bags.open_bag is __import__("amscr_ros.bags.reader").bags.reader.open_bag
+    for error in (bags.BagInputError, bags.BagReadError, bags.BagWriteError, bags.BagTypeError):
+        assert issubclass(error, bags.BagError) and issubclass(error, AmscrError)
+    assert issubclass(bags.BagInputError, ValueError)
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        bags.nope  # noqa: B018
+    with pytest.raises(bags.BagError, match="magnitude must be finite"):
+        M.make_field_request(0, -1.0, 0.0)

@@ -24,8 +24,10 @@ from sensor_msgs.msg import Image  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from visualization_msgs.msg import Marker  # noqa: E402
 
-from amscr_ros.bags import topics  # noqa: E402
-from amscr_ros.bags.reader import open_bag  # noqa: E402
+from amscr_ros.bags import (
+    open_bag,  # noqa: E402
+    topics,  # noqa: E402
+)
 from amscr_ros.config_paths import config_path  # noqa: E402
 from amscr_ros.nodes import common, convert  # noqa: E402
 from amscr_ros.nodes.recorder import RecorderConfigError, RecorderNode  # noqa: E402
