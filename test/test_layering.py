@@ -14,7 +14,13 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "amscr_ros"
 
 # what each layer may import from the package (besides itself and the shared roots)
-SHARED = {"amscr_ros", "amscr_ros.errors", "amscr_ros.validation", "amscr_ros.config_paths"}
+SHARED = {
+    "amscr_ros",
+    "amscr_ros.errors",
+    "amscr_ros.validation",
+    "amscr_ros.config_paths",
+    "amscr_ros.params",
+}
 ALLOWED = {
     "model": set(),
     "vision": set(),

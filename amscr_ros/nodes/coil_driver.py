@@ -26,11 +26,13 @@ until ``~/reset``), ``~/reset`` (back to disabled, last request cleared).
 
 Parameters
 ----------
-rate_hz (200), ramp_tau_s and command_timeout_s (defaults from rig.yaml) can be changed
-at run time; current_limit_a (from rig.yaml; an override may only lower it), backend
-("simulated"), scene ("ideal"), rig_config ("" = the package's config/rig.yaml) are
-read-only. auto_enable (true) enables the driver at start: convenient on the simulated
-rig; set it false on real hardware so that someone has to call ``~/enable``.
+Declared from :data:`SPECS` (ranges there; see docs/parameters.md). rate_hz (200),
+ramp_tau_s and command_timeout_s (defaults from rig.yaml; ``.inf`` turns the watchdog
+off) can be changed at run time; current_limit_a (from rig.yaml; an override may only
+lower it), backend ("simulated"), scene ("ideal"), rig_config ("" = the package's
+config/rig.yaml) are read-only. auto_enable (true) enables the driver at start:
+convenient on the simulated rig; set it false on real hardware so that someone has to
+call ``~/enable``.
 
 Time: the driver runs on the node clock, in seconds since the node started (monotonic
 even if the clock jumps back, e.g. a restarted sim time). On shutdown (:meth:`close`,
@@ -53,12 +55,13 @@ from std_srvs.srv import Trigger
 
 from amscr_ros.bags import topics
 from amscr_ros.errors import AmscrError
-from amscr_ros.nodes import common, convert
+from amscr_ros.nodes import common, convert, params
+from amscr_ros.params import ParamSpec, replace_spec
 from amscr_ros.rig import (
     CoilDriver,
     DriverMode,
     DriverState,
-    RigConfigError,
+    RigConfig,
     Transition,
     field_magnitude_direction,
     load_rig_config,
@@ -67,6 +70,73 @@ from amscr_ros.rig import (
 )
 
 NODE_NAME = "coil_driver"
+
+RIG_CONFIG = ParamSpec(
+    "rig_config",
+    "",
+    "rig calibration and limits (YAML); empty: the package's config/rig.yaml",
+)
+_RIG = RigConfig()
+SPECS: tuple[ParamSpec, ...] = (
+    RIG_CONFIG,
+    ParamSpec(
+        "current_limit_a",
+        _RIG.current_limit_a,
+        "per-coil current limit (default and upper bound: rig.yaml's; an override may only "
+        "lower it)",
+        unit="A",
+        low=0.0,
+        low_open=True,
+        high=_RIG.current_limit_a,
+    ),
+    ParamSpec("backend", "simulated", "coil hardware backend", nonempty=True),
+    ParamSpec("scene", "ideal", "scene of the simulated rig (name or YAML path)", nonempty=True),
+    ParamSpec(
+        "auto_enable",
+        True,
+        "enable the driver at start (simulated rig; false on real hardware)",
+    ),
+    ParamSpec(
+        "rate_hz",
+        200.0,
+        "driver step and publish rate",
+        unit="Hz",
+        low=1.0,
+        high=2000.0,
+        read_only=False,
+    ),
+    ParamSpec(
+        "ramp_tau_s",
+        _RIG.ramp_tau_s,
+        "first-order ramp of the commanded currents (0 = immediate; default: rig.yaml's)",
+        unit="s",
+        low=0.0,
+        high=60.0,
+        read_only=False,
+    ),
+    ParamSpec(
+        "command_timeout_s",
+        _RIG.command_timeout_s,
+        "watchdog: no request for this long ramps to 0 A (inf: no watchdog; default: rig.yaml's)",
+        unit="s",
+        low=0.0,
+        low_open=True,
+        allow_inf=True,
+        read_only=False,
+    ),
+)
+"""The node's parameters; defaults of the rig's values as the shipped rig.yaml gives them
+(:func:`specs_for_rig` puts in those of the rig file actually used)."""
+
+
+def specs_for_rig(rig: RigConfig) -> tuple[ParamSpec, ...]:
+    """:data:`SPECS` with the defaults (and the current limit's bound) of ``rig``."""
+    specs = replace_spec(
+        SPECS, "current_limit_a", default=rig.current_limit_a, high=rig.current_limit_a
+    )
+    specs = replace_spec(specs, "ramp_tau_s", default=rig.ramp_tau_s)
+    return replace_spec(specs, "command_timeout_s", default=rig.command_timeout_s)
+
 
 STATE_CODES = {
     DriverMode.DISABLED: CoilCurrents.STATE_DISABLED,
@@ -91,61 +161,20 @@ class CoilDriverNode(Node):
 
     def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        # -- structure (read-only) ------------------------------------------------------
-        rig_path = common.str_param(
-            self,
-            "rig_config",
-            "",
-            "rig calibration and limits (YAML); empty: the package's config/rig.yaml",
-        )
+        rig_path = params.initial_value(self, RIG_CONFIG)
         rig = load_rig_config(rig_path or None)
-        limit = common.float_param(
-            self,
-            "current_limit_a",
-            rig.current_limit_a,
-            "per-coil current limit, A (from rig.yaml; an override may only lower it)",
-            low=0.0,
-            high=rig.current_limit_a,
-            read_only=True,
-        )
-        if not 0.0 < limit <= rig.current_limit_a:
-            raise RigConfigError(
-                f"parameter current_limit_a={limit:g} A must be in (0, {rig.current_limit_a:g}] A "
-                "(the rig's limit in rig.yaml)"
-            )
-        backend_name = common.str_param(self, "backend", "simulated", "coil hardware backend")
-        scene_name = common.str_param(
-            self, "scene", "ideal", "scene of the simulated rig (name or YAML path)"
-        )
-        # -- tuning -------------------------------------------------------------------
-        rate = common.float_param(
-            self, "rate_hz", 200.0, "driver step and publish rate, Hz", low=1.0, high=2000.0
-        )
-        ramp = common.float_param(
-            self,
-            "ramp_tau_s",
-            rig.ramp_tau_s,
-            "first-order ramp of the commanded currents, s (0 = immediate)",
-            low=0.0,
-            high=60.0,
-        )
-        timeout = common.float_param(
-            self,
-            "command_timeout_s",
-            rig.command_timeout_s,
-            "watchdog: no request for this long ramps to 0 A, s",
-            low=1e-3,
-            high=3600.0,
-        )
-        auto_enable = common.bool_param(
-            self,
-            "auto_enable",
-            True,
-            "enable the driver at start (simulated rig; false on real hardware)",
-            read_only=True,
+        values = params.declare_parameters(self, specs_for_rig(rig))
+        backend_name, scene_name = values["backend"], values["scene"]
+        rate, limit, auto_enable = (
+            values["rate_hz"],
+            values["current_limit_a"],
+            values["auto_enable"],
         )
         config = dataclasses.replace(
-            rig, current_limit_a=limit, ramp_tau_s=ramp, command_timeout_s=timeout
+            rig,
+            current_limit_a=limit,
+            ramp_tau_s=values["ramp_tau_s"],
+            command_timeout_s=values["command_timeout_s"],
         )
 
         backend = make_backend(
@@ -161,15 +190,6 @@ class CoilDriverNode(Node):
         self._t0_ns = self.get_clock().now().nanoseconds
         self._t_last = 0.0
 
-        self.add_on_set_parameters_callback(
-            common.reject_parameters(
-                {
-                    "rate_hz": _finite_positive,
-                    "ramp_tau_s": _finite,
-                    "command_timeout_s": _finite_positive,
-                }
-            )
-        )
         self.add_post_set_parameters_callback(self._on_parameters_set)
 
         self._pub_currents = self.create_publisher(
@@ -385,24 +405,12 @@ def diagnostic_status(
     return st
 
 
-def _finite(value: Any) -> str | None:
-    return (
-        None
-        if isinstance(value, (int, float)) and math.isfinite(value)
-        else "must be a finite number"
-    )
-
-
-def _finite_positive(value: Any) -> str | None:
-    return _finite(value) or (None if value > 0 else "must be > 0")
-
-
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``ros2 run amscr_ros coil_driver``."""
     return common.run_node(CoilDriverNode, args)
 
 
-__all__ = ["CoilDriverNode", "STATE_CODES", "diagnostic_status", "main"]
+__all__ = ["CoilDriverNode", "SPECS", "STATE_CODES", "diagnostic_status", "main", "specs_for_rig"]
 
 if __name__ == "__main__":
     raise SystemExit(main())

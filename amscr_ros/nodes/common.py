@@ -1,4 +1,6 @@
-"""What every node shares: the Jazzy ``main()`` runner, QoS profiles, parameter helpers.
+"""What every node shares: the Jazzy ``main()`` runner, QoS profiles, the camera parameters.
+
+Parameters are declared from specs with :mod:`amscr_ros.nodes.params`.
 
 Nodes are thin adapters: message -> arrays -> core -> message. This module and
 :mod:`amscr_ros.nodes.convert` are the only places that know rclpy idioms shared by all.
@@ -6,22 +8,18 @@ Nodes are thin adapters: message -> arrays -> core -> message. This module and
 
 from __future__ import annotations
 
+import dataclasses
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    SetParametersResult,
-)
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 
 from amscr_ros.bags.topics import QOS_SENSOR_DATA, TOPICS
+from amscr_ros.params import ParamSpec, specs_of
 
 RELIABLE_QOS = QoSProfile(depth=10)
 """Commands and states: keep last 10, reliable, volatile (rig.md)."""
@@ -38,79 +36,6 @@ def qos_for(topic: str) -> QoSProfile:
     """The QoS profile of a topic of the graph (see :mod:`amscr_ros.bags.topics`)."""
     spec = TOPICS.get(topic)
     return SENSOR_QOS if spec is not None and spec.qos == QOS_SENSOR_DATA else RELIABLE_QOS
-
-
-def float_param(
-    node: Node,
-    name: str,
-    default: float,
-    description: str,
-    *,
-    low: float,
-    high: float,
-    read_only: bool = False,
-) -> float:
-    """Declare a double parameter with a range and a description; return its value."""
-    desc = ParameterDescriptor(
-        description=description,
-        read_only=read_only,
-        floating_point_range=[
-            FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)
-        ],
-    )
-    return float(node.declare_parameter(name, float(default), desc).value)
-
-
-def int_param(
-    node: Node,
-    name: str,
-    default: int,
-    description: str,
-    *,
-    low: int,
-    high: int,
-    read_only: bool = False,
-) -> int:
-    """Declare an integer parameter with a range and a description; return its value."""
-    desc = ParameterDescriptor(
-        description=description,
-        read_only=read_only,
-        integer_range=[IntegerRange(from_value=int(low), to_value=int(high), step=1)],
-    )
-    return int(node.declare_parameter(name, int(default), desc).value)
-
-
-def str_param(
-    node: Node, name: str, default: str, description: str, *, read_only: bool = True
-) -> str:
-    """Declare a string parameter (read-only by default: structure, not tuning)."""
-    desc = ParameterDescriptor(description=description, read_only=read_only)
-    return str(node.declare_parameter(name, str(default), desc).value)
-
-
-def bool_param(
-    node: Node, name: str, default: bool, description: str, *, read_only: bool = False
-) -> bool:
-    """Declare a boolean parameter."""
-    desc = ParameterDescriptor(description=description, read_only=read_only)
-    return bool(node.declare_parameter(name, bool(default), desc).value)
-
-
-def reject_parameters(
-    validators: dict[str, Callable[[Any], str | None]],
-) -> Callable[[list[Any]], SetParametersResult]:
-    """A set-parameters callback running ``validators[name](value)`` -> error text or None."""
-
-    def callback(params: list[Any]) -> SetParametersResult:
-        for p in params:
-            check = validators.get(p.name)
-            if check is not None:
-                err = check(p.value)
-                if err:
-                    return SetParametersResult(successful=False, reason=f"{p.name}: {err}")
-        return SetParametersResult(successful=True)
-
-    return callback
 
 
 EXECUTOR_ENV = "AMSCR_EXECUTOR"
@@ -177,119 +102,37 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     return status
 
 
-def camera_parameters(node: Node, *, robot_width_mm: float = 1.0, fps: float = 30.0) -> Any:
-    """Declare the read-only camera parameters.
+def camera_specs(*, fps: bool = False) -> tuple[ParamSpec, ...]:
+    """The camera parameters of rig_sim and the tracker: :class:`CameraSpec`'s fields.
 
-    Their defaults are those of :data:`~amscr_ros.rig.camera.DEFAULT_CAMERA`. Shared by
-    rig_sim and the tracker so that both describe the camera with the same names and
-    defaults. Returns the validated :class:`CameraSpec` (CameraError if not).
+    Their ranges and defaults are :class:`~amscr_ros.rig.camera.CameraSpec`'s
+    ``spec_field`` metadata, so both nodes describe the camera with the same names,
+    defaults and ranges. Read-only; ``fps`` (may change at run time) only if asked for.
     """
-    from amscr_ros.rig.camera import DEFAULT_CAMERA, CameraSpec
+    from amscr_ros.rig.camera import CameraSpec
 
-    d = DEFAULT_CAMERA
-    f, i = float_param, int_param
-    return CameraSpec(
-        width_px=i(
-            node, "width_px", d.width_px, "image width, px", low=16, high=10000, read_only=True
-        ),
-        height_px=i(
-            node, "height_px", d.height_px, "image height, px", low=16, high=10000, read_only=True
-        ),
-        fps=fps,
-        px_per_mm=f(
-            node,
-            "px_per_mm",
-            d.px_per_mm,
-            "scale in the robot plane, px/mm",
-            low=1e-3,
-            high=1000.0,
-            read_only=True,
-        ),
-        base_u_px=f(
-            node,
-            "base_u_px",
-            d.base_u_px,
-            "column of the clamp exit, px",
-            low=0.0,
-            high=10000.0,
-            read_only=True,
-        ),
-        base_v_px=f(
-            node,
-            "base_v_px",
-            d.base_v_px,
-            "row of the clamp exit, px",
-            low=0.0,
-            high=10000.0,
-            read_only=True,
-        ),
-        focal_px=f(
-            node,
-            "focal_px",
-            d.focal_px,
-            "pinhole focal length, px",
-            low=1e-3,
-            high=1e6,
-            read_only=True,
-        ),
-        robot_width_mm=f(
-            node,
-            "robot_width_mm",
-            robot_width_mm,
-            "in-plane width of the robot, mm",
-            low=1e-3,
-            high=10.0,
-            read_only=True,
-        ),
-        clamp_length_mm=f(
-            node,
-            "clamp_length_mm",
-            d.clamp_length_mm,
-            "clamped length drawn below the exit, mm",
-            low=0.0,
-            high=100.0,
-            read_only=True,
-        ),
-        clamp_block_width_mm=f(
-            node,
-            "clamp_block_width_mm",
-            d.clamp_block_width_mm,
-            "clamp block width, mm",
-            low=1e-3,
-            high=100.0,
-            read_only=True,
-        ),
-        clamp_block_length_mm=f(
-            node,
-            "clamp_block_length_mm",
-            d.clamp_block_length_mm,
-            "clamp block length, mm",
-            low=1e-3,
-            high=100.0,
-            read_only=True,
-        ),
-        background_grey=i(
-            node,
-            "background_grey",
-            d.background_grey,
-            "background grey level",
-            low=0,
-            high=255,
-            read_only=True,
-        ),
-        robot_grey=i(
-            node, "robot_grey", d.robot_grey, "robot grey level", low=0, high=255, read_only=True
-        ),
-        clamp_grey=i(
-            node,
-            "clamp_grey",
-            d.clamp_grey,
-            "clamp block grey level",
-            low=0,
-            high=255,
-            read_only=True,
-        ),
-    )
+    specs = []
+    for spec in specs_of(CameraSpec):
+        if spec.name == "fps":
+            if fps:
+                specs.append(dataclasses.replace(spec, read_only=False))
+        else:
+            specs.append(spec)
+    return tuple(specs)
+
+
+def camera_from(values: Mapping[str, Any], **fields: Any) -> Any:
+    """The :class:`~amscr_ros.rig.camera.CameraSpec` of declared camera parameter values.
+
+    ``fields`` are set directly (e.g. ``fps`` on the tracker, which has no such
+    parameter). Raises CameraError (one line) when the fields disagree with each other.
+    """
+    from amscr_ros.rig.camera import CameraSpec
+
+    names = {spec.name for spec in specs_of(CameraSpec)}
+    kwargs = {k: v for k, v in values.items() if k in names}
+    kwargs.update(fields)
+    return CameraSpec(**kwargs)
 
 
 def publish(node: Node, publisher: Any, msg: Any) -> bool:

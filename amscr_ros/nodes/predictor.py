@@ -26,6 +26,7 @@ is logged per message; the compute time per message is summarized at shutdown.
 
 Parameters
 ----------
+Declared from :data:`SPECS` (see docs/parameters.md).
 robot (read-only, "conventional"): a name in config/robots or a YAML path.
 table_magnitude_a_per_m (read-only, default the robot's working field): the magnitude of
 the branch table; fields at exactly this magnitude are table lookups, others continuation.
@@ -52,7 +53,8 @@ from amscr_ros.bags import topics
 from amscr_ros.errors import InputError
 from amscr_ros.model import branches
 from amscr_ros.model.errors import ModelInputError
-from amscr_ros.nodes import common, convert
+from amscr_ros.nodes import common, convert, params
+from amscr_ros.params import ParamSpec, replace_spec
 from amscr_ros.rig.robot_config import load_robot
 
 NODE_NAME = "predictor"
@@ -63,6 +65,37 @@ FIELD_TOPICS: dict[str, type] = {
     topics.FIELD_REQUEST: FieldRequest,
 }
 """Topics the predictor may follow, with their message types."""
+
+ROBOT = ParamSpec(
+    "robot", "conventional", "robot: a name in config/robots or a YAML path", nonempty=True
+)
+SPECS: tuple[ParamSpec, ...] = (
+    ROBOT,
+    ParamSpec(
+        "table_magnitude_a_per_m",
+        None,
+        "field magnitude of the branch table (default: the robot's working field)",
+        unit="A/m",
+        low=0.0,
+        low_open=True,
+        high=1e6,
+        kind="float",
+    ),
+    ParamSpec(
+        "field_topic",
+        topics.FIELD_APPLIED,
+        f"field to follow: {topics.FIELD_APPLIED} (FieldState) "
+        f"or {topics.FIELD_REQUEST} (FieldRequest)",
+        choices=tuple(FIELD_TOPICS),
+    ),
+    ParamSpec(
+        "publish_margin",
+        False,
+        "compute the stability margin of each posture (one eigen-solve)",
+        read_only=False,
+    ),
+)
+"""The node's parameters (``table_magnitude_a_per_m`` defaults to the robot's field)."""
 
 MARKER_WIDTH_M = 1e-3
 MARKER_RGBA = (0.1, 0.8, 0.2, 1.0)
@@ -88,42 +121,16 @@ class PredictorNode(Node):
     def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         log = self.get_logger()
-        robot_name = common.str_param(
-            self, "robot", "conventional", "robot: a name in config/robots or a YAML path"
-        )
-        self.robot = load_robot(robot_name)
-        magnitude = common.float_param(
+        self.robot = load_robot(params.initial_value(self, ROBOT, error=PredictorConfigError))
+        values = params.declare_parameters(
             self,
-            "table_magnitude_a_per_m",
-            self.robot.params.field_a_per_m,
-            "field magnitude of the branch table, A/m (default: the robot's working field)",
-            low=0.0,
-            high=1e6,
-            read_only=True,
+            replace_spec(
+                SPECS, "table_magnitude_a_per_m", default=self.robot.params.field_a_per_m
+            ),
+            error=PredictorConfigError,
         )
-        if not (math.isfinite(magnitude) and magnitude > 0.0):
-            raise PredictorConfigError(
-                f"parameter table_magnitude_a_per_m must be > 0 A/m, got {magnitude!r}"
-            )
-        field_topic = common.str_param(
-            self,
-            "field_topic",
-            topics.FIELD_APPLIED,
-            f"field to follow: {topics.FIELD_APPLIED} (FieldState) "
-            f"or {topics.FIELD_REQUEST} (FieldRequest)",
-        )
-        if field_topic not in FIELD_TOPICS:
-            raise PredictorConfigError(
-                f"parameter field_topic must be one of {', '.join(FIELD_TOPICS)}, "
-                f"got {field_topic!r}"
-            )
-        self._publish_margin = common.bool_param(
-            self,
-            "publish_margin",
-            False,
-            "compute the stability margin of each posture (one eigen-solve)",
-        )
-        self.add_on_set_parameters_callback(common.reject_parameters({"publish_margin": _boolean}))
+        magnitude, field_topic = values["table_magnitude_a_per_m"], values["field_topic"]
+        self._publish_margin = values["publish_margin"]
         self.add_post_set_parameters_callback(self._on_parameters_set)
 
         path = table_cache_path(self.robot, magnitude)
@@ -268,16 +275,12 @@ def table_cache_path(robot: Any, magnitude_a_per_m: float) -> Path:
     return branches.cache_dir() / "branch_tables" / f"{key}.npz"
 
 
-def _boolean(value: Any) -> str | None:
-    return None if isinstance(value, bool) else "must be a boolean"
-
-
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``ros2 run amscr_ros predictor``."""
     return common.run_node(PredictorNode, args)
 
 
-__all__ = ["FIELD_TOPICS", "PredictorConfigError", "PredictorNode", "main"]
+__all__ = ["FIELD_TOPICS", "PredictorConfigError", "PredictorNode", "SPECS", "main"]
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -36,6 +36,7 @@ at 1 Hz: recording or idle, the bag, messages per topic.
 
 Parameters
 ----------
+Declared from :data:`SPECS` (see docs/parameters.md).
 topics (read-only, string array; default all of DEFAULT_TOPICS), autostart (read-only,
 true); output_dir ("bags/"), bag_name (""), compression ("none" or "zstd") and
 flush_period_s (1.0 s) may change at run time and apply to the next bag (flush_period_s
@@ -45,7 +46,6 @@ at once).
 from __future__ import annotations
 
 import importlib
-import math
 import signal
 import threading
 import time
@@ -56,7 +56,6 @@ from types import FrameType
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
@@ -64,7 +63,8 @@ from amscr_ros.bags import BagError, BagWriteError, BagWriter
 from amscr_ros.bags import topics as topic_table
 from amscr_ros.bags.topics import DEFAULT_TOPICS, TopicSpec
 from amscr_ros.errors import InputError
-from amscr_ros.nodes import common
+from amscr_ros.nodes import common, params
+from amscr_ros.params import ParamSpec
 
 NODE_NAME = "recorder"
 COMPRESSIONS = ("none", "zstd")
@@ -101,6 +101,60 @@ def resolve_topics(names: Sequence[str]) -> list[TopicSpec]:
     return specs
 
 
+def _check_bag_name(value: str) -> str | None:
+    return "must be a folder name, not a path" if "/" in value or value in (".", "..") else None
+
+
+def _check_topics(value: list[str]) -> str | None:
+    unknown = [name for name in value if name not in topic_table.TOPICS]
+    if unknown:
+        return f"has unknown topic {unknown[0]!r}; known: {', '.join(topic_table.TOPICS)}"
+    return None
+
+
+SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        "topics",
+        [spec.name for spec in DEFAULT_TOPICS],
+        "topics to record (names from amscr_ros.bags.topics)",
+        nonempty=True,
+        check=_check_topics,
+    ),
+    ParamSpec("autostart", True, "open a bag at start (else call ~/start)"),
+    ParamSpec(
+        "output_dir",
+        "bags/",
+        "folder of the bags (relative: to the working directory)",
+        nonempty=True,
+        read_only=False,
+    ),
+    ParamSpec(
+        "bag_name",
+        "",
+        "bag folder name; empty: amscr_<YYYYmmdd_HHMMSS>",
+        check=_check_bag_name,
+        read_only=False,
+    ),
+    ParamSpec(
+        "compression",
+        "none",
+        "MCAP chunk compression",
+        choices=COMPRESSIONS,
+        read_only=False,
+    ),
+    ParamSpec(
+        "flush_period_s",
+        1.0,
+        "write the open chunk to disk this often (bounds what a crash loses)",
+        unit="s",
+        low=0.01,
+        high=3600.0,
+        read_only=False,
+    ),
+)
+"""The node's parameters (see docs/parameters.md)."""
+
+
 class RecorderNode(Node):
     """The ``recorder`` node (see the module docstring).
 
@@ -114,60 +168,10 @@ class RecorderNode(Node):
 
     def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        names = self.declare_parameter(
-            "topics",
-            [spec.name for spec in DEFAULT_TOPICS],
-            ParameterDescriptor(
-                description="topics to record (names from amscr_ros.bags.topics)", read_only=True
-            ),
-        ).value
-        self.specs = resolve_topics(list(names))
-        self._autostart = common.bool_param(
-            self, "autostart", True, "open a bag at start (else call ~/start)", read_only=True
-        )
-        common.str_param(
-            self,
-            "output_dir",
-            "bags/",
-            "folder of the bags (relative: to the working directory)",
-            read_only=False,
-        )
-        common.str_param(
-            self,
-            "bag_name",
-            "",
-            "bag folder name; empty: amscr_<YYYYmmdd_HHMMSS>",
-            read_only=False,
-        )
-        common.str_param(
-            self, "compression", "none", "MCAP chunk compression: none or zstd", read_only=False
-        )
-        for name, check in (
-            ("compression", _check_compression),
-            ("output_dir", _check_nonempty),
-            ("bag_name", _check_bag_name),
-        ):
-            err = check(self.get_parameter(name).value)
-            if err:
-                raise RecorderConfigError(f"parameter {name}: {err}")
-        flush = common.float_param(
-            self,
-            "flush_period_s",
-            1.0,
-            "write the open chunk to disk this often (bounds what a crash loses), s",
-            low=0.01,
-            high=3600.0,
-        )
-        self.add_on_set_parameters_callback(
-            common.reject_parameters(
-                {
-                    "compression": _check_compression,
-                    "flush_period_s": _check_period,
-                    "output_dir": _check_nonempty,
-                    "bag_name": _check_bag_name,
-                }
-            )
-        )
+        values = params.declare_parameters(self, SPECS, error=RecorderConfigError)
+        self.specs = resolve_topics(values["topics"])
+        self._autostart = values["autostart"]
+        flush = values["flush_period_s"]
         self.add_post_set_parameters_callback(self._on_parameters_set)
 
         self._lock = threading.Lock()  # the writer swap vs. the subscription callbacks
@@ -378,29 +382,6 @@ class RecorderNode(Node):
         self._closed = True
 
 
-def _check_compression(value: Any) -> str | None:
-    return (
-        None
-        if value in COMPRESSIONS
-        else f"must be one of {', '.join(COMPRESSIONS)}, got {value!r}"
-    )
-
-
-def _check_period(value: Any) -> str | None:
-    ok = isinstance(value, (int, float)) and math.isfinite(value) and value > 0
-    return None if ok else "must be a finite number of seconds > 0"
-
-
-def _check_nonempty(value: Any) -> str | None:
-    return None if isinstance(value, str) and value.strip() else "must be a non-empty path"
-
-
-def _check_bag_name(value: Any) -> str | None:
-    if not isinstance(value, str):
-        return "must be a string"
-    return "must be a folder name, not a path" if "/" in value or value in (".", "..") else None
-
-
 class DeferredInterrupt:
     """SIGINT / SIGTERM -> KeyboardInterrupt, held back while a bag is being opened or finished.
 
@@ -453,6 +434,7 @@ __all__ = [
     "INTERRUPTS",
     "RecorderConfigError",
     "RecorderNode",
+    "SPECS",
     "main",
     "message_class",
     "resolve_topics",

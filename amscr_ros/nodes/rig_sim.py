@@ -33,11 +33,11 @@ px_per_mm, base_u_px, base_v_px, focal_px, robot_width_mm (default: the robot's 
 thickness), clamp_length_mm, clamp_block_width_mm, clamp_block_length_mm,
 background_grey, robot_grey, clamp_grey (see :class:`amscr_ros.rig.camera.CameraSpec`;
 the tracker's geometry parameters must match). At run time: fps, plant_rate_hz.
+Declared from :data:`SPECS` (ranges there; see docs/parameters.md).
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -47,9 +47,9 @@ from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 
 from amscr_ros.bags import topics
-from amscr_ros.nodes import common, convert
+from amscr_ros.nodes import common, convert, params
+from amscr_ros.params import ParamSpec, replace_spec
 from amscr_ros.rig import (
-    DEFAULT_CAMERA,
     PlantState,
     RobotPlant,
     SimulatedCoilBackend,
@@ -67,6 +67,31 @@ CAMERA_FRAME = "camera"
 CAMERA_RNG_STREAM = "camera"
 """The scene's random stream of the camera effects (noise, drops)."""
 
+ROBOT = ParamSpec(
+    "robot", "conventional", "robot: a name in config/robots or a YAML path", nonempty=True
+)
+SPECS: tuple[ParamSpec, ...] = (
+    ROBOT,
+    ParamSpec("scene", "ideal", "scene of the simulated rig (name or YAML path)", nonempty=True),
+    ParamSpec(
+        "rig_config",
+        "",
+        "rig calibration (YAML) for the model K; empty: the package's config/rig.yaml",
+    ),
+    ParamSpec(
+        "plant_rate_hz",
+        100.0,
+        "rate of robot updates and /rig/true_posture",
+        unit="Hz",
+        low=1.0,
+        high=2000.0,
+        read_only=False,
+    ),
+    *common.camera_specs(fps=True),
+)
+"""The node's parameters: robot, scene, rig file, rates and the camera (CameraSpec's);
+``robot_width_mm`` defaults to the robot's in-plane thickness."""
+
 
 class RigSimNode(Node):
     """The ``rig_sim`` node (see the module docstring).
@@ -81,35 +106,13 @@ class RigSimNode(Node):
 
     def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        robot_name = common.str_param(
-            self, "robot", "conventional", "robot: a name in config/robots or a YAML path"
-        )
-        scene_name = common.str_param(
-            self, "scene", "ideal", "scene of the simulated rig (name or YAML path)"
-        )
-        rig_path = common.str_param(
-            self,
-            "rig_config",
-            "",
-            "rig calibration (YAML) for the model K; empty: the package's config/rig.yaml",
-        )
-        fps = common.float_param(
-            self, "fps", DEFAULT_CAMERA.fps, "camera frame rate, 1/s", low=0.1, high=1000.0
-        )
-        plant_rate = common.float_param(
-            self,
-            "plant_rate_hz",
-            100.0,
-            "rate of robot updates and /rig/true_posture, Hz",
-            low=1.0,
-            high=2000.0,
-        )
-        robot = load_robot(robot_name)
-        self.scene = load_scene(scene_name)
-        rig = load_rig_config(rig_path or None)
-        self.camera = common.camera_parameters(
-            self, robot_width_mm=robot.params.thickness_m * 1e3, fps=fps
-        )
+        robot = load_robot(params.initial_value(self, ROBOT))
+        specs = replace_spec(SPECS, "robot_width_mm", default=robot.params.thickness_m * 1e3)
+        values = params.declare_parameters(self, specs)
+        fps, plant_rate = values["fps"], values["plant_rate_hz"]
+        self.scene = load_scene(values["scene"])
+        rig = load_rig_config(values["rig_config"] or None)
+        self.camera = common.camera_from(values)
 
         coils = SimulatedCoilBackend(scene=self.scene, calibration=rig.calibration)
         self.k_true = np.array(coils.k_true, dtype=np.float64)
@@ -125,9 +128,6 @@ class RigSimNode(Node):
         self._closed = False
         self._t0_ns = self.get_clock().now().nanoseconds
 
-        self.add_on_set_parameters_callback(
-            common.reject_parameters({"fps": _positive, "plant_rate_hz": _positive})
-        )
         self.add_post_set_parameters_callback(self._on_parameters_set)
 
         self._pub_posture = self.create_publisher(
@@ -241,17 +241,12 @@ class RigSimNode(Node):
         self._closed = True
 
 
-def _positive(value: Any) -> str | None:
-    ok = isinstance(value, (int, float)) and math.isfinite(value) and value > 0
-    return None if ok else "must be a finite number > 0"
-
-
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``ros2 run amscr_ros rig_sim``."""
     return common.run_node(RigSimNode, args)
 
 
-__all__ = ["RigSimNode", "main"]
+__all__ = ["RigSimNode", "SPECS", "main"]
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -21,6 +21,7 @@ KIND_ABORT and a zero-field request, and stops the recording it started.
 
 Parameters (all read-only: a sweep is configured once)
 ------------------------------------------------------
+Declared from :data:`SPECS` (see docs/parameters.md).
 experiment (required): a name in config/experiments or a YAML path. rate_hz (100),
 record (true), start_delay_s (1.0), enable_driver (true), service_timeout_s (5.0),
 stop_delay_s (0.5).
@@ -45,7 +46,8 @@ from std_srvs.srv import Trigger
 
 from amscr_ros.bags import topics
 from amscr_ros.errors import InputError
-from amscr_ros.nodes import common, convert
+from amscr_ros.nodes import common, convert, params
+from amscr_ros.params import ParamSpec
 from amscr_ros.rig.experiment import Experiment, Segment, load_experiment
 
 NODE_NAME = "sweep"
@@ -57,6 +59,41 @@ ABORT_WAIT_S = 1.0
 
 class SweepConfigError(InputError):
     """A sweep parameter is invalid; the message names it."""
+
+
+SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        "experiment", "", "experiment: a name in config/experiments or a YAML path (required)"
+    ),
+    ParamSpec(
+        "rate_hz",
+        100.0,
+        "field requests per second along the plan",
+        unit="Hz",
+        low=1.0,
+        high=1000.0,
+    ),
+    ParamSpec("record", True, "start and stop the recorder"),
+    ParamSpec("start_delay_s", 1.0, "wait before starting (graph)", unit="s", low=0.0, high=600.0),
+    ParamSpec("enable_driver", True, f"call {DRIVER_ENABLE} at start"),
+    ParamSpec(
+        "service_timeout_s",
+        5.0,
+        "how long to wait for each service",
+        unit="s",
+        low=0.0,
+        high=600.0,
+    ),
+    ParamSpec(
+        "stop_delay_s",
+        0.5,
+        "hold after the end before stopping the recording",
+        unit="s",
+        low=0.0,
+        high=60.0,
+    ),
+)
+"""The node's parameters, all read-only (see docs/parameters.md)."""
 
 
 @dataclass(frozen=True)
@@ -136,66 +173,18 @@ class SweepNode(Node):
         **kwargs: Any,
     ) -> None:
         super().__init__(node_name, **kwargs)
-        name = common.str_param(
-            self, "experiment", "", "experiment: a name in config/experiments or a YAML path"
-        )
-        if not name:
+        values = params.declare_parameters(self, SPECS, error=SweepConfigError)
+        if not values["experiment"]:
             raise SweepConfigError(
                 "parameter experiment is required (a name in config/experiments or a YAML path)"
             )
-        self.experiment: Experiment = load_experiment(name)
-        self._rate_hz = common.float_param(
-            self,
-            "rate_hz",
-            100.0,
-            "field requests per second along the plan, Hz",
-            low=1.0,
-            high=1000.0,
-            read_only=True,
-        )
-        self._record = common.bool_param(
-            self, "record", True, "start and stop the recorder", read_only=True
-        )
-        self._start_delay_s = common.float_param(
-            self,
-            "start_delay_s",
-            1.0,
-            "wait before starting (graph), s",
-            low=0.0,
-            high=600.0,
-            read_only=True,
-        )
-        self._enable_driver = common.bool_param(
-            self, "enable_driver", True, f"call {DRIVER_ENABLE} at start", read_only=True
-        )
-        self._service_timeout_s = common.float_param(
-            self,
-            "service_timeout_s",
-            5.0,
-            "how long to wait for each service, s",
-            low=0.0,
-            high=600.0,
-            read_only=True,
-        )
-        self._stop_delay_s = common.float_param(
-            self,
-            "stop_delay_s",
-            0.5,
-            "hold after the end before stopping the recording, s",
-            low=0.0,
-            high=60.0,
-            read_only=True,
-        )
-        for pname, value, low in (
-            ("rate_hz", self._rate_hz, 1.0),
-            ("start_delay_s", self._start_delay_s, 0.0),
-            ("service_timeout_s", self._service_timeout_s, 0.0),
-            ("stop_delay_s", self._stop_delay_s, 0.0),
-        ):
-            if not (math.isfinite(value) and value >= low):
-                raise SweepConfigError(
-                    f"parameter {pname} must be a finite number >= {low:g}, got {value!r}"
-                )
+        self.experiment: Experiment = load_experiment(values["experiment"])
+        self._rate_hz = values["rate_hz"]
+        self._record = values["record"]
+        self._start_delay_s = values["start_delay_s"]
+        self._enable_driver = values["enable_driver"]
+        self._service_timeout_s = values["service_timeout_s"]
+        self._stop_delay_s = values["stop_delay_s"]
 
         self.segments: list[Segment] = self.experiment.segments()
         self._steps_per_repeat = len(self.experiment.steps)
@@ -492,7 +481,7 @@ def main(args: Sequence[str] | None = None) -> int:
     return common.run_node(sweep, args)
 
 
-__all__ = ["SweepConfigError", "SweepNode", "SweepSummary", "main"]
+__all__ = ["SPECS", "SweepConfigError", "SweepNode", "SweepSummary", "main"]
 
 if __name__ == "__main__":
     raise SystemExit(main())

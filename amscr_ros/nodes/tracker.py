@@ -20,12 +20,16 @@ Topics
 
 Parameters
 ----------
-Read-only: the camera geometry (width_px, height_px, px_per_mm, base_u_px, base_v_px,
-focal_px, robot_width_mm, clamp_length_mm, clamp_block_width_mm,
-clamp_block_length_mm, grey levels; defaults of :data:`amscr_ros.rig.camera.DEFAULT_CAMERA`),
-use_camera_info (true), compressed (false). At run time (validated as
-:class:`amscr_ros.vision.tip.TrackerOptions`): expected_length_mm (25; 0 = no check),
-length_tolerance_mm (2), min_contrast (0.25), fit_window_mm (3), step_mm (1).
+Declared from :data:`SPECS` (see docs/parameters.md). Read-only: the camera geometry
+(width_px, height_px, px_per_mm, base_u_px, base_v_px, focal_px, robot_width_mm,
+clamp_length_mm, clamp_block_width_mm, clamp_block_length_mm, grey levels; the fields,
+defaults and ranges of :class:`amscr_ros.rig.camera.CameraSpec`), use_camera_info
+(true), compressed (false). At run time: every field of
+:class:`amscr_ros.vision.tip.TrackerOptions` but the distortion (step_mm,
+refine_spacing_mm, fit_window_mm, chord_mm, expected_length_mm (0 = no check),
+length_tolerance_mm, min_contrast, max_width_ratio, max_turn_deg, tip_cap), with its
+defaults and ranges (:data:`OPTION_SPECS`); a change is also checked as a whole
+TrackerOptions.
 """
 
 from __future__ import annotations
@@ -42,7 +46,8 @@ from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 
 from amscr_ros.bags import topics
 from amscr_ros.errors import AmscrError
-from amscr_ros.nodes import common, convert
+from amscr_ros.nodes import common, convert, params
+from amscr_ros.params import ParamSpec, replace_spec, specs_of
 from amscr_ros.vision.tip import TipResult, TrackerOptions, measure_tip
 
 NODE_NAME = "tracker"
@@ -50,18 +55,26 @@ COMPRESSED_IMAGE = topics.CAMERA_IMAGE + "/compressed"
 """image_transport's name of the compressed frames."""
 
 _DEFAULT_OPTIONS = TrackerOptions()
-OPTION_PARAMETERS: dict[str, tuple[str, float, float]] = {
-    "expected_length_mm": (
-        "free length of the robot, mm; a different visible length is refused (0: no check)",
-        0.0,
-        1000.0,
+OPTION_SPECS: tuple[ParamSpec, ...] = specs_of(TrackerOptions)
+"""The tracker options as parameters (may change at run time): TrackerOptions' own specs,
+so the node and :class:`~amscr_ros.vision.tip.TrackerOptions` share one set of ranges.
+``expected_length_mm`` 0 means no length check."""
+SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        "use_camera_info",
+        True,
+        "take size, focal length and distortion from camera_info",
     ),
-    "length_tolerance_mm": ("allowed difference from expected_length_mm, mm", 1e-3, 1000.0),
-    "min_contrast": ("least darkness 1 - robot/background of a usable robot", 1e-3, 0.999),
-    "fit_window_mm": ("length of the tip end over which the tip angle is fitted, mm", 0.5, 20.0),
-    "step_mm": ("marching step along the centreline, mm", 0.1, 5.0),
-}
-"""Tracker options exposed as parameters: description, low, high."""
+    ParamSpec("compressed", False, f"also measure frames from {COMPRESSED_IMAGE}"),
+    *common.camera_specs(),
+    *(
+        replace_spec(
+            OPTION_SPECS, "expected_length_mm", default=_DEFAULT_OPTIONS.expected_length_mm or 0.0
+        )
+    ),
+)
+"""The node's parameters: the camera geometry (CameraSpec's, read-only), the camera-info
+and compressed switches (read-only) and the tracker options."""
 
 
 class TrackerNode(Node):
@@ -77,31 +90,13 @@ class TrackerNode(Node):
 
     def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        self._base_camera = common.camera_parameters(self)
+        values = params.declare_parameters(self, SPECS)
+        self._base_camera = common.camera_from(values)
         self.camera = self._base_camera
-        use_info = common.bool_param(
-            self,
-            "use_camera_info",
-            True,
-            "take size, focal length and distortion from /camera/camera_info",
-            read_only=True,
-        )
-        compressed = common.bool_param(
-            self,
-            "compressed",
-            False,
-            f"also measure frames from {COMPRESSED_IMAGE}",
-            read_only=True,
-        )
-        values = {}
-        for name, (text, low, high) in OPTION_PARAMETERS.items():
-            default = getattr(_DEFAULT_OPTIONS, name)
-            values[name] = common.float_param(
-                self, name, 0.0 if default is None else default, text, low=low, high=high
-            )
-        self._option_values = values
+        use_info, compressed = values["use_camera_info"], values["compressed"]
+        self._option_values = {spec.name: values[spec.name] for spec in OPTION_SPECS}
         self._distortion: tuple[float, ...] | None = None
-        self.options = self._make_options(values)  # TrackerOptionsError at start if invalid
+        self.options = self._make_options(self._option_values)  # TrackerOptionsError if invalid
         self._previous_tip: float | None = None
         self._info_key: tuple[Any, ...] | None = None
         self.frames = 0
@@ -138,11 +133,8 @@ class TrackerNode(Node):
         )
 
     # -- options ----------------------------------------------------------------------
-    def _make_options(self, values: dict[str, float]) -> TrackerOptions:
-        kwargs: dict[str, Any] = dict(values)
-        if kwargs["expected_length_mm"] <= 0.0:
-            kwargs["expected_length_mm"] = None
-        return dataclasses.replace(_DEFAULT_OPTIONS, distortion=self._distortion, **kwargs)
+    def _make_options(self, values: dict[str, Any]) -> TrackerOptions:
+        return dataclasses.replace(_DEFAULT_OPTIONS, distortion=self._distortion, **values)
 
     def _validate_parameters(self, params: Sequence[Any]) -> SetParametersResult:
         values = dict(self._option_values)
@@ -159,7 +151,7 @@ class TrackerNode(Node):
         changed = False
         for p in params:
             if p.name in self._option_values:
-                self._option_values[p.name] = float(p.value)
+                self._option_values[p.name] = p.value
                 changed = True
         if changed:
             self.options = self._make_options(self._option_values)
@@ -225,7 +217,7 @@ def main(args: Sequence[str] | None = None) -> int:
     return common.run_node(TrackerNode, args)
 
 
-__all__ = ["COMPRESSED_IMAGE", "TrackerNode", "main"]
+__all__ = ["COMPRESSED_IMAGE", "OPTION_SPECS", "SPECS", "TrackerNode", "main"]
 
 if __name__ == "__main__":
     raise SystemExit(main())

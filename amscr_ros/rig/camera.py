@@ -51,6 +51,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
+from amscr_ros.params import spec_field, validate_fields
 from amscr_ros.rig.errors import RigInputError, validate_array, validate_int, validate_scalar
 
 __all__ = [
@@ -87,62 +88,72 @@ class CameraSpec:
     width_px, height_px : int
         Image size, px (16..10000).
     fps : float
-        Frame rate, 1/s, in (0, 1000].
+        Frame rate, 1/s, in [0.1, 1000].
     px_per_mm : float
-        Scale in the robot plane, px/mm, in (0, 1000].
+        Scale in the robot plane, px/mm, in [0.001, 1000].
     base_u_px, base_v_px : float
         Pixel coordinates of the clamp exit (the world origin); inside the image.
     focal_px : float
-        Pinhole focal length, px, in (0, 1e6]; only CameraInfo and lens distortion use it.
+        Pinhole focal length, px, in [0.001, 1e6]; only CameraInfo and lens distortion use it.
     robot_width_mm : float
-        In-plane thickness of the robot, mm, in (0, 10].
+        In-plane thickness of the robot, mm, in [0.001, 10].
     clamp_length_mm : float
         Clamped length of the robot, drawn below the origin, mm, in [0, clamp_block_length_mm].
     clamp_block_width_mm, clamp_block_length_mm : float
-        Size of the clamp block below the origin, mm, in (0, 100]; the block is wider
+        Size of the clamp block below the origin, mm, in [0.001, 100]; the block is wider
         than the robot.
+
+    The ranges of the single fields are their :func:`~amscr_ros.params.spec_field`
+    metadata (:func:`amscr_ros.params.specs_of`), from which the ``rig_sim`` and
+    ``tracker`` nodes declare their camera parameters.
     background_grey, robot_grey, clamp_grey : int
         Grey levels 0..255 of the background, the robot and the clamp block; the robot
         must differ from the background by at least 32 levels.
     """
 
-    width_px: int = 640
-    height_px: int = 480
-    fps: float = 30.0
-    px_per_mm: float = 10.0
-    base_u_px: float = 320.0
-    base_v_px: float = 300.0
-    focal_px: float = 800.0
-    robot_width_mm: float = 1.0
-    clamp_length_mm: float = 5.0
-    clamp_block_width_mm: float = 6.0
-    clamp_block_length_mm: float = 8.0
-    background_grey: int = 220
-    robot_grey: int = 30
-    clamp_grey: int = 110
+    width_px: int = spec_field(640, "image width", unit="px", low=16, high=10000)
+    height_px: int = spec_field(480, "image height", unit="px", low=16, high=10000)
+    fps: float = spec_field(30.0, "camera frame rate", unit="1/s", low=0.1, high=1000.0)
+    px_per_mm: float = spec_field(
+        10.0, "scale in the robot plane", unit="px/mm", low=1e-3, high=1000.0
+    )
+    base_u_px: float = spec_field(
+        320.0, "column of the clamp exit (inside the image)", unit="px", low=0.0, high=10000.0
+    )
+    base_v_px: float = spec_field(
+        300.0, "row of the clamp exit (inside the image)", unit="px", low=0.0, high=10000.0
+    )
+    focal_px: float = spec_field(800.0, "pinhole focal length", unit="px", low=1e-3, high=1e6)
+    robot_width_mm: float = spec_field(
+        1.0, "in-plane width of the robot", unit="mm", low=1e-3, high=10.0
+    )
+    clamp_length_mm: float = spec_field(
+        5.0,
+        "clamped length drawn below the exit (within the block)",
+        unit="mm",
+        low=0.0,
+        high=100.0,
+    )
+    clamp_block_width_mm: float = spec_field(
+        6.0, "clamp block width (wider than the robot)", unit="mm", low=1e-3, high=100.0
+    )
+    clamp_block_length_mm: float = spec_field(
+        8.0, "clamp block length", unit="mm", low=1e-3, high=100.0
+    )
+    background_grey: int = spec_field(220, "background grey level", low=0, high=255)
+    robot_grey: int = spec_field(30, "robot grey level", low=0, high=255)
+    clamp_grey: int = spec_field(110, "clamp block grey level", low=0, high=255)
 
     def __post_init__(self) -> None:
+        # each field's own range (spec_field), then what the fields mean together
+        validate_fields(self, error=CameraError)
         e = CameraError
-        validate_int("CameraSpec.width_px", self.width_px, low=16, high=10000, error=e)
-        validate_int("CameraSpec.height_px", self.height_px, low=16, high=10000, error=e)
-        validate_scalar(
-            "CameraSpec.fps", self.fps, low=0.0, high=1000.0, low_open=True, unit="1/s", error=e
-        )
-        validate_scalar(
-            "CameraSpec.px_per_mm",
-            self.px_per_mm,
-            low=0.0,
-            high=1000.0,
-            low_open=True,
-            unit="px/mm",
-            error=e,
-        )
         validate_scalar(
             "CameraSpec.base_u_px",
             self.base_u_px,
             low=0.0,
             high=self.width_px - 1.0,
-            unit="px",
+            unit="px (inside the image)",
             error=e,
         )
         validate_scalar(
@@ -150,34 +161,7 @@ class CameraSpec:
             self.base_v_px,
             low=0.0,
             high=self.height_px - 1.0,
-            unit="px",
-            error=e,
-        )
-        validate_scalar(
-            "CameraSpec.focal_px",
-            self.focal_px,
-            low=0.0,
-            high=1e6,
-            low_open=True,
-            unit="px",
-            error=e,
-        )
-        validate_scalar(
-            "CameraSpec.robot_width_mm",
-            self.robot_width_mm,
-            low=0.0,
-            high=10.0,
-            low_open=True,
-            unit="mm",
-            error=e,
-        )
-        validate_scalar(
-            "CameraSpec.clamp_block_length_mm",
-            self.clamp_block_length_mm,
-            low=0.0,
-            high=100.0,
-            low_open=True,
-            unit="mm",
+            unit="px (inside the image)",
             error=e,
         )
         validate_scalar(
@@ -197,8 +181,6 @@ class CameraSpec:
             unit="mm (within the clamp block)",
             error=e,
         )
-        for name in ("background_grey", "robot_grey", "clamp_grey"):
-            validate_int(f"CameraSpec.{name}", getattr(self, name), low=0, high=255, error=e)
         if abs(self.robot_grey - self.background_grey) < 32:
             raise CameraError(
                 f"CameraSpec.robot_grey={self.robot_grey} must differ from background_grey="

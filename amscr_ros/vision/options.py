@@ -2,6 +2,8 @@
 
 One frozen dataclass, validated on construction: a bad value raises
 :class:`~amscr_ros.vision.errors.TrackerOptionsError` naming the option and its range.
+Each range is written once, as the field's :func:`~amscr_ros.params.spec_field`
+metadata, which the ``tracker`` node's parameters are declared from.
 """
 
 from __future__ import annotations
@@ -10,8 +12,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
-import numpy as np
-
+from amscr_ros.params import spec_field, validate_fields
 from amscr_ros.vision.errors import TrackerOptionsError
 
 __all__ = ["TrackerOptions"]
@@ -19,19 +20,6 @@ __all__ = ["TrackerOptions"]
 
 def _option_error(name: str, value: object, allowed: str) -> TrackerOptionsError:
     return TrackerOptionsError(f"TrackerOptions.{name}={value!r} out of range; allowed: {allowed}")
-
-
-def _check_number(
-    name: str, value: object, low: float, high: float, *, low_open: bool = False
-) -> None:
-    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
-        value, (bool, np.bool_)
-    )
-    if ok:
-        x = float(value)  # type: ignore[arg-type]
-        ok = math.isfinite(x) and (x > low if low_open else x >= low) and x <= high
-    if not ok:
-        raise _option_error(name, value, f"{'(' if low_open else '['}{low:g}, {high:g}]")
 
 
 @dataclass(frozen=True)
@@ -51,12 +39,13 @@ class TrackerOptions:
     chord_mm : float
         Chord length of the first (centreline) estimate of the tip angle, mm, in [0.05, 10].
     expected_length_mm : float or None
-        Free length of the robot, mm, in (0, 1000]; a visible centreline that differs by
-        more than ``length_tolerance_mm`` is refused (occluded tip). None: no check.
+        Free length of the robot, mm, in [0, 1000]; a visible centreline that differs by
+        more than ``length_tolerance_mm`` is refused (occluded tip). None or 0: no check
+        (0 is stored as None).
     length_tolerance_mm : float
         Allowed length difference, mm, in (0, 1000].
     min_contrast : float
-        Least darkness ``1 - robot/background`` of a usable robot, in (0, 1).
+        Least darkness ``1 - robot/background`` of a usable robot, in (0, 0.999].
     max_width_ratio : float
         Widest cross-section accepted, in robot widths, in (1, 5]; wider is ambiguous.
     max_turn_deg : float
@@ -67,35 +56,94 @@ class TrackerOptions:
     distortion : tuple of float or None
         plumb_bob coefficients (k1, k2, p1, p2[, k3]) of the lens (CameraInfo ``d``);
         the centreline is undistorted before it is converted to mm. None: ideal lens.
+
+    The ranges are written once, as :func:`~amscr_ros.params.spec_field` metadata; the
+    ``tracker`` node declares its option parameters from them
+    (:func:`amscr_ros.params.specs_of`).
     """
 
-    step_mm: float = 1.0
-    refine_spacing_mm: float = 0.25
-    fit_window_mm: float = 4.0
-    chord_mm: float = 1.0
-    expected_length_mm: float | None = 25.0
-    length_tolerance_mm: float = 1.0
-    min_contrast: float = 0.25
-    max_width_ratio: float = 1.6
-    max_turn_deg: float = 40.0
-    tip_cap: Literal["round", "flat"] = "round"
+    step_mm: float = spec_field(
+        1.0, "marching step along the centreline", unit="mm", low=0.1, high=5.0, read_only=False
+    )
+    refine_spacing_mm: float = spec_field(
+        0.25,
+        "spacing of the refined centreline points",
+        unit="mm",
+        low=0.02,
+        high=5.0,
+        read_only=False,
+    )
+    fit_window_mm: float = spec_field(
+        4.0,
+        "length of the tip end over which the tip angle is fitted",
+        unit="mm",
+        low=0.5,
+        high=20.0,
+        read_only=False,
+    )
+    chord_mm: float = spec_field(
+        1.0,
+        "chord of the first tip-angle estimate",
+        unit="mm",
+        low=0.05,
+        high=10.0,
+        read_only=False,
+    )
+    expected_length_mm: float | None = spec_field(
+        25.0,
+        "free length of the robot; a different visible length is refused (0: no check)",
+        unit="mm",
+        low=0.0,
+        high=1000.0,
+        optional=True,
+        read_only=False,
+    )
+    length_tolerance_mm: float = spec_field(
+        1.0,
+        "allowed difference from expected_length_mm",
+        unit="mm",
+        low=0.0,
+        low_open=True,
+        high=1000.0,
+        read_only=False,
+    )
+    min_contrast: float = spec_field(
+        0.25,
+        "least darkness 1 - robot/background of a usable robot",
+        low=0.0,
+        low_open=True,
+        high=0.999,
+        read_only=False,
+    )
+    max_width_ratio: float = spec_field(
+        1.6,
+        "widest cross-section accepted, in robot widths",
+        low=1.0,
+        low_open=True,
+        high=5.0,
+        read_only=False,
+    )
+    max_turn_deg: float = spec_field(
+        40.0,
+        "largest turn of the centreline within one step",
+        unit="deg",
+        low=0.0,
+        low_open=True,
+        high=90.0,
+        read_only=False,
+    )
+    tip_cap: Literal["round", "flat"] = spec_field(
+        "round",
+        "shape of the free end: round (a cap) or flat (cut square)",
+        choices=("round", "flat"),
+        read_only=False,
+    )
     distortion: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
-        _check_number("step_mm", self.step_mm, 0.1, 5.0)
-        _check_number("refine_spacing_mm", self.refine_spacing_mm, 0.02, 5.0)
-        _check_number("fit_window_mm", self.fit_window_mm, 0.5, 20.0)
-        _check_number("chord_mm", self.chord_mm, 0.05, 10.0)
-        if self.expected_length_mm is not None:
-            _check_number(
-                "expected_length_mm", self.expected_length_mm, 0.0, 1000.0, low_open=True
-            )
-        _check_number("length_tolerance_mm", self.length_tolerance_mm, 0.0, 1000.0, low_open=True)
-        _check_number("min_contrast", self.min_contrast, 0.0, 0.999, low_open=True)
-        _check_number("max_width_ratio", self.max_width_ratio, 1.0, 5.0, low_open=True)
-        _check_number("max_turn_deg", self.max_turn_deg, 0.0, 90.0, low_open=True)
-        if self.tip_cap not in ("round", "flat"):
-            raise _option_error("tip_cap", self.tip_cap, "'round' or 'flat'")
+        validate_fields(self, error=TrackerOptionsError)  # each field's spec_field range
+        if self.expected_length_mm == 0.0:
+            object.__setattr__(self, "expected_length_mm", None)
         if self.distortion is not None:
             try:
                 d = tuple(float(x) for x in self.distortion)
