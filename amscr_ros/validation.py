@@ -111,14 +111,15 @@ def validate_scalar(
     """
     unit_txt = f" {unit}" if unit else ""
     allowed = range_text(low, high, low_open, high_open, allow_inf=allow_inf) + unit_txt
+    kind = "a number" if allow_inf else "a finite number"
+    in_range = "" if low is None and high is None else f" in {allowed}"
     if isinstance(value, (bool, np.bool_)) or not isinstance(
         value, (int, float, np.integer, np.floating)
     ):
-        raise error(f"{name} must be a number in {allowed}, got {value!r}")
+        raise error(f"{name} must be {'a number' if in_range else kind}{in_range}, got {value!r}")
     x = float(value)
     if math.isnan(x) or (math.isinf(x) and not allow_inf):
-        kind = "a number" if allow_inf else "a finite number"
-        raise error(f"{name} must be {kind} in {allowed}, got {x!r}")
+        raise error(f"{name} must be {kind}{in_range}, got {x!r}")
     lo_ok = low is None or (x > low if low_open else x >= low)
     hi_ok = high is None or (x < high if high_open else x <= high)
     if not (lo_ok and hi_ok):

@@ -24,6 +24,7 @@ import numpy as np
 
 from amscr_ros.cli.common import CliError, Handler, Parser, add_robot_options
 from amscr_ros.errors import AmscrError
+from amscr_ros.validation import validate_scalar
 
 EXIT_OK = 0
 EXIT_ERROR = 2
@@ -53,11 +54,12 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict[str, Handler]]:
 
 
 def _finite_args(args: argparse.Namespace) -> None:
+    """Every float option finite (the shared :func:`~amscr_ros.validation.validate_scalar`)."""
     for key, value in vars(args).items():
         vals = value if isinstance(value, (list, tuple)) else [value]
         for v in vals:
-            if isinstance(v, float) and not np.isfinite(v):
-                raise CliError(f"--{key.replace('_', '-')} must be finite, got {v}")
+            if isinstance(v, float):
+                validate_scalar(f"--{key.replace('_', '-')}", v, error=CliError)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

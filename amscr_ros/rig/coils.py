@@ -25,7 +25,6 @@ from pathlib import Path
 from typing import Any, NamedTuple, cast
 
 import numpy as np
-import yaml
 from numpy.typing import ArrayLike, NDArray
 
 from amscr_ros.rig.errors import CoilError, RigConfigError, validate_array, validate_scalar
@@ -435,8 +434,9 @@ def load_rig_config(path: str | Path | None = None) -> RigConfig:
     Parameters
     ----------
     path : str or pathlib.Path, optional
-        A rig YAML file; default ``config/rig.yaml`` of the package
-        (:func:`amscr_ros.config_paths.config_path`).
+        A rig YAML file, or a bare name of a file in the package's ``config/`` (the one
+        rule of :func:`amscr_ros.config_paths.resolve_config`: ``rig`` is
+        ``config/rig.yaml``); default ``config/rig.yaml``.
 
     Returns
     -------
@@ -448,21 +448,9 @@ def load_rig_config(path: str | Path | None = None) -> RigConfig:
         Missing or unreadable file, YAML syntax error, unknown key, or invalid value;
         the message names the file and the culprit.
     """
-    if path is None:
-        from amscr_ros.config_paths import config_path
+    from amscr_ros.config_paths import config_path, read_config_yaml
 
+    if path is None:
         path = config_path("rig.yaml")
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as err:
-        raise RigConfigError(f"{path}: cannot read rig config: {err.strerror or err}") from err
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-        raise RigConfigError(
-            f"{path}: YAML syntax error{at}: {getattr(err, 'problem', None) or err}"
-        ) from err
-    return rig_config_from_dict(data, source=str(path))
+    where, data = read_config_yaml("", path, what="rig config", error=RigConfigError)
+    return rig_config_from_dict(data, source=str(where))

@@ -37,9 +37,10 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import numpy as np
-import yaml
 
+from amscr_ros.config_paths import read_config_yaml
 from amscr_ros.rig.errors import SceneError
+from amscr_ros.validation import range_text, validate_scalar
 
 GROUPS: tuple[str, ...] = ("coils", "robot", "camera")
 """Effect groups: the coil electronics, the robot plant, the camera."""
@@ -175,22 +176,25 @@ def check_number(
     high_open: bool = False,
     unit: str = "",
 ) -> None:
-    """:func:`check_parameter` for a finite number in ``[low, high]`` (open ends optional)."""
+    """:func:`check_parameter` for a finite number in ``[low, high]`` (open ends optional).
+
+    The number is checked by the shared :func:`amscr_ros.validation.validate_scalar`.
+    """
     value = getattr(effect, param)
-    lb = "(" if (low_open or low is None) else "["
-    rb = ")" if (high_open or high is None) else "]"
-    low_s = "-inf" if low is None else f"{low:g}"
-    high_s = "inf" if high is None else f"{high:g}"
-    allowed = f"{lb}{low_s}, {high_s}{rb}"
-    if unit:
-        allowed += f" {unit}"
-    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
-    if ok:
-        x = float(value)
-        ok = bool(np.isfinite(x))
-        ok = ok and (low is None or (x > low if low_open else x >= low))
-        ok = ok and (high is None or (x < high if high_open else x <= high))
-    check_parameter(effect, param, ok, allowed)
+    try:
+        validate_scalar(
+            param,
+            value,
+            low=low,
+            high=high,
+            low_open=low_open,
+            high_open=high_open,
+            unit=unit,
+            error=SceneError,
+        )
+    except SceneError:
+        allowed = range_text(low, high, low_open, high_open) + (f" {unit}" if unit else "")
+        check_parameter(effect, param, False, allowed)
 
 
 def _check_group(group: str, *, where: str) -> None:
@@ -468,40 +472,15 @@ def scene_dirs() -> list[Path]:
     return [config_dir() / "scenes"]
 
 
-def _resolve(name_or_path: str | Path, search_dirs: list[Path] | None) -> Path:
-    text = str(name_or_path)
-    looks_like_path = (
-        isinstance(name_or_path, Path)
-        or "/" in text
-        or "\\" in text
-        or text.endswith((".yaml", ".yml"))
-    )
-    if looks_like_path:
-        path = Path(name_or_path).expanduser()
-        if not path.is_file():
-            raise SceneError(f"{path}: scene file not found")
-        return path
-    dirs = [Path(d) for d in search_dirs] if search_dirs is not None else scene_dirs()
-    for folder in dirs:
-        for suffix in (".yaml", ".yml"):
-            candidate = folder / f"{text}{suffix}"
-            if candidate.is_file():
-                return candidate
-    available = sorted({p.stem for d in dirs if d.is_dir() for p in d.glob("*.y*ml")})
-    raise SceneError(
-        f"unknown scene {text!r}; known scenes: {', '.join(available) or '(none)'} "
-        f"(searched {', '.join(str(d) for d in dirs)})"
-    )
-
-
 def load_scene(name_or_path: str | Path, *, search_dirs: list[Path] | None = None) -> Scene:
     """Load a scene by name (``config/scenes/<name>.yaml``) or from a file path.
 
     Parameters
     ----------
     name_or_path : str or pathlib.Path
-        A scene name, or a path (anything with a slash or a ``.yaml``/``.yml`` suffix,
-        or a :class:`~pathlib.Path`).
+        A scene name (``config/scenes/<name>.yaml``), or a path: anything with a suffix
+        or a path separator, or a :class:`~pathlib.Path` (the one rule of
+        :func:`amscr_ros.config_paths.resolve_config`).
     search_dirs : list of pathlib.Path, optional
         Folders searched for a name, in order; default :func:`scene_dirs`.
 
@@ -518,16 +497,11 @@ def load_scene(name_or_path: str | Path, *, search_dirs: list[Path] | None = Non
         parameters), wrong type or out-of-range value.
     """
     import_effect_modules()
-    path = _resolve(name_or_path, search_dirs)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as err:
-        raise SceneError(f"{path}: cannot read scene file: {_one_line(str(err))}") from err
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-        problem = getattr(err, "problem", None) or str(err)
-        raise SceneError(f"{path}: YAML syntax error{at}: {_one_line(problem)}") from err
+    path, data = read_config_yaml(
+        "scenes",
+        name_or_path,
+        what="scene",
+        error=SceneError,
+        search_dirs=search_dirs if search_dirs is not None else scene_dirs(),
+    )
     return scene_from_dict(data, source=path, default_name=path.stem)

@@ -157,7 +157,7 @@ def test_mold_files(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
             ["workspace", "--discretization", "fancy"],
             "unknown discretization 'fancy'; known: paper, trapezoid",
         ),
-        (["response", "--phi-deg", "nan"], "--phi-deg must be finite"),
+        (["response", "--phi-deg", "nan"], "--phi-deg must be a finite number, got nan"),
         (["response"], "needs --phi-deg"),
         (
             ["response", "--phi-deg", "0", "90", "--magnitude-a-per-m", "-5"],

@@ -193,5 +193,5 @@ def test_rig_config_errors(tmp_path, text: str, match: str) -> None:
 
 
 def test_rig_config_missing_file(tmp_path) -> None:
-    with pytest.raises(RigConfigError, match="cannot read rig config"):
+    with pytest.raises(RigConfigError, match="rig config file not found"):
         load_rig_config(tmp_path / "nope.yaml")

@@ -40,7 +40,7 @@ def test_linear_optimal_is_the_optimum_of_the_scan() -> None:
         ("params: {speed: 3}\n", "unknown params ['speed']"),
         ("colour: red\n", "unknown key(s) ['colour']"),
         ("pattern: [1, 2]\n", "pattern must be a mapping"),
-        ("n: [\n", "not valid YAML"),
+        ("n: [\n", "YAML syntax error at line 2, column 1"),
     ],
 )
 def test_bad_robot_files(tmp_path: Path, text: str, needle: str) -> None:

@@ -146,7 +146,7 @@ def test_scene_errors_name_file_and_culprit(tmp_path: Path, text: str, match: st
 def test_unknown_scene_name_lists_known(tmp_path: Path) -> None:
     write(tmp_path, "{}\n", "a.yaml")
     write(tmp_path, "{}\n", "b.yaml")
-    with pytest.raises(SceneError, match="unknown scene 'c'; known scenes: a, b"):
+    with pytest.raises(SceneError, match="scene 'c' not found; known: a, b"):
         load_scene("c", search_dirs=[tmp_path])
     with pytest.raises(SceneError, match="scene file not found"):
         load_scene(tmp_path / "missing.yaml")
