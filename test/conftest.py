@@ -9,6 +9,10 @@ first context is created):
 - ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``: discovery never leaves the machine.
 - ``ROS_LOG_DIR``: node log files go to ``log/ros`` in the repo (unless set).
 
+And for the whole session (fixture :func:`session_cache_dir`): ``AMSCR_CACHE_DIR`` is a
+fresh temporary folder, so the branch tables the tests build never land in the user's
+cache or the source tree, and every session starts from an empty cache.
+
 Markers (registered in pytest.ini): ``slow`` (deselected by default) and ``ros`` (needs
 rclpy; skipped, with the reason, where rclpy is not installed).
 """
@@ -17,6 +21,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -42,6 +47,22 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("ROS_LOG_DIR", str(REPO / "log" / "ros"))
 
 HAVE_RCLPY = importlib.util.find_spec("rclpy") is not None
+CACHE_ENV = "AMSCR_CACHE_DIR"  # amscr_ros.model.branches.CACHE_ENV
+
+
+@pytest.fixture(scope="session", autouse=True)
+def session_cache_dir(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+    """A per-session cache folder in ``$AMSCR_CACHE_DIR`` (node processes inherit it)."""
+    folder = tmp_path_factory.mktemp("amscr_cache")
+    saved = os.environ.get(CACHE_ENV)
+    os.environ[CACHE_ENV] = str(folder)
+    try:
+        yield folder
+    finally:
+        if saved is None:
+            os.environ.pop(CACHE_ENV, None)
+        else:
+            os.environ[CACHE_ENV] = saved
 
 
 def pytest_report_header(config: pytest.Config) -> str:

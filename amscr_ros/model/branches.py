@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -41,12 +42,22 @@ ATTACH_TOL_RAD = 1e-7
 MAGNITUDE_MATCH_REL = 1e-9
 
 
+CACHE_ENV = "AMSCR_CACHE_DIR"
+"""Environment variable that chooses the cache folder (the tests set it per session)."""
+
+
 def cache_dir() -> Path:
-    """Where tables are cached: ``$AMSCR_CACHE_DIR`` or ``cache/`` beside the package."""
-    env = os.environ.get("AMSCR_CACHE_DIR")
+    """Where tables are cached: the user's cache folder, never the source or install tree.
+
+    ``$AMSCR_CACHE_DIR`` if set; else ``$XDG_CACHE_HOME/amscr_ros``; else
+    ``~/.cache/amscr_ros`` (the XDG base-directory default).
+    """
+    env = os.environ.get(CACHE_ENV)
     if env:
-        return Path(env)
-    return Path(__file__).resolve().parents[2] / "cache"
+        return Path(env).expanduser()
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    base = Path(xdg).expanduser() if xdg and Path(xdg).is_absolute() else Path.home() / ".cache"
+    return base / "amscr_ros"
 
 
 @dataclass(frozen=True)
@@ -113,39 +124,70 @@ class BranchTable:
         )
 
     def save(self, path: Path) -> Path:
+        """Write the table to ``path`` atomically.
+
+        The data go to a temporary file with a unique name in the same folder, are flushed
+        to disk and then renamed over ``path``: a reader sees the old file or the complete
+        new one, never a partial one, and two builders writing at once each rename a
+        complete file (the last one wins; both hold the same table).
+        """
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp.npz")
-        np.savez_compressed(
-            tmp,
-            phi_rad=self.phi_rad,
-            theta=self.theta,
-            slope=self.slope,
-            folds=np.array([self.fold_minus_rad, self.fold_plus_rad]),
-            lam=self.lam,
-            key=np.array(self.key),
-            version=TABLE_VERSION,
-        )
-        os.replace(tmp, path)
+        fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp")
+        tmp = Path(tmp_name)
+        try:
+            with os.fdopen(fd, "wb") as f:
+                np.savez_compressed(
+                    f,
+                    phi_rad=self.phi_rad,
+                    theta=self.theta,
+                    slope=self.slope,
+                    folds=np.array([self.fold_minus_rad, self.fold_plus_rad]),
+                    lam=self.lam,
+                    key=np.array(self.key),
+                    version=TABLE_VERSION,
+                )
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
         return path
 
     @classmethod
     def load(cls, path: Path, key: str) -> BranchTable | None:
-        """The table at ``path`` if it is readable and was built for ``key``; else None."""
+        """The table at ``path`` if it is readable, complete and was built for ``key``; else None.
+
+        Any failure to read it (missing, truncated, not an NPZ, wrong shapes, another
+        version or key) gives None, so that the caller rebuilds it.
+        """
         try:
-            with np.load(path) as d:
-                if int(d["version"]) != TABLE_VERSION or str(d["key"]) != key:
-                    return None
-                return cls(
-                    d["phi_rad"],
-                    d["theta"],
-                    d["slope"],
-                    float(d["folds"][0]),
-                    float(d["folds"][1]),
-                    float(d["lam"]),
-                    key,
-                )
-        except (OSError, ValueError, KeyError):
+            return cls._read(path, key)
+        except Exception:  # noqa: BLE001 - a damaged cache is rebuilt, whatever the damage
             return None
+
+    @classmethod
+    def _read(cls, path: Path, key: str) -> BranchTable | None:
+        with np.load(path, allow_pickle=False) as d:
+            if int(d["version"]) != TABLE_VERSION or str(d["key"]) != key:
+                return None
+            phi = np.asarray(d["phi_rad"], dtype=np.float64)
+            theta = np.asarray(d["theta"], dtype=np.float64)
+            slope = np.asarray(d["slope"], dtype=np.float64)
+            folds = np.asarray(d["folds"], dtype=np.float64)
+            lam = float(d["lam"])
+        if (
+            phi.ndim != 1
+            or phi.size < 2
+            or theta.ndim != 2
+            or theta.shape[0] != phi.size
+            or slope.shape != theta.shape
+            or folds.shape != (2,)
+            or not (np.all(np.isfinite(phi)) and np.all(np.diff(phi) > 0.0))
+            or not (np.all(np.isfinite(theta)) and np.all(np.isfinite(slope)))
+        ):
+            return None
+        return cls(phi, theta, slope, float(folds[0]), float(folds[1]), lam, key)
 
 
 def table_key(robot: Robot, lam: float, step_rad: float) -> str:
@@ -204,6 +246,81 @@ def build_table(
     )
 
 
+@dataclass(frozen=True)
+class CachedTable:
+    """A branch table and where it came from (:func:`cached_table`).
+
+    Attributes
+    ----------
+    table : BranchTable
+    path : Path
+        The cache file of this table.
+    source : {"loaded", "built", "rebuilt"}
+        Read from the cache; computed because there was no cache file; computed because
+        the cache file could not be used (damaged, another version).
+    saved : bool
+        Whether the computed table was written to ``path`` (always True when loaded).
+    note : str
+        Why it was not saved (the OS error), or "".
+    """
+
+    table: BranchTable
+    path: Path
+    source: str
+    saved: bool
+    note: str = ""
+
+    def describe(self) -> str:
+        """One phrase: "loaded from the cache P", "computed and cached as P", ..."""
+        if self.source == "loaded":
+            return f"loaded from the cache {self.path}"
+        what = "computed" if self.source == "built" else "recomputed (cache unreadable)"
+        if self.saved:
+            return f"{what} and cached as {self.path}"
+        return f"{what} (not cached: {self.note})"
+
+
+def table_path(
+    robot: Robot,
+    magnitude_a_per_m: float | None = None,
+    *,
+    step_rad: float = DEFAULT_TABLE_STEP_RAD,
+    directory: Path | None = None,
+) -> Path:
+    """The cache file of the table of ``robot`` at ``magnitude`` (A/m; default: working field)."""
+    lam = float(_field_lambda(robot, magnitude_a_per_m))
+    key = table_key(robot, lam, step_rad)
+    return (directory or cache_dir()) / "branch_tables" / f"{key}.npz"
+
+
+def cached_table(
+    robot: Robot,
+    magnitude_a_per_m: float | None = None,
+    *,
+    step_rad: float = DEFAULT_TABLE_STEP_RAD,
+    directory: Path | None = None,
+) -> CachedTable:
+    """The table of ``robot`` at ``magnitude``: from the cache, or built and cached.
+
+    A cache file that cannot be read for any reason is rebuilt and replaced; a cache
+    folder that cannot be written leaves the table in memory only (``saved`` False).
+    """
+    lam = float(_field_lambda(robot, magnitude_a_per_m))
+    key = table_key(robot, lam, step_rad)
+    path = table_path(robot, magnitude_a_per_m, step_rad=step_rad, directory=directory)
+    existed = path.exists()
+    table = BranchTable.load(path, key) if existed else None
+    if table is not None:
+        return CachedTable(table, path, "loaded", True)
+    table = build_table(robot, magnitude_a_per_m, step_rad=step_rad)
+    source = "rebuilt" if existed else "built"
+    try:
+        table.save(path)
+    except OSError as err:
+        return CachedTable(table, path, source, False, f"{err.strerror or err}: {path.parent}")
+    return CachedTable(table, path, source, True)
+
+
 def load_or_build_table(
     robot: Robot,
     magnitude_a_per_m: float | None = None,
@@ -212,17 +329,7 @@ def load_or_build_table(
     directory: Path | None = None,
 ) -> BranchTable:
     """The cached table of ``robot`` at ``magnitude`` (built and cached on first use)."""
-    lam = float(_field_lambda(robot, magnitude_a_per_m))
-    key = table_key(robot, lam, step_rad)
-    path = (directory or cache_dir()) / "branch_tables" / f"{key}.npz"
-    table = BranchTable.load(path, key) if path.is_file() else None
-    if table is None:
-        table = build_table(robot, magnitude_a_per_m, step_rad=step_rad)
-        try:
-            table.save(path)
-        except OSError:
-            pass  # a read-only install: the table still works from memory
-    return table
+    return cached_table(robot, magnitude_a_per_m, step_rad=step_rad, directory=directory).table
 
 
 @dataclass(frozen=True)

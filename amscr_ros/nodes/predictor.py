@@ -40,7 +40,6 @@ import math
 import threading
 import time
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -126,19 +125,10 @@ class PredictorNode(Node):
         self.add_on_set_parameters_callback(common.reject_parameters({"publish_margin": _boolean}))
         self.add_post_set_parameters_callback(self._on_parameters_set)
 
-        path = table_cache_path(self.robot, magnitude)
-        before = path.stat().st_mtime_ns if path.is_file() else None
         t0 = time.perf_counter()
-        table = branches.load_or_build_table(self.robot, magnitude)
+        cached = branches.cached_table(self.robot, magnitude)
         elapsed = time.perf_counter() - t0
-        if table.key != path.stem:  # load_or_build_table changed its cache layout
-            source = "ready"
-        elif before is not None and path.is_file() and path.stat().st_mtime_ns == before:
-            source = f"loaded from the cache {path}"
-        elif path.is_file():
-            source = f"computed and cached as {path}"
-        else:
-            source = f"computed (not cached: {path.parent} is not writable)"
+        table = cached.table
         self.table = table
         self.predictor = branches.BranchPredictor(self.robot, table=table)
         folds = (
@@ -150,7 +140,7 @@ class PredictorNode(Node):
             )
         )
         log.info(
-            f"branch table of {self.robot.name} at {magnitude:g} A/m {source} "
+            f"branch table of {self.robot.name} at {magnitude:g} A/m {cached.describe()} "
             f"in {elapsed * 1e3:.1f} ms "
             f"({table.phi_rad.size} points, {folds})"
         )
@@ -259,13 +249,6 @@ class PredictorNode(Node):
             f"predictor shut down: {self._count} fields, {self._snaps} snaps, "
             f"{self._rejected} rejected{timing}"
         )
-
-
-def table_cache_path(robot: Any, magnitude_a_per_m: float) -> Path:
-    """The file :func:`~amscr_ros.model.branches.load_or_build_table` caches this table in."""
-    lam = float(robot.params.lam_per_field * magnitude_a_per_m)
-    key = branches.table_key(robot, lam, branches.DEFAULT_TABLE_STEP_RAD)
-    return branches.cache_dir() / "branch_tables" / f"{key}.npz"
 
 
 def _boolean(value: Any) -> str | None:

@@ -9,11 +9,12 @@ test thread publishes through a probe node and waits on conditions with timeouts
 from __future__ import annotations
 
 import threading
-import time
 from collections.abc import Callable, Iterator
 from typing import Any
 
 import pytest
+
+from amscr_ros.bringup import WaitTimeout, wait_until
 
 try:
     import rclpy
@@ -101,15 +102,15 @@ class Graph:
     def wait_for(
         self, condition: Callable[[], Any], timeout: float = WAIT_S, what: str = "condition"
     ) -> Any:
-        """Poll ``condition`` until it is truthy; return its value, or fail after ``timeout`` s."""
-        deadline = time.monotonic() + timeout
-        while True:
-            value = condition()
-            if value:
-                return value
-            if time.monotonic() > deadline:
-                pytest.fail(f"timed out after {timeout:g} s waiting for {what}")
-            time.sleep(POLL_S)
+        """Poll ``condition`` until it is truthy; return its value, or fail after ``timeout`` s.
+
+        An exception raised by the condition counts as "not yet"; the last one is named
+        in the failure message (:func:`amscr_ros.bringup.wait_until`).
+        """
+        try:
+            return wait_until(condition, timeout_s=timeout, what=what, poll_s=POLL_S)
+        except WaitTimeout as err:
+            pytest.fail(str(err))
 
     def wait_matched(self, publisher: Any, count: int = 1) -> None:
         self.wait_for(

@@ -1,6 +1,10 @@
 """`amscr rig`: the whole graph as separate processes on loopback.
 
 A tiny experiment, the bag recorded and compared (the README's main job, shortened).
+Only what does not depend on free CPU is asserted: the tracker against the simulated
+truth, the snaps the plan must produce, every topic in the bag. How far the prediction
+lags the wall-clock plant is a figure of the benchmark (``amscr bench --only bringup``),
+not of this test.
 """
 
 from __future__ import annotations
@@ -11,17 +15,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from amscr_ros.bags import topics
+from amscr_ros.bags.reader import open_bag
 from amscr_ros.cli import main
 
 PLAN = """\
 name: tiny
-description: field on, a quarter turn and back, field off
+description: field on, past the fold at 208 deg and back (two snaps), field off
 steps:
   - {name: field on, set: {magnitude_a_per_m: 30000, direction_deg: 0}, dwell_s: 0.3}
-  - {name: turn, ramp: {direction_deg: 90}, rate_deg_per_s: 90}
-  - {name: back, ramp: {direction_deg: 0}, rate_deg_per_s: 90}
+  - {name: turn, ramp: {direction_deg: 240}, rate_deg_per_s: 120, dwell_s: 0.3}
+  - {name: back, ramp: {direction_deg: 0}, rate_deg_per_s: 120}
   - {name: field off, set: {magnitude_a_per_m: 0}, dwell_s: 0.2}
 """
+FOLD_DEG = 208.46  # the conventional robot's fold at 30 kA/m (its branch table)
 
 
 @pytest.mark.ros
@@ -62,7 +69,18 @@ def test_rig_runs_records_and_compares(
     assert (
         np.max(np.abs(truth[seen] - measured[seen])) < 1.0
     )  # the tracker sees the simulated robot
-    assert rep["sweep"]["prediction - truth"]["rms_deg"] < 2.0
+    # the plan crosses the fold going up and the fold of the next branch coming back
+    snaps = rep["snaps"]
+    assert len(snaps) >= 2, snaps
+    up = [s for s in snaps if s["phi_after_deg"] > s["phi_before_deg"]]
+    down = [s for s in snaps if s["phi_after_deg"] < s["phi_before_deg"]]
+    assert up and down, snaps
+    assert all(FOLD_DEG - 15.0 < s["phi_before_deg"] < 240.0 + 1.0 for s in up), up
+    assert all(-1.0 < s["phi_before_deg"] < 360.0 - FOLD_DEG + 15.0 for s in down), down
+    # every topic of the graph is in the bag
+    bag = open_bag(tmp_path / "bags" / "run")
+    missing = [spec.name for spec in topics.DEFAULT_TOPICS if bag.count(spec.name) == 0]
+    assert missing == [], f"nothing recorded on {missing}"
     assert Path(rep["plot"]).is_file()
 
 

@@ -199,3 +199,22 @@ def test_config_file_declares_only_known_parameters(graph) -> None:
         for n in ("robot", "table_magnitude_a_per_m", "field_topic")
     )
     assert not node.describe_parameter("publish_margin").read_only
+
+
+def test_a_damaged_cache_is_rebuilt_at_start(
+    graph, tmp_path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A truncated cache file (EOFError in np.load) used to crash the node at start."""
+    from amscr_ros.model import branches
+    from amscr_ros.rig.robot_config import load_robot
+
+    monkeypatch.setenv("AMSCR_CACHE_DIR", str(tmp_path))
+    robot = load_robot("conventional")
+    good = branches.cached_table(robot, robot.params.field_a_per_m)
+    data = good.path.read_bytes()
+    good.path.write_bytes(data[: len(data) // 3])
+    node, postures, pub = start(graph)
+    assert branches.BranchTable.load(good.path, good.table.key) is not None  # rewritten
+    np.testing.assert_array_equal(node.table.theta, good.table.theta)
+    pub.publish(field_state(graph, FIELD, math.radians(30.0)))
+    graph.wait_for(lambda: len(postures) == 1, what="a posture after the rebuild")
