@@ -74,7 +74,12 @@ def generate_launch_description() -> LaunchDescription:
     record = LaunchConfiguration("record")
     sweep = rig_node(
         "sweep",
-        {"experiment": text("experiment"), "record": ParameterValue(record, value_type=bool)},
+        {
+            "experiment": text("experiment"),
+            "record": ParameterValue(record, value_type=bool),
+            # the coil driver is not a managed node yet (coils helper): nothing to ask
+            "require_active_driver": False,
+        },
     )
     return LaunchDescription(
         [

@@ -3,9 +3,12 @@
 Set at import time, before any test module can import rclpy (DDS reads these when the
 first context is created):
 
-- ``ROS_DOMAIN_ID``: derived from the pid, 1..101 (the range Fast DDS's default port
-  mapping keeps clear of Linux's ephemeral ports), so two sessions on one machine (two
-  developers, CI) do not see each other's nodes. ``AMSCR_TEST_ROS_DOMAIN_ID`` picks one.
+- ``ROS_DOMAIN_ID``: the one rule of :func:`amscr_ros.bringup.domain_id` for a test
+  session: ``AMSCR_TEST_ROS_DOMAIN_ID`` if set, else derived from the pid (1..101, the
+  range Fast DDS's default port mapping keeps clear of Linux's ephemeral ports) and never
+  the shell's own ``ROS_DOMAIN_ID``, so two sessions on one machine (two developers, CI)
+  and a rig running in the shell do not see each other's nodes. Everything the tests
+  start (``amscr rig``, node processes) then runs in this domain.
 - ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``: discovery never leaves the machine.
 - ``ROS_LOG_DIR``: node log files go to ``log/ros`` in the repo (unless set).
 
@@ -26,20 +29,18 @@ from pathlib import Path
 
 import pytest
 
+from amscr_ros.bringup.domain import domain_id
+
 REPO = Path(__file__).resolve().parent.parent
-DOMAIN_ENV = "AMSCR_TEST_ROS_DOMAIN_ID"
-MAX_DOMAIN_ID = 101
 
 
 def session_domain_id(pid: int | None = None) -> int:
-    """The ROS domain of this test session: ``$AMSCR_TEST_ROS_DOMAIN_ID`` or 1 + pid % 101."""
-    chosen = os.environ.get(DOMAIN_ENV)
-    if chosen:
-        value = int(chosen)
-        if not 0 <= value <= MAX_DOMAIN_ID:
-            raise ValueError(f"{DOMAIN_ENV}={chosen} is outside 0..{MAX_DOMAIN_ID}")
-        return value
-    return 1 + (os.getpid() if pid is None else pid) % MAX_DOMAIN_ID
+    """The ROS domain of this test session (:func:`amscr_ros.bringup.domain_id`, purpose "test").
+
+    ``$AMSCR_TEST_ROS_DOMAIN_ID`` if set, else ``1 + pid % 101`` moved off the shell's
+    ``ROS_DOMAIN_ID``.
+    """
+    return domain_id("test", pid=pid)
 
 
 os.environ["ROS_DOMAIN_ID"] = str(session_domain_id())

@@ -19,7 +19,7 @@ from rcl_interfaces.msg import (
 )
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
 from amscr_ros.bags.topics import QOS_SENSOR_DATA, TOPICS
 
@@ -31,13 +31,46 @@ a callback that stalls for a few ms (a snap computed live) does not drop the fie
 arrive meanwhile (the predictor must see the history). Commands to the coil driver keep
 the 10-deep queue: a backlog of stale requests would only add latency."""
 SENSOR_QOS = qos_profile_sensor_data
-"""Images and camera info: best effort, keep last 5 (rig.md)."""
+"""Subscribers of sensor streams (images, camera info): best effort, keep last 5, the
+sensor-data profile of REP 2003. It matches reliable and best-effort publishers alike, so
+a consumer never stalls a driver and still gets frames from any camera driver."""
+SENSOR_PUBLISHER_QOS = QoSProfile(
+    depth=5, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE
+)
+"""Publishers of sensor streams: reliable, keep last 5 (REP 2003: sensor drivers publish
+reliable, so that a reliable subscriber such as ``ros2 topic echo`` or a recorder asking
+for every frame is served; keep-last 5 never blocks the publisher)."""
+
+
+def _is_sensor_stream(topic: str) -> bool:
+    spec = TOPICS.get(topic)
+    return spec is not None and spec.qos == QOS_SENSOR_DATA
+
+
+def publisher_qos(topic: str) -> QoSProfile:
+    """The QoS a node publishes ``topic`` with: reliable for every topic of the graph.
+
+    Sensor streams (``camera/image_raw``, ``camera/camera_info``) keep the last 5
+    (:data:`SENSOR_PUBLISHER_QOS`), commands and states the last 10 (:data:`RELIABLE_QOS`).
+    """
+    return SENSOR_PUBLISHER_QOS if _is_sensor_stream(topic) else RELIABLE_QOS
+
+
+def subscription_qos(topic: str) -> QoSProfile:
+    """The QoS a node subscribes to ``topic`` with.
+
+    The sensor-data profile (:data:`SENSOR_QOS`, best effort) for sensor streams, reliable
+    keep-last 10 for commands and states (see :mod:`amscr_ros.bags.topics`).
+    """
+    return SENSOR_QOS if _is_sensor_stream(topic) else RELIABLE_QOS
 
 
 def qos_for(topic: str) -> QoSProfile:
-    """The QoS profile of a topic of the graph (see :mod:`amscr_ros.bags.topics`)."""
-    spec = TOPICS.get(topic)
-    return SENSOR_QOS if spec is not None and spec.qos == QOS_SENSOR_DATA else RELIABLE_QOS
+    """The subscription QoS of a topic (:func:`subscription_qos`; kept for callers of old).
+
+    Publishers use :func:`publisher_qos`.
+    """
+    return subscription_qos(topic)
 
 
 def float_param(
@@ -308,3 +341,186 @@ def publish(node: Node, publisher: Any, msg: Any) -> bool:
             raise
         return False
     return True
+
+
+# --- diagnostics ---------------------------------------------------------------------
+ACHIEVED_SUFFIX = " achieved (Hz)"
+CONFIGURED_SUFFIX = " configured (Hz)"
+BELOW_RATE_SUFFIX = " below rate"
+DROPPED_SUFFIX = " dropped"
+RATE_TOLERANCE = 0.9
+"""A rate below this fraction of its configured value is reported (WARN, ``below rate``)."""
+DIAGNOSTICS_PERIOD_S = 1.0
+
+
+class RateMeter:
+    """Counts events (messages published, steps done) and gives the rate between two reports.
+
+    ``configured_hz`` is what the node was configured for; ``expected`` says whether the
+    rate should be there now (a sweep publishes only while it runs): an unexpected rate is
+    reported but never judged.
+    """
+
+    def __init__(self, what: str, configured_hz: float, *, expected: bool = True) -> None:
+        self.what = what
+        self.configured_hz = float(configured_hz)
+        self.expected = expected
+        self.total = 0
+        self._count = 0
+        self._since_ns: int | None = None
+        self.achieved_hz = float("nan")
+        self.below = False
+
+    def tick(self, n: int = 1) -> None:
+        """``n`` more events (called from the node's callbacks)."""
+        self._count += n
+        self.total += n
+
+    def sample(self, now_ns: int) -> float:
+        """The rate since the previous sample (node clock), Hz; NaN at the first sample."""
+        if self._since_ns is None or now_ns <= self._since_ns:
+            self._since_ns = now_ns
+            self._count = 0
+            self.achieved_hz = float("nan")
+            self.below = False
+            return self.achieved_hz
+        self.achieved_hz = self._count / ((now_ns - self._since_ns) * 1e-9)
+        self._since_ns = now_ns
+        self._count = 0
+        self.below = bool(
+            self.expected
+            and self.configured_hz > 0
+            and self.achieved_hz < RATE_TOLERANCE * self.configured_hz
+        )
+        return self.achieved_hz
+
+
+class Diagnostics:
+    """The ``diagnostics`` of one node: rates against configured, dropped inputs, its values.
+
+    Publishes one diagnostic_msgs/DiagnosticStatus named ``"<node>: <name>"`` on
+    ``diagnostics`` every ``period_s`` (node clock, so sim time too):
+
+    - for each :meth:`rate` ``R``: ``R achieved (Hz)``, ``R configured (Hz)`` and
+      ``R below rate`` (``true`` when an expected rate is below
+      :data:`RATE_TOLERANCE` of its configured value; the level is then WARN);
+    - for each :meth:`dropped` input ``I``: ``I dropped``, the total so far;
+    - each :meth:`value` (node-specific: a tracker's validity rate, the predictor's live
+      continuation time);
+    - level and message: the worst of the rates and of the node's own :meth:`check`.
+
+    The bring-up (:class:`amscr_ros.nodes.monitor.GraphMonitor`) reads the ``below rate``
+    keys and logs a warning for the node.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+    name : str, optional
+        What the status is about (default: the node's name).
+    hardware_id : str
+    period_s : float
+        Report period, s.
+    """
+
+    OK, WARN, ERROR = 0, 1, 2
+
+    def __init__(
+        self,
+        node: Node,
+        *,
+        name: str = "",
+        hardware_id: str = "",
+        period_s: float = DIAGNOSTICS_PERIOD_S,
+    ) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        from amscr_ros.bags.topics import DIAGNOSTICS
+
+        self.node = node
+        self.name = name or node.get_name()
+        self.hardware_id = hardware_id
+        self._array_type = DiagnosticArray
+        self._rates: dict[str, RateMeter] = {}
+        self._dropped: dict[str, int] = {}
+        self._values: dict[str, Callable[[], Any]] = {}
+        self._checks: list[Callable[[], tuple[int, str] | None]] = []
+        self._pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS, publisher_qos(DIAGNOSTICS))
+        self._timer = node.create_timer(period_s, self.report)
+        self.last: Any = None  # the last DiagnosticStatus published (for tests)
+
+    def rate(self, what: str, configured_hz: float, *, expected: bool = True) -> RateMeter:
+        """A :class:`RateMeter` reported under ``what`` (call its ``tick()``)."""
+        meter = RateMeter(what, configured_hz, expected=expected)
+        self._rates[what] = meter
+        return meter
+
+    def dropped(self, what: str, n: int = 1) -> None:
+        """``n`` more inputs of kind ``what`` dropped (invalid, late, refused)."""
+        self._dropped[what] = self._dropped.get(what, 0) + n
+
+    def dropped_count(self, what: str) -> int:
+        return self._dropped.get(what, 0)
+
+    def value(self, key: str, get: Callable[[], Any]) -> None:
+        """Report ``get()`` under ``key`` at each report (floats with 4 significant digits)."""
+        self._values[key] = get
+
+    def check(self, get: Callable[[], tuple[int, str] | None]) -> None:
+        """A node-specific judgement: ``get()`` -> (level, message) or None (all well)."""
+        self._checks.append(get)
+
+    def status(self) -> Any:
+        """The DiagnosticStatus of now (samples the rates)."""
+        from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+
+        now = self.node.get_clock().now().nanoseconds
+        level, messages = self.OK, []
+        values: list[tuple[str, str]] = []
+        for what, meter in self._rates.items():
+            achieved = meter.sample(now)
+            values += [
+                (what + ACHIEVED_SUFFIX, _fmt(achieved)),
+                (what + CONFIGURED_SUFFIX, _fmt(meter.configured_hz)),
+                (what + BELOW_RATE_SUFFIX, "true" if meter.below else "false"),
+            ]
+            if meter.below:
+                level = max(level, self.WARN)
+                messages.append(f"{what} at {achieved:.1f} Hz, below {meter.configured_hz:g} Hz")
+        for what, count in self._dropped.items():
+            values.append((what + DROPPED_SUFFIX, str(count)))
+        for key, get in self._values.items():
+            try:
+                values.append((key, _fmt(get())))
+            except Exception as err:  # noqa: BLE001 - a report must not kill the node
+                values.append((key, f"error: {err}"))
+        for check in self._checks:
+            verdict = check()
+            if verdict is not None:
+                level = max(level, int(verdict[0]))
+                messages.append(verdict[1])
+        st = DiagnosticStatus()
+        st.level = bytes([level])
+        st.name = f"{self.node.get_name()}: {self.name}"
+        st.hardware_id = self.hardware_id
+        st.message = "; ".join(messages) if messages else "ok"
+        st.values = [KeyValue(key=k, value=v) for k, v in values]
+        return st
+
+    def report(self) -> None:
+        """Publish the status now (the timer calls it every period)."""
+        if not self.node.context.ok():
+            return
+        st = self.status()
+        self.last = st
+        msg = self._array_type()
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        msg.status = [st]
+        publish(self.node, self._pub, msg)
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value)

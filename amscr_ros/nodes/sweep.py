@@ -1,35 +1,55 @@
 """Node ``sweep``: runs a scripted field-sweep experiment, marks its phases, and exits.
 
 The plan is an :class:`amscr_ros.rig.experiment.Experiment` (config/experiments/*.yaml).
-The node runs it once on the node clock and then ends its process with status 0:
+The node runs it once on the node clock (wall time, or the simulated rig's ``/clock``
+with ``use_sim_time``) and then ends its process:
 
-1. waits ``start_delay_s`` (the graph connects);
-2. calls ``/recorder/start`` (if ``record``) and ``/coil_driver/enable`` (if
-   ``enable_driver``), waiting up to ``service_timeout_s`` for each service to appear; a
-   missing or refusing service is a warning, and the sweep goes on;
-3. publishes ``/experiment/events`` KIND_START, then ``/field/request`` at ``rate_hz``
-   with :meth:`Experiment.field_at` of the time since the start, and KIND_PHASE when
-   each segment (a step of a repeat) begins, with its name, step and repeat indices and
-   target field. When a segment ends, its target is published once exactly (so every
-   step's end field is requested, whatever the sampling), then the next samples;
-4. at the end publishes the final field and KIND_END, keeps requesting that field for
-   ``stop_delay_s`` so that the last messages reach the recorder, calls ``/recorder/stop``
-   (only if it started the recording), logs a summary and shuts its context down.
+1. waits ``start_delay_s`` from its first tick with a valid clock;
+2. **connect**: waits up to ``service_timeout_s`` for a subscriber of ``field/request``
+   (the coil driver); none is a failure: requests into the void are no experiment;
+3. **driver** (if ``require_active_driver``): asks ``coil_driver/get_state`` (the
+   managed coil driver's lifecycle service) and refuses to start unless the driver is
+   *active*; an absent service or another state is a failure;
+4. **prepare** (if ``record``): calls ``recorder/start``; a missing or refusing recorder
+   is a warning, and the sweep goes on;
+5. **run**: publishes ``experiment/events`` KIND_START, then ``field/request`` at
+   ``rate_hz`` with :meth:`Experiment.field_at` of the time since the start, and
+   KIND_PHASE when each segment (a step of a repeat) begins, with its name, step and
+   repeat indices and target field. When a segment ends, its target is published once
+   exactly (so every step's end field is requested, whatever the sampling), then the
+   next samples;
+6. at the end publishes the final field and KIND_END, keeps requesting that field for
+   ``stop_delay_s`` so that the last messages reach the recorder, calls
+   ``recorder/stop`` (only if it started the recording), logs a summary and shuts its
+   context down.
 
-Interrupted (Ctrl-C, SIGTERM, or :meth:`SweepNode.close` before the end) it publishes
-KIND_ABORT and a zero-field request, and stops the recording it started.
+While it runs (connect to linger) it watches ``coils/currents``: with
+``driver_timeout_s`` > 0, no message for that long (a dead or hung driver), or a driver
+that reports itself disabled or in emergency stop, aborts the sweep with a failure.
+
+An abort (Ctrl-C or SIGTERM, :meth:`SweepNode.close`, or a failure) publishes KIND_ABORT
+and a zero-field request, and stops the recording it started, waiting up to
+``ABORT_WAIT_S`` for the recorder's answer while the node keeps spinning.
+
+Exit status of the process: 0 when the plan completed or was interrupted on purpose
+(Ctrl-C, SIGTERM); 1 on a failure (no subscriber, driver not active, driver lost), with
+one line on stderr naming it; 2 on invalid parameters.
+
+All names are relative (``field/request``, ``coil_driver/get_state``, ``recorder/start``),
+so ``--ros-args -r __ns:=/rig2`` moves the sweep with its rig.
 
 Parameters (all read-only: a sweep is configured once)
 ------------------------------------------------------
 experiment (required): a name in config/experiments or a YAML path. rate_hz (100),
-record (true), start_delay_s (1.0), enable_driver (true), service_timeout_s (5.0),
-stop_delay_s (0.5).
+record (true), start_delay_s (1.0), require_active_driver (true), driver_timeout_s
+(0.5; 0 = do not watch), service_timeout_s (5.0), stop_delay_s (0.5).
 """
 
 from __future__ import annotations
 
 import math
 import signal
+import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -38,7 +58,9 @@ from types import FrameType
 from typing import Any
 
 import rclpy.signals
-from amscr_msgs.msg import ExperimentEvent, FieldRequest
+from amscr_msgs.msg import CoilCurrents, ExperimentEvent, FieldRequest
+from lifecycle_msgs.msg import State
+from lifecycle_msgs.srv import GetState
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_srvs.srv import Trigger
@@ -49,10 +71,28 @@ from amscr_ros.nodes import common, convert
 from amscr_ros.rig.experiment import Experiment, Segment, load_experiment
 
 NODE_NAME = "sweep"
-RECORDER_START = "/recorder/start"
-RECORDER_STOP = "/recorder/stop"
-DRIVER_ENABLE = "/coil_driver/enable"
+RECORDER_START = "recorder/start"
+RECORDER_STOP = "recorder/stop"
+DRIVER_GET_STATE = "coil_driver/get_state"
 ABORT_WAIT_S = 1.0
+"""How long an abort waits for the recorder to confirm the stop, s."""
+EXIT_FAILURE = 1
+
+LIFECYCLE_LABELS = {
+    State.PRIMARY_STATE_UNKNOWN: "unknown",
+    State.PRIMARY_STATE_UNCONFIGURED: "unconfigured",
+    State.PRIMARY_STATE_INACTIVE: "inactive",
+    State.PRIMARY_STATE_ACTIVE: "active",
+    State.PRIMARY_STATE_FINALIZED: "finalized",
+}
+DRIVER_STATES = {
+    CoilCurrents.STATE_DISABLED: "disabled",
+    CoilCurrents.STATE_ENABLED: "enabled",
+    CoilCurrents.STATE_ESTOP: "emergency stop",
+}
+WATCHED_STATES = ("connect", "driver", "prepare", "run", "linger")
+"""States in which a silent or disabled coil driver aborts the sweep."""
+TERMINAL_STATES = ("done", "aborted")
 
 
 class SweepConfigError(InputError):
@@ -61,7 +101,10 @@ class SweepConfigError(InputError):
 
 @dataclass(frozen=True)
 class SweepSummary:
-    """What a finished (or aborted) sweep did."""
+    """What a finished (or aborted) sweep did.
+
+    ``failure`` is the reason of a failed sweep (exit status 1), "" otherwise.
+    """
 
     experiment: str
     completed: bool
@@ -70,12 +113,14 @@ class SweepSummary:
     requests: int
     phases: int
     recording: str  # the recorder's answer to stop, or why there is none
+    failure: str = ""
 
     def describe(self) -> str:
-        state = "completed" if self.completed else "ABORTED"
+        state = "completed" if self.completed else ("FAILED" if self.failure else "ABORTED")
         rate = self.requests / self.elapsed_s if self.elapsed_s > 0 else 0.0
+        reason = f" ({self.failure})" if self.failure else ""
         return (
-            f"sweep {self.experiment!r} {state}: "
+            f"sweep {self.experiment!r} {state}{reason}: "
             f"{self.elapsed_s:.2f} s of {self.planned_s:.2f} s planned, "
             f"{self.phases} phases, {self.requests} field requests ({rate:.0f} Hz); "
             f"recording: {self.recording}"
@@ -83,23 +128,38 @@ class SweepSummary:
 
 
 class _Call:
-    """One service call in flight: wait for the service, call it, wait for the answer."""
+    """One service call in flight: wait for the service, call it, wait for the answer.
 
-    def __init__(self, client: Any, deadline_ns: int, on_result: Callable[[Any], None]) -> None:
+    ``on_result`` gets the response, or None when the service did not appear or answer
+    before ``deadline_ns`` (node clock); ``quiet`` leaves the warning to the caller.
+    """
+
+    def __init__(
+        self,
+        client: Any,
+        request: Any,
+        deadline_ns: int,
+        on_result: Callable[[Any], None],
+        *,
+        quiet: bool = False,
+    ) -> None:
         self.client = client
+        self.request = request
         self.name = client.srv_name
         self.deadline_ns = deadline_ns
         self.on_result = on_result
+        self.quiet = quiet
         self.future: Any = None
 
     def poll(self, now_ns: int, log: Any) -> bool:
         """Advance; True once finished (answered, absent or timed out)."""
         if self.future is None:
             if self.client.service_is_ready():
-                self.future = self.client.call_async(Trigger.Request())
+                self.future = self.client.call_async(self.request)
                 return False
             if now_ns >= self.deadline_ns:
-                log.warning(f"service {self.name} not available; going on without it")
+                if not self.quiet:
+                    log.warning(f"service {self.name} not available; going on without it")
                 self.on_result(None)
                 return True
             return False
@@ -107,7 +167,8 @@ class _Call:
             self.on_result(self.future.result())
             return True
         if now_ns >= self.deadline_ns:
-            log.warning(f"service {self.name} did not answer in time; going on without it")
+            if not self.quiet:
+                log.warning(f"service {self.name} did not answer in time; going on without it")
             self.future.cancel()
             self.on_result(None)
             return True
@@ -165,14 +226,27 @@ class SweepNode(Node):
             high=600.0,
             read_only=True,
         )
-        self._enable_driver = common.bool_param(
-            self, "enable_driver", True, f"call {DRIVER_ENABLE} at start", read_only=True
+        self._require_active = common.bool_param(
+            self,
+            "require_active_driver",
+            True,
+            f"refuse to start unless {DRIVER_GET_STATE} says active",
+            read_only=True,
+        )
+        self._driver_timeout_s = common.float_param(
+            self,
+            "driver_timeout_s",
+            0.5,
+            "abort when no coils/currents arrive for this long, s (0 = do not watch)",
+            low=0.0,
+            high=60.0,
+            read_only=True,
         )
         self._service_timeout_s = common.float_param(
             self,
             "service_timeout_s",
             5.0,
-            "how long to wait for each service, s",
+            "how long to wait for each service and for a request subscriber, s",
             low=0.0,
             high=600.0,
             read_only=True,
@@ -189,6 +263,7 @@ class SweepNode(Node):
         for pname, value, low in (
             ("rate_hz", self._rate_hz, 1.0),
             ("start_delay_s", self._start_delay_s, 0.0),
+            ("driver_timeout_s", self._driver_timeout_s, 0.0),
             ("service_timeout_s", self._service_timeout_s, 0.0),
             ("stop_delay_s", self._stop_delay_s, 0.0),
         ):
@@ -200,9 +275,11 @@ class SweepNode(Node):
         self.segments: list[Segment] = self.experiment.segments()
         self._steps_per_repeat = len(self.experiment.steps)
         self._on_finished = on_finished if on_finished is not None else _shutdown_context
-        self._lock = threading.Lock()  # close() may come from another thread than the executor's
+        # the executor's callbacks and close() (another thread) share the state machine
+        self._lock = threading.RLock()
         self._state = "delay"
-        self._t_created_ns = self._now_ns()
+        self._t_first_ns = 0  # first tick with a valid clock
+        self._t_phase_ns = 0  # when the current waiting state began
         self._t0_ns = 0
         self._t_end_ns = 0
         self._next_segment = 0
@@ -211,19 +288,34 @@ class SweepNode(Node):
         self._calls: list[_Call] = []
         self._recording = False  # we started the recorder and have not stopped it
         self._recording_note = "not requested" if not self._record else "recorder not started"
+        self._driver_last_ns: int | None = None  # node clock of the last coils/currents
+        self._driver_state: int | None = None
+        self._abort_reason: str | None = None  # set: abort at the next tick
+        self._abort_failure = ""
+        self._tick_thread: int | None = None
+        self._tick_wall = 0.0
+        self._last_tick_ns = 0
         self.summary: SweepSummary | None = None
         self.finished = threading.Event()
 
         self._pub_request = self.create_publisher(
-            FieldRequest, topics.FIELD_REQUEST, common.qos_for(topics.FIELD_REQUEST)
+            FieldRequest, topics.FIELD_REQUEST, common.publisher_qos(topics.FIELD_REQUEST)
         )
         self._pub_event = self.create_publisher(
-            ExperimentEvent, topics.EXPERIMENT_EVENTS, common.qos_for(topics.EXPERIMENT_EVENTS)
+            ExperimentEvent,
+            topics.EXPERIMENT_EVENTS,
+            common.publisher_qos(topics.EXPERIMENT_EVENTS),
+        )
+        self.create_subscription(
+            CoilCurrents,
+            topics.COIL_CURRENTS,
+            self._on_currents,
+            common.subscription_qos(topics.COIL_CURRENTS),
         )
         # clients now, so that the services are discovered during the start delay
-        wanted = [RECORDER_START, RECORDER_STOP] if self._record else []
-        wanted += [DRIVER_ENABLE] if self._enable_driver else []
-        self._clients_by_name = {name: self.create_client(Trigger, name) for name in wanted}
+        self._recorder_start = self.create_client(Trigger, RECORDER_START)
+        self._recorder_stop = self.create_client(Trigger, RECORDER_STOP)
+        self._driver_state_client = self.create_client(GetState, DRIVER_GET_STATE)
         self._timer = self.create_timer(1.0 / self._rate_hz, self._on_tick)
         self.get_logger().info(
             f"sweep {self.experiment.name!r}: {len(self.segments)} phases, "
@@ -237,17 +329,56 @@ class SweepNode(Node):
 
     @property
     def state(self) -> str:
-        """delay, prepare, run, linger, stopping, done or aborted."""
+        """delay, connect, driver, prepare, run, linger, stopping, aborting, done or aborted."""
         return self._state
+
+    @property
+    def failure(self) -> str:
+        """Why the sweep failed (exit status 1), or "" (completed, interrupted, running)."""
+        return self.summary.failure if self.summary is not None else ""
+
+    # -- inputs -----------------------------------------------------------------------
+    def _on_currents(self, msg: CoilCurrents) -> None:
+        with self._lock:
+            self._driver_last_ns = self._now_ns()
+            self._driver_state = int(msg.state)
+
+    def request_abort(self, reason: str, *, failure: str = "") -> None:
+        """Abort at the next tick (thread- and signal-safe: it only sets a field).
+
+        ``failure`` non-empty makes it a failed sweep (exit status 1) with that reason.
+        """
+        if self._abort_reason is None:
+            self._abort_failure = failure
+            self._abort_reason = reason
 
     # -- the state machine, one step per tick -----------------------------------------
     def _on_tick(self) -> None:
+        self._tick_thread = threading.get_ident()
+        self._tick_wall = time.monotonic()
         with self._lock:
-            if self._state in ("done", "aborted"):
+            if self._state in TERMINAL_STATES:
                 return
             now = self._now_ns()
+            if now <= 0:
+                return  # sim time before the first /clock message
+            if self._t_first_ns == 0:
+                self._t_first_ns = now
+            # a tick that comes late saw this process starved: the currents queued meanwhile
+            # have not been handled yet, so the driver is judged at the next tick only
+            if now - self._last_tick_ns < 0.5 * self._driver_timeout_s * 1e9:
+                self._watch_driver(now)
+            self._last_tick_ns = now
+            if self._abort_reason is not None and self._state != "aborting":
+                self._begin_abort(now)
             if self._state == "delay":
-                if now - self._t_created_ns >= self._start_delay_s * 1e9:
+                if now - self._t_first_ns >= self._start_delay_s * 1e9:
+                    self._enter("connect", now)
+            if self._state == "connect":
+                self._connect(now)
+            if self._state == "driver":
+                self._calls = [c for c in self._calls if not c.poll(now, self.get_logger())]
+                if not self._calls and self._state == "driver":
                     self._prepare(now)
             if self._state == "prepare":
                 self._calls = [c for c in self._calls if not c.poll(now, self.get_logger())]
@@ -259,39 +390,111 @@ class SweepNode(Node):
                 if now >= self._t_end_ns + self._stop_delay_s * 1e9:
                     self._state = "stopping"
                     if self._recording:
-                        self._calls = [
-                            _Call(
-                                self._clients_by_name[RECORDER_STOP],
-                                now + self._timeout_ns(),
-                                self._on_recorder_stopped,
-                            )
-                        ]
+                        self._calls = [self._stop_call(now + self._timeout_ns())]
                 elif now > self._t_end_ns:
-                    self._request(
-                        *self._last_field
-                    )  # hold the final field (the driver's watchdog)
-            if self._state == "stopping":
+                    self._request(*self._last_field)  # hold the final field (the watchdog)
+            if self._state in ("stopping", "aborting"):
                 self._calls = [c for c in self._calls if not c.poll(now, self.get_logger())]
                 if not self._calls:
-                    self._finish(completed=True)
-        if self._state == "done":
+                    if self._state == "stopping":
+                        self._finish(completed=True)
+                    else:
+                        self._finish(completed=False, failure=self._abort_failure)
+            finished = self._state in TERMINAL_STATES
+        if finished:
             self._timer.cancel()
             self._on_finished(self)
+
+    def _enter(self, state: str, now: int) -> None:
+        self._state = state
+        self._t_phase_ns = now
 
     def _timeout_ns(self) -> int:
         return int(self._service_timeout_s * 1e9)
 
+    def _fail(self, reason: str) -> None:
+        """A failure before or during the run: one error line, then the abort path."""
+        self.get_logger().error(reason)
+        self.request_abort(reason, failure=reason)
+
+    def _watch_driver(self, now: int) -> None:
+        if self._state not in WATCHED_STATES or self._abort_reason is not None:
+            return
+        if self._driver_timeout_s <= 0.0:
+            return
+        if self._state in ("connect", "driver") and self._driver_last_ns is None:
+            return  # its first message may still be on the way (the connect time-out rules)
+        if self._driver_last_ns is None:
+            if now - self._t_phase_ns > self._driver_timeout_s * 1e9 + self._timeout_ns():
+                self._fail(
+                    f"no {topics.COIL_CURRENTS} from the coil driver: is it running? aborting"
+                )
+            return
+        silent_s = (now - self._driver_last_ns) * 1e-9
+        if silent_s > self._driver_timeout_s:
+            self._fail(
+                f"coil driver lost: no {topics.COIL_CURRENTS} for {silent_s:.2f} s "
+                f"(driver_timeout_s {self._driver_timeout_s:g}); aborting"
+            )
+        elif self._state in ("run", "linger") and self._driver_state != CoilCurrents.STATE_ENABLED:
+            label = DRIVER_STATES.get(self._driver_state or 0, str(self._driver_state))
+            self._fail(f"coil driver is {label} during the sweep; aborting")
+
+    def _connect(self, now: int) -> None:
+        if self._pub_request.get_subscription_count() >= 1:
+            if self._require_active:
+                self._enter("driver", now)
+                self._calls = [
+                    _Call(
+                        self._driver_state_client,
+                        GetState.Request(),
+                        now + self._timeout_ns(),
+                        self._on_driver_state,
+                        quiet=True,
+                    )
+                ]
+            else:
+                self._prepare(now)
+        elif now - self._t_phase_ns >= self._timeout_ns():
+            self._fail(
+                f"nobody subscribes to {self._pub_request.topic_name} after "
+                f"{self._service_timeout_s:g} s: is the coil driver running?"
+            )
+
+    def _on_driver_state(self, response: Any) -> None:
+        if response is None:
+            self._fail(
+                f"coil driver not found: {self._driver_state_client.srv_name} did not answer "
+                f"within {self._service_timeout_s:g} s (is coil_driver running in this "
+                "namespace?)"
+            )
+            return
+        state = response.current_state
+        if state.id != State.PRIMARY_STATE_ACTIVE:
+            label = state.label or LIFECYCLE_LABELS.get(state.id, str(state.id))
+            self._fail(
+                f"coil driver is {label}, not active: refusing to start "
+                "(activate it: ros2 lifecycle set coil_driver activate)"
+            )
+        else:
+            self.get_logger().info("coil driver is active")
+
     def _prepare(self, now: int) -> None:
-        self._state = "prepare"
-        deadline = now + self._timeout_ns()
+        self._enter("prepare", now)
         if self._record:
-            self._calls.append(
-                _Call(self._clients_by_name[RECORDER_START], deadline, self._on_recorder_started)
-            )
-        if self._enable_driver:
-            self._calls.append(
-                _Call(self._clients_by_name[DRIVER_ENABLE], deadline, self._on_driver_enabled)
-            )
+            self._calls = [
+                _Call(
+                    self._recorder_start,
+                    Trigger.Request(),
+                    now + self._timeout_ns(),
+                    self._on_recorder_started,
+                )
+            ]
+
+    def _stop_call(self, deadline_ns: int) -> _Call:
+        return _Call(
+            self._recorder_stop, Trigger.Request(), deadline_ns, self._on_recorder_stopped
+        )
 
     def _on_recorder_started(self, response: Any) -> None:
         if response is None:
@@ -312,12 +515,6 @@ class SweepNode(Node):
             self._recording_note = response.message
             if not response.success:
                 self.get_logger().warning(f"recorder refused to stop: {response.message}")
-
-    def _on_driver_enabled(self, response: Any) -> None:
-        if response is not None:
-            (self.get_logger().info if response.success else self.get_logger().warning)(
-                f"coil driver: {response.message}"
-            )
 
     def _begin(self, now: int) -> None:
         self._state = "run"
@@ -356,7 +553,30 @@ class SweepNode(Node):
             )
             self._state = "linger"
 
-    def _finish(self, *, completed: bool) -> None:
+    def _begin_abort(self, now: int) -> None:
+        """Publish ABORT and a zero field, then wait (ticking) for the recorder's stop."""
+        started = self._state not in ("delay", "connect", "driver")
+        t = (now - self._t0_ns) * 1e-9 if self._t0_ns else 0.0
+        seg = self.segments[max(self._next_segment - 1, 0)]
+        self._event(
+            ExperimentEvent.KIND_ABORT,
+            "abort",
+            seg,
+            target=(0.0, self._last_field[1]),
+            detail=f"{self._abort_reason}; in state {self._state} at t = {t:.3f} s; field off",
+        )
+        if started or self._requests:
+            self._request(0.0, self._last_field[1])
+        self._t_end_ns = now
+        self._calls = [c for c in self._calls if c.future is not None and not c.future.done()]
+        for call in self._calls:
+            call.future.cancel()
+        self._calls = []
+        if self._recording:
+            self._calls = [self._stop_call(now + int(ABORT_WAIT_S * 1e9))]
+        self._state = "aborting"
+
+    def _finish(self, *, completed: bool, failure: str = "") -> None:
         elapsed = ((self._t_end_ns or self._now_ns()) - self._t0_ns) * 1e-9 if self._t0_ns else 0.0
         self.summary = SweepSummary(
             self.experiment.name,
@@ -366,6 +586,7 @@ class SweepNode(Node):
             self._requests,
             self._next_segment,
             self._recording_note,
+            failure,
         )
         self._state = "done" if completed else "aborted"
         (self.get_logger().info if completed else self.get_logger().warning)(
@@ -405,53 +626,52 @@ class SweepNode(Node):
 
     # -- shutdown ---------------------------------------------------------------------
     def close(self) -> None:
-        """Abort a sweep that has not finished.
+        """Abort a sweep that has not finished, and wait for the abort to complete.
 
-        Publishes KIND_ABORT and a zero field, and stops the recording it started. Safe to
-        call twice and after the end (then it does nothing).
+        Publishes KIND_ABORT and a zero field, and stops the recording it started
+        (waiting up to ``ABORT_WAIT_S`` for the recorder). When an executor is spinning
+        this node in another thread, the abort runs there and this call waits for it;
+        otherwise (after ``spin`` ended, or never spun) the node is spun here until the
+        abort is done. Safe to call twice and after the end (then it does nothing).
         """
-        with self._lock:
-            if self._state in ("done", "aborted"):
-                return
-            t = (self._now_ns() - self._t0_ns) * 1e-9 if self._t0_ns else 0.0
-            seg = self.segments[max(self._next_segment - 1, 0)]
-            self._event(
-                ExperimentEvent.KIND_ABORT,
-                "abort",
-                seg,
-                target=(0.0, self._last_field[1]),
-                detail=f"interrupted in state {self._state} at t = {t:.3f} s; field off",
-            )
-            if self._state != "delay":
-                self._request(0.0, self._last_field[1])
-            self._t_end_ns = self._now_ns()
-            future = None
-            if self._recording and self.context.ok():
-                client = self._clients_by_name[RECORDER_STOP]
-                if client.service_is_ready():
-                    future = client.call_async(Trigger.Request())
-            self._finish(completed=False)
-        if future is not None:
-            self._wait(future)
-            self._on_recorder_stopped(future.result() if future.done() else None)
-            self.get_logger().warning(f"recording: {self._recording_note}")
-
-    def _wait(self, future: Any) -> None:
-        """Wait up to ABORT_WAIT_S for a service answer, spinning the node if nobody else does."""
-        if self.executor is None and self.context.ok():
+        if self._state in TERMINAL_STATES:
+            return
+        self.request_abort("interrupted")
+        spun_elsewhere = (
+            self._tick_thread is not None
+            and self._tick_thread != threading.get_ident()
+            and time.monotonic() - self._tick_wall < max(0.5, 3.0 / self._rate_hz)
+        )
+        deadline = time.monotonic() + ABORT_WAIT_S + 1.0
+        if spun_elsewhere:
+            while not self.finished.is_set() and time.monotonic() < deadline:
+                time.sleep(0.005)
+        elif self.context.ok():
+            on_finished, self._on_finished = self._on_finished, lambda node: None
+            old = self.executor
+            if old is not None:
+                old.remove_node(self)
             executor = SingleThreadedExecutor(context=self.context)
             try:
                 executor.add_node(self)
-                executor.spin_until_future_complete(future, timeout_sec=ABORT_WAIT_S)
+                while not self.finished.is_set() and time.monotonic() < deadline:
+                    executor.spin_once(timeout_sec=0.02)
             except Exception:  # noqa: BLE001 - shutting down: best effort
                 pass
             finally:
                 executor.remove_node(self)
                 executor.shutdown(timeout_sec=0.0)
-            return
-        deadline = time.monotonic() + ABORT_WAIT_S
-        while not future.done() and time.monotonic() < deadline:
-            time.sleep(0.005)
+                self._on_finished = on_finished
+        if not self.finished.is_set():
+            with self._lock:  # nothing spun: finish the books without the recorder
+                if self._state not in TERMINAL_STATES:
+                    if self._state != "aborting":
+                        self._begin_abort(self._now_ns())
+                    if self._recording:
+                        self._recording_note = "recorder did not confirm the stop"
+                    self._finish(completed=False, failure=self._abort_failure)
+        if self._recording_note and self.summary is not None and not self.summary.completed:
+            self.get_logger().warning(f"recording: {self._recording_note}")
 
 
 def _describe_segment(seg: Segment) -> str:
@@ -468,28 +688,47 @@ def _shutdown_context(node: SweepNode) -> None:
     node.context.try_shutdown()
 
 
-def _interrupt(signum: int, frame: FrameType | None) -> None:
-    raise KeyboardInterrupt
+class _Signals:
+    """SIGINT/SIGTERM: the first asks the running sweep to abort, the second interrupts."""
 
+    def __init__(self) -> None:
+        self.node: SweepNode | None = None
+        self.count = 0
 
-def sweep() -> SweepNode:
-    """The node of ``main``, with signal handlers that let it abort cleanly."""
-    # rclpy's handlers shut the context down on SIGINT/SIGTERM before any of our code runs,
-    # and then KIND_ABORT cannot be published. Plain Python handlers instead: the signal
-    # raises KeyboardInterrupt in spin (the tick timer wakes the executor at rate_hz),
-    # run_node calls close() with the context still valid, and close() aborts cleanly.
-    rclpy.signals.uninstall_signal_handlers()
-    signal.signal(signal.SIGINT, _interrupt)
-    signal.signal(signal.SIGTERM, _interrupt)
-    return SweepNode()
+    def install(self) -> None:
+        # rclpy's handlers shut the context down on SIGINT/SIGTERM before any of our code
+        # runs, and then KIND_ABORT cannot be published: plain Python handlers instead.
+        rclpy.signals.uninstall_signal_handlers()
+        signal.signal(signal.SIGINT, self.handle)
+        signal.signal(signal.SIGTERM, self.handle)
+
+    def handle(self, signum: int, frame: FrameType | None) -> None:
+        self.count += 1
+        if self.node is None or self.count > 1:
+            raise KeyboardInterrupt
+        self.node.request_abort(f"interrupted by {signal.Signals(signum).name}")
 
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``ros2 run amscr_ros sweep``.
 
-    Runs the experiment once, returns 0 when done.
+    Runs the experiment once; 0 when done or interrupted, 1 on a failure (one line on
+    stderr), 2 on invalid parameters.
     """
-    return common.run_node(sweep, args)
+    signals = _Signals()
+
+    def factory() -> SweepNode:
+        signals.install()
+        node = SweepNode()
+        signals.node = node
+        return node
+
+    status = common.run_node(factory, args)
+    node = signals.node
+    if status == 0 and node is not None and node.failure:
+        print(f"sweep: error: {node.failure}", file=sys.stderr, flush=True)
+        return EXIT_FAILURE
+    return status
 
 
 __all__ = ["SweepConfigError", "SweepNode", "SweepSummary", "main"]

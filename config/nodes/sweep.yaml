@@ -3,9 +3,10 @@
 sweep:
   ros__parameters:
     experiment: reference_sweep        # a name in config/experiments or a YAML path (required)
-    rate_hz: 100.0                     # /field/request rate along the plan, Hz
-    record: true                       # call /recorder/start before and /recorder/stop after
-    enable_driver: true                # call /coil_driver/enable at start
-    start_delay_s: 1.0                 # let the graph connect before starting, s
-    service_timeout_s: 5.0             # wait this long for each service; absent: a warning, and on
-    stop_delay_s: 0.5                  # hold after the end so the last messages reach the recorder, s
+    rate_hz: 100.0                     # field/request rate along the plan, Hz (1 .. 1000)
+    record: true                       # call recorder/start before and recorder/stop after
+    require_active_driver: true        # refuse to start unless coil_driver/get_state says active
+    driver_timeout_s: 0.5              # abort when coils/currents are silent this long, s (0 = do not watch; 0 .. 60)
+    start_delay_s: 1.0                 # wait before connecting, s (0 .. 600)
+    service_timeout_s: 5.0             # wait this long for a request subscriber and each service, s (0 .. 600)
+    stop_delay_s: 0.5                  # hold after the end so the last messages reach the recorder, s (0 .. 60)

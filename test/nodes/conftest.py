@@ -8,13 +8,22 @@ test thread publishes through a probe node and waits on conditions with timeouts
 
 from __future__ import annotations
 
+import os
 import threading
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
 
-from amscr_ros.bringup import WaitTimeout, wait_until
+from amscr_ros.bringup import (
+    NodeProcess,
+    NodeSpec,
+    WaitTimeout,
+    ros_environment,
+    stop_all,
+    wait_until,
+)
 
 try:
     import rclpy
@@ -151,3 +160,26 @@ def graph(ros_context: Any) -> Iterator[Graph]:
         yield g
     finally:
         g.close()
+
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture
+def start_node(tmp_path: Path) -> Iterator[Callable[[NodeSpec], NodeProcess]]:
+    """``start_node(spec)``: a node process in the session's domain, stopped after the test.
+
+    Its output is in ``process.output()`` and in ``<tmp_path>/<name>.log``.
+    """
+    env = ros_environment(domain=int(os.environ["ROS_DOMAIN_ID"]))
+    started: list[NodeProcess] = []
+
+    def start(spec: NodeSpec) -> NodeProcess:
+        proc = NodeProcess(spec, env=env, log_path=tmp_path / f"{spec.display}.log", cwd=REPO)
+        started.append(proc)
+        return proc.start()
+
+    try:
+        yield start
+    finally:
+        stop_all(started)

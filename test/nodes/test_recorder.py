@@ -6,11 +6,7 @@ SIGTERM.
 
 from __future__ import annotations
 
-import os
 import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -28,13 +24,13 @@ from amscr_ros.bags import (
     open_bag,  # noqa: E402
     topics,  # noqa: E402
 )
+from amscr_ros.bringup import NodeSpec  # noqa: E402
 from amscr_ros.config_paths import config_path  # noqa: E402
 from amscr_ros.nodes import common, convert  # noqa: E402
 from amscr_ros.nodes.recorder import RecorderConfigError, RecorderNode  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
-REPO = Path(__file__).resolve().parents[2]
 RECORDED = (
     topics.FIELD_REQUEST,
     topics.CAMERA_IMAGE,
@@ -244,45 +240,28 @@ def test_unknown_topic_names_the_parameter(ros_context) -> None:
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
-def test_signal_finishes_the_bag(tmp_path: Path, sig: int) -> None:
+def test_signal_finishes_the_bag(start_node, tmp_path: Path, sig: int) -> None:
     """``recorder`` as its own process (main / run_node) ends cleanly on SIGTERM and Ctrl-C.
 
     The bag is finished.
     """
     bag = tmp_path / "killed"
-    cmd = [
-        sys.executable,
-        "-m",
-        "amscr_ros.nodes.recorder",
-        "--ros-args",
-        "-p",
-        f"output_dir:={tmp_path}",
-        "-p",
-        "bag_name:=killed",
-        "-p",
-        f"topics:=[{topics.FIELD_REQUEST}]",
-    ]
-    proc = subprocess.Popen(
-        cmd,
-        cwd=REPO,
-        env=dict(os.environ),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
+    proc = start_node(
+        NodeSpec(
+            "recorder",
+            overrides={
+                "output_dir": str(tmp_path),
+                "bag_name": "killed",
+                "topics": [topics.FIELD_REQUEST],
+            },
+        )
     )
-    try:
-        deadline = time.monotonic() + 8.0
-        while not (bag / "killed.mcap").exists():
-            assert proc.poll() is None, proc.communicate()[0]
-            assert time.monotonic() < deadline, "recorder did not open its bag"
-            time.sleep(0.02)
-        proc.send_signal(sig)
-        out, _ = proc.communicate(timeout=5.0)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
-    assert proc.returncode == 0, out
+    proc.wait_for(
+        lambda: (bag / "killed.mcap").exists(), timeout_s=60.0, what="the recorder's bag"
+    )
+    proc.signal(sig)
+    assert proc.wait_exit(timeout_s=30.0) == 0, proc.output()
+    out = proc.output()
     assert (bag / "metadata.yaml").is_file(), out
     assert "finished: 0 messages" in out
     assert open_bag(bag).topics[topics.FIELD_REQUEST].count == 0

@@ -7,21 +7,21 @@ itself.
 from __future__ import annotations
 
 import math
-import os
 import signal
-import subprocess
-import sys
+import threading
 from pathlib import Path
 
 import pytest
 
 pytest.importorskip("rclpy")
 
-from amscr_msgs.msg import ExperimentEvent, FieldRequest  # noqa: E402
+from amscr_msgs.msg import CoilCurrents, ExperimentEvent, FieldRequest  # noqa: E402
+from rclpy.lifecycle import LifecycleNode  # noqa: E402
 from rclpy.parameter import Parameter, parameter_dict_from_yaml_file  # noqa: E402
 
 from amscr_ros.bags import topics  # noqa: E402
 from amscr_ros.bags.reader import open_bag  # noqa: E402
+from amscr_ros.bringup import NodeSpec  # noqa: E402
 from amscr_ros.config_paths import config_path  # noqa: E402
 from amscr_ros.nodes import common  # noqa: E402
 from amscr_ros.nodes.recorder import RecorderNode  # noqa: E402
@@ -30,7 +30,6 @@ from amscr_ros.rig.experiment import load_experiment  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
-REPO = Path(__file__).resolve().parents[2]
 TINY = """\
 name: tiny
 description: two repeats of a 0.8 s plan (tests)
@@ -57,7 +56,8 @@ def sweep_node(graph, experiment: Path, **overrides: object) -> SweepNode:
         "experiment": str(experiment),
         "start_delay_s": 0.3,
         "service_timeout_s": 2.0,
-        "enable_driver": False,
+        "require_active_driver": False,
+        "driver_timeout_s": 0.0,
         **overrides,
     }
     return graph.add(
@@ -76,20 +76,66 @@ def listen(graph) -> None:
     )
 
 
-def test_requests_follow_the_plan_events_in_order_and_the_recording(
-    graph, tiny: Path, tmp_path: Path
-) -> None:
-    rec = graph.add(
+class FakeDriver:
+    """A managed ``coil_driver`` stand-in: lifecycle services and ``coils/currents`` at 100 Hz."""
+
+    def __init__(self, graph, *, active: bool = True) -> None:
+        self.node = graph.add(LifecycleNode("coil_driver", context=graph.context))
+        self.pub = self.node.create_publisher(
+            CoilCurrents, topics.COIL_CURRENTS, common.publisher_qos(topics.COIL_CURRENTS)
+        )
+        self.publishing = threading.Event()
+        self.publishing.set()
+        self.state = CoilCurrents.STATE_ENABLED
+        self.node.create_timer(0.01, self._tick)
+        # it subscribes to the requests, as the real driver does
+        self.node.create_subscription(
+            FieldRequest,
+            topics.FIELD_REQUEST,
+            lambda msg: None,
+            common.subscription_qos(topics.FIELD_REQUEST),
+        )
+        if active:
+            self.node.trigger_configure()
+            self.node.trigger_activate()
+
+    def _tick(self) -> None:
+        if self.publishing.is_set():
+            msg = CoilCurrents()
+            msg.header.stamp = self.node.get_clock().now().to_msg()
+            msg.state = self.state
+            self.pub.publish(msg)
+
+
+def recorder(graph, folder: Path, bag_name: str) -> RecorderNode:
+    """A recorder of the sweep's two topics, started and stopped by the sweep."""
+    return graph.add(
         RecorderNode(
             context=graph.context,
             parameter_overrides=[
                 Parameter("topics", value=[topics.FIELD_REQUEST, topics.EXPERIMENT_EVENTS]),
-                Parameter("output_dir", value=str(tmp_path / "bags")),
-                Parameter("bag_name", value="sweep"),
+                Parameter("output_dir", value=str(folder)),
+                Parameter("bag_name", value=bag_name),
                 Parameter("autostart", value=False),
             ],
         )
     )
+
+
+def long_plan_of(tiny: Path) -> Path:
+    path = tiny.with_name("long.yaml")
+    path.write_text(LONG)
+    return path
+
+
+def events_of(graph) -> list[int]:
+    return [e.kind for e in graph.probe.got(topics.EXPERIMENT_EVENTS)]
+
+
+def test_requests_follow_the_plan_events_in_order_and_the_recording(
+    graph, tiny: Path, tmp_path: Path
+) -> None:
+    rec = recorder(graph, tmp_path / "bags", "sweep")
     node = sweep_node(graph, tiny)
     listen(graph)
     graph.start()
@@ -158,9 +204,7 @@ def test_requests_follow_the_plan_events_in_order_and_the_recording(
 
 
 def test_absent_services_are_warnings_and_close_aborts(graph, tiny: Path) -> None:
-    node = sweep_node(
-        graph, tiny, record=True, enable_driver=True, service_timeout_s=0.2, start_delay_s=0.0
-    )
+    node = sweep_node(graph, tiny, record=True, service_timeout_s=0.2, start_delay_s=0.0)
     listen(graph)
     graph.start()
     graph.wait_for(
@@ -196,71 +240,171 @@ def test_missing_experiment_is_an_error(ros_context) -> None:
         SweepNode(context=ros_context)
 
 
-def run_sweep(experiment: Path, *extra: str) -> subprocess.Popen:
-    cmd = [
-        sys.executable,
-        "-m",
-        "amscr_ros.nodes.sweep",
-        "--ros-args",
-        "-p",
-        f"experiment:={experiment}",
-        "-p",
-        "record:=false",
-        "-p",
-        "enable_driver:=false",
-        "-p",
-        "start_delay_s:=0.2",
-        *extra,
-    ]
-    return subprocess.Popen(
-        cmd,
-        cwd=REPO,
-        env=dict(os.environ),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
+LONG = """\
+name: long
+description: a plan long enough to be interrupted (tests)
+steps:
+  - {name: field on, set: {magnitude_a_per_m: 30000, direction_deg: 0}, dwell_s: 30}
+  - {name: field off, set: {magnitude_a_per_m: 0}, dwell_s: 0.1}
+"""
 
 
-def finish(proc: subprocess.Popen, timeout: float) -> str:
-    try:
-        out, _ = proc.communicate(timeout=timeout)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
-    return out
+@pytest.fixture
+def long_plan(tmp_path: Path) -> Path:
+    path = tmp_path / "long.yaml"
+    path.write_text(LONG)
+    return path
 
 
-def test_the_process_exits_by_itself_with_status_0(tiny: Path) -> None:
-    proc = run_sweep(tiny)
-    out = finish(proc, timeout=8.0)
-    assert proc.returncode == 0, out
-    assert "sweep 'tiny' completed" in out
+def sweep_spec(experiment: Path, **overrides: object) -> NodeSpec:
+    values: dict[str, object] = {
+        "experiment": str(experiment),
+        "record": False,
+        "require_active_driver": False,
+        "driver_timeout_s": 0.0,
+        "start_delay_s": 0.0,
+        "service_timeout_s": 20.0,
+        **overrides,
+    }
+    return NodeSpec("sweep", overrides=values)
 
 
-def test_ctrl_c_publishes_abort_and_exits_cleanly(graph, tiny: Path) -> None:
+def test_the_process_exits_by_itself_with_status_0(graph, start_node, tiny: Path) -> None:
+    listen(graph)  # a subscriber of the requests: the sweep waits for one
+    graph.start()
+    proc = start_node(sweep_spec(tiny))
+    assert proc.wait_exit(timeout_s=60.0) == 0, proc.output()
+    assert "sweep 'tiny' completed" in proc.output()
+
+
+def test_nobody_listening_is_a_failure_with_one_line(start_node, tiny: Path) -> None:
+    proc = start_node(sweep_spec(tiny, service_timeout_s=0.5))
+    assert proc.wait_exit(timeout_s=60.0) == 1, proc.output()
+    errors = [line for line in proc.output().splitlines() if line.startswith("sweep: error:")]
+    assert len(errors) == 1 and "nobody subscribes to /field/request" in errors[0], errors
+    assert "Traceback" not in proc.output()
+
+
+def test_ctrl_c_publishes_abort_and_exits_cleanly(graph, start_node, long_plan: Path) -> None:
     listen(graph)
     graph.start()
-    proc = run_sweep(tiny)
-    try:
-        graph.wait_for(
-            lambda: any(
-                e.kind == ExperimentEvent.KIND_PHASE
-                for e in graph.probe.got(topics.EXPERIMENT_EVENTS)
-            ),
-            timeout=8.0,
-            what="the sweep process to start",
-        )
-        proc.send_signal(signal.SIGINT)
-        graph.wait_for(
-            lambda: graph.probe.last(topics.EXPERIMENT_EVENTS).kind == ExperimentEvent.KIND_ABORT,
-            what="ABORT from the interrupted process",
-        )
-    finally:
-        out = finish(proc, timeout=5.0)
-    assert proc.returncode == 0, out
-    assert "ABORTED" in out
+    proc = start_node(sweep_spec(long_plan))
+    proc.wait_for(
+        lambda: graph.probe.got(topics.FIELD_REQUEST),
+        timeout_s=60.0,
+        what="the sweep process to request fields",
+    )
+    proc.signal(signal.SIGINT)
+    graph.wait_for(
+        lambda: graph.probe.last(topics.EXPERIMENT_EVENTS).kind == ExperimentEvent.KIND_ABORT,
+        what="ABORT from the interrupted process",
+    )
+    assert proc.wait_exit(timeout_s=30.0) == 0, proc.output()
+    assert "ABORTED" in proc.output()
+    last = graph.wait_for(
+        lambda: (r := graph.probe.last(topics.FIELD_REQUEST)).magnitude_a_per_m == 0.0 and r,
+        what="field off after the abort",
+    )
+    assert last.magnitude_a_per_m == 0.0
+
+
+def test_an_abort_waits_for_the_recorder_to_confirm_the_stop(
+    graph, start_node, long_plan: Path, tmp_path: Path
+) -> None:
+    """The sweep spins while it waits for recorder/stop (it used to sleep: "did not confirm")."""
+    rec = recorder(graph, tmp_path / "bags", "aborted")
+    listen(graph)
+    graph.start()
+    proc = start_node(sweep_spec(long_plan, record=True))
+    graph.wait_for(lambda: rec.recording, timeout=60.0, what="the sweep to start the recording")
+    proc.wait_for(
+        lambda: graph.probe.got(topics.FIELD_REQUEST), timeout_s=60.0, what="field requests"
+    )
+    proc.signal(signal.SIGINT)
+    assert proc.wait_exit(timeout_s=30.0) == 0, proc.output()
+    out = proc.output()
+    assert "did not confirm" not in out, out
+    assert not rec.recording
+    kinds = [
+        m.msg.kind
+        for m in open_bag(tmp_path / "bags" / "aborted").messages(topics.EXPERIMENT_EVENTS)
+    ]
+    assert kinds[0] == ExperimentEvent.KIND_START and kinds[-1] == ExperimentEvent.KIND_ABORT
+
+
+# -- the coil driver ---------------------------------------------------------------------
+def test_refuses_to_start_while_the_driver_is_not_active(graph, tiny: Path) -> None:
+    FakeDriver(graph, active=False)  # unconfigured
+    node = sweep_node(graph, tiny, require_active_driver=True, driver_timeout_s=0.5)
+    listen(graph)
+    graph.start()
+    graph.wait_for(node.finished.is_set, timeout=30.0, what="the sweep to give up")
+    assert "not active" in node.failure and "unconfigured" in node.failure, node.failure
+    assert ExperimentEvent.KIND_START not in events_of(graph)
+    assert all(r.magnitude_a_per_m == 0.0 for r in graph.probe.got(topics.FIELD_REQUEST))
+
+
+def test_refuses_to_start_without_a_driver(graph, tiny: Path) -> None:
+    graph.probe.node.create_subscription(
+        FieldRequest, topics.FIELD_REQUEST, lambda msg: None, 10
+    )  # someone listens, but no coil_driver/get_state
+    node = sweep_node(
+        graph, tiny, require_active_driver=True, driver_timeout_s=0.0, service_timeout_s=0.5
+    )
+    listen(graph)
+    graph.start()
+    graph.wait_for(node.finished.is_set, timeout=30.0, what="the sweep to give up")
+    assert "coil driver not found" in node.failure, node.failure
+    assert ExperimentEvent.KIND_START not in events_of(graph)
+
+
+def test_runs_with_an_active_driver_and_aborts_when_it_goes_silent(graph, tiny: Path) -> None:
+    driver = FakeDriver(graph, active=True)
+    node = sweep_node(graph, long_plan_of(tiny), require_active_driver=True, driver_timeout_s=0.5)
+    listen(graph)
+    graph.start()
+    graph.wait_for(
+        lambda: ExperimentEvent.KIND_PHASE in events_of(graph), timeout=30.0, what="the run"
+    )
+    assert node.state == "run"
+    driver.publishing.clear()  # the driver hangs (or died): no more currents
+    graph.wait_for(node.finished.is_set, timeout=30.0, what="the sweep to notice")
+    assert node.failure.startswith("coil driver lost: no /coils/currents for"), node.failure
+    abort = graph.wait_for(
+        lambda: (
+            (ev := graph.probe.last(topics.EXPERIMENT_EVENTS)).kind == ExperimentEvent.KIND_ABORT
+            and ev
+        ),
+        what="ABORT",
+    )
+    assert "coil driver lost" in abort.detail
+    last = graph.wait_for(
+        lambda: (r := graph.probe.last(topics.FIELD_REQUEST)).magnitude_a_per_m == 0.0 and r,
+        what="field off",
+    )
+    assert last.magnitude_a_per_m == 0.0
+
+
+def test_aborts_when_the_driver_reports_an_emergency_stop(graph, tiny: Path) -> None:
+    driver = FakeDriver(graph, active=True)
+    node = sweep_node(graph, long_plan_of(tiny), require_active_driver=True, driver_timeout_s=0.5)
+    listen(graph)
+    graph.start()
+    graph.wait_for(
+        lambda: ExperimentEvent.KIND_PHASE in events_of(graph), timeout=30.0, what="the run"
+    )
+    driver.state = CoilCurrents.STATE_ESTOP
+    graph.wait_for(node.finished.is_set, timeout=30.0, what="the sweep to notice")
+    assert node.failure == "coil driver is emergency stop during the sweep; aborting"
+
+
+def test_a_failed_sweep_exits_1_with_one_line(start_node, graph, tiny: Path) -> None:
+    FakeDriver(graph, active=False)
+    graph.start()
+    proc = start_node(sweep_spec(tiny, require_active_driver=True, driver_timeout_s=0.5))
+    assert proc.wait_exit(timeout_s=60.0) == 1, proc.output()
+    errors = [line for line in proc.output().splitlines() if line.startswith("sweep: error:")]
+    assert len(errors) == 1 and "coil driver is unconfigured, not active" in errors[0], errors
 
 
 def test_config_file_declares_only_known_parameters(graph) -> None:
