@@ -8,12 +8,22 @@ test thread publishes through a probe node and waits on conditions with timeouts
 
 from __future__ import annotations
 
+import os
 import threading
-import time
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
+
+from amscr_ros.bringup import (
+    NodeProcess,
+    NodeSpec,
+    WaitTimeout,
+    ros_environment,
+    stop_all,
+    wait_until,
+)
 
 try:
     import rclpy
@@ -101,15 +111,15 @@ class Graph:
     def wait_for(
         self, condition: Callable[[], Any], timeout: float = WAIT_S, what: str = "condition"
     ) -> Any:
-        """Poll ``condition`` until it is truthy; return its value, or fail after ``timeout`` s."""
-        deadline = time.monotonic() + timeout
-        while True:
-            value = condition()
-            if value:
-                return value
-            if time.monotonic() > deadline:
-                pytest.fail(f"timed out after {timeout:g} s waiting for {what}")
-            time.sleep(POLL_S)
+        """Poll ``condition`` until it is truthy; return its value, or fail after ``timeout`` s.
+
+        An exception raised by the condition counts as "not yet"; the last one is named
+        in the failure message (:func:`amscr_ros.bringup.wait_until`).
+        """
+        try:
+            return wait_until(condition, timeout_s=timeout, what=what, poll_s=POLL_S)
+        except WaitTimeout as err:
+            pytest.fail(str(err))
 
     def wait_matched(self, publisher: Any, count: int = 1) -> None:
         self.wait_for(
@@ -150,3 +160,26 @@ def graph(ros_context: Any) -> Iterator[Graph]:
         yield g
     finally:
         g.close()
+
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture
+def start_node(tmp_path: Path) -> Iterator[Callable[[NodeSpec], NodeProcess]]:
+    """``start_node(spec)``: a node process in the session's domain, stopped after the test.
+
+    Its output is in ``process.output()`` and in ``<tmp_path>/<name>.log``.
+    """
+    env = ros_environment(domain=int(os.environ["ROS_DOMAIN_ID"]))
+    started: list[NodeProcess] = []
+
+    def start(spec: NodeSpec) -> NodeProcess:
+        proc = NodeProcess(spec, env=env, log_path=tmp_path / f"{spec.display}.log", cwd=REPO)
+        started.append(proc)
+        return proc.start()
+
+    try:
+        yield start
+    finally:
+        stop_all(started)
