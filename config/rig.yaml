@@ -12,6 +12,8 @@ current_limit_a: 20.0             # per coil, A; requests beyond are scaled down
 working_field_a_per_m: 30000.0    # experiments' field, A/m (12 A per axis at most)
 max_field_a_per_m: 50000.0        # largest accepted request, A/m
 ramp_tau_s: 0.05                  # first-order ramp of the commanded currents, s (0 = immediate)
-command_timeout_s: 0.5            # watchdog: no request for this long -> ramp to 0 A, s
+command_timeout_s: 0.5            # watchdog: no request for this long -> the safe ramp to 0 A, s (.inf: off)
+safe_ramp_s: 0.1                  # the safe ramp (watchdog, disable, clean stop): a line to exactly 0 A, s, <= 0.2
+overcurrent_margin_a: 0.2         # trip when a measured current exceeds current_limit_a + this, A (sensor noise)
 temperature_limit_c: 70.0         # driver faults above this coil temperature, degC
 power_limit_w: 1500.0             # driver faults above this total coil power (sum R I^2), W

@@ -149,7 +149,11 @@ class CoilDriverNode(Node):
         )
 
         backend = make_backend(
-            backend_name, scene=load_scene(scene_name), calibration=config.calibration
+            backend_name,
+            scene=load_scene(scene_name),
+            calibration=config.calibration,
+            current_limit_a=config.current_limit_a,
+            overcurrent_margin_a=config.overcurrent_margin_a,
         )
         self.driver = CoilDriver(backend, config=config)
         self._rate_hz = rate

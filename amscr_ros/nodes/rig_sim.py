@@ -111,7 +111,12 @@ class RigSimNode(Node):
             self, robot_width_mm=robot.params.thickness_m * 1e3, fps=fps
         )
 
-        coils = SimulatedCoilBackend(scene=self.scene, calibration=rig.calibration)
+        coils = SimulatedCoilBackend(
+            scene=self.scene,
+            calibration=rig.calibration,
+            current_limit_a=rig.current_limit_a,
+            overcurrent_margin_a=rig.overcurrent_margin_a,
+        )
         self.k_true = np.array(coils.k_true, dtype=np.float64)
         coils.close()
         self.plant = RobotPlant(robot, scene=self.scene)

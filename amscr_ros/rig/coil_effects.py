@@ -216,11 +216,11 @@ class CoilResponse:
     Parameters
     ----------
     inductance_h : float
-        Coil inductance L, H, in (0, 10]. Helmholtz pairs of this size: 10-50 mH.
+        Coil inductance L, H, in [1e-6, 10]. Helmholtz pairs of this size: 10-50 mH.
     resistance_ohm : float
-        Coil resistance R, ohm, in (0, 100].
+        Coil resistance R, ohm, in [1e-3, 100].
     supply_voltage_v : float
-        Amplifier voltage limit V_max, V, in (0, 1000]; currents above V_max / R are
+        Amplifier voltage limit V_max, V, in [0.1, 1000]; currents above V_max / R are
         unreachable.
     controller_gain_ohm : float
         Proportional gain k_p of the amplifier's current loop, V/A, in [0, 1e5]; 0 means
@@ -234,9 +234,9 @@ class CoilResponse:
     controller_gain_ohm: float = 0.0
 
     def __post_init__(self) -> None:
-        check_number(self, "inductance_h", low=0.0, low_open=True, high=10.0, unit="H")
-        check_number(self, "resistance_ohm", low=0.0, low_open=True, high=100.0, unit="ohm")
-        check_number(self, "supply_voltage_v", low=0.0, low_open=True, high=1000.0, unit="V")
+        check_number(self, "inductance_h", low=1e-6, high=10.0, unit="H")
+        check_number(self, "resistance_ohm", low=1e-3, high=100.0, unit="ohm")
+        check_number(self, "supply_voltage_v", low=0.1, high=1000.0, unit="V")
         check_number(self, "controller_gain_ohm", low=0.0, high=1e5, unit="ohm")
 
     def install_on_backend(self, builder: BackendBuilder) -> None:
@@ -254,13 +254,25 @@ class CurrentNoise:
     Parameters
     ----------
     sigma_a : float
-        Standard deviation of each measured current, A, in [0, 1].
+        Standard deviation of each measured current, A, in [0, 1]. With the driver's
+        limits known, noise whose 6 sigma exceed the over-current margin is refused
+        (it would trip the driver at full scale).
     """
 
     sigma_a: float = 0.005
 
     def __post_init__(self) -> None:
         check_number(self, "sigma_a", low=0.0, high=1.0, unit="A")
+
+    def check_current_limit(self, limit_a: float, margin_a: float | None) -> str | None:
+        """A reason to refuse the noise for the driver's limits, or None."""
+        if margin_a is not None and 6.0 * self.sigma_a > margin_a:
+            return (
+                f"sigma_a={self.sigma_a:g} A: 6 sigma ({6.0 * self.sigma_a:g} A) exceed the "
+                f"over-current margin {margin_a:g} A, so the driver would trip at full scale "
+                "on noise alone; lower sigma_a or raise overcurrent_margin_a in rig.yaml"
+            )
+        return None
 
     def install_on_backend(self, builder: BackendBuilder) -> None:
         """Add noise to the measured currents (seeded stream ``coils.current_noise``)."""
@@ -291,7 +303,9 @@ class DacQuantization:
     bits : int
         DAC resolution, in [2, 32].
     full_scale_a : float
-        The DAC spans +-full_scale_a, A, in (0, 1000].
+        The DAC spans +-full_scale_a, A, in [1e-3, 1000]. With the driver's limit known
+        (the coil driver, rig_sim), a DAC whose rounding would output more than the limit
+        for a command within it is refused.
     """
 
     bits: int = 16
@@ -304,12 +318,31 @@ class DacQuantization:
             and 2 <= self.bits <= 32
         )
         check_parameter(self, "bits", ok, "whole number in [2, 32]")
-        check_number(self, "full_scale_a", low=0.0, low_open=True, high=1000.0, unit="A")
+        check_number(self, "full_scale_a", low=1e-3, high=1000.0, unit="A")
 
     @property
     def lsb_a(self) -> float:
         """Quantization step, A."""
         return 2.0 * self.full_scale_a / 2.0**self.bits
+
+    def max_output_a(self, limit_a: float) -> float:
+        """Largest ``|output|`` for commands within ``+-limit_a``, A (at an end: monotone)."""
+        ends = quantize_currents(
+            np.array([limit_a, -limit_a]), bits=int(self.bits), full_scale_a=self.full_scale_a
+        )
+        return float(np.max(np.abs(ends)))
+
+    def check_current_limit(self, limit_a: float, margin_a: float | None) -> str | None:
+        """A reason to refuse the DAC for the driver's limit, or None."""
+        worst = self.max_output_a(limit_a)
+        if worst > limit_a:
+            return (
+                f"bits={self.bits}, full_scale_a={self.full_scale_a:g} A: a command of "
+                f"{limit_a:g} A comes out as {worst:.6g} A, above current_limit_a "
+                f"{limit_a:g} A; choose a full scale whose rounding stays within the limit "
+                f"(e.g. full_scale_a={limit_a:g})"
+            )
+        return None
 
     def install_on_backend(self, builder: BackendBuilder) -> None:
         """Quantize every command before it is sent on."""
@@ -326,12 +359,12 @@ class Thermal:
     Parameters
     ----------
     resistance_ohm : float
-        Coil resistance for the heating, ohm, in (0, 100].
+        Coil resistance for the heating, ohm, in [1e-3, 100].
     heat_capacity_j_per_k : float
-        Thermal mass C of one coil pair, J/K, in (0, 1e7] (about 2000-5000 J/K: a few kg
+        Thermal mass C of one coil pair, J/K, in [1, 1e7] (about 2000-5000 J/K: a few kg
         of copper).
     thermal_resistance_k_per_w : float
-        Thermal resistance R_th to ambient, K/W, in (0, 100] (tau = R_th C).
+        Thermal resistance R_th to ambient, K/W, in [1e-4, 100] (tau = R_th C).
     ambient_c : float
         Ambient and initial temperature, deg C, in [-40, 60].
     trip_c : float
@@ -345,11 +378,9 @@ class Thermal:
     trip_c: float = 80.0
 
     def __post_init__(self) -> None:
-        check_number(self, "resistance_ohm", low=0.0, low_open=True, high=100.0, unit="ohm")
-        check_number(self, "heat_capacity_j_per_k", low=0.0, low_open=True, high=1e7, unit="J/K")
-        check_number(
-            self, "thermal_resistance_k_per_w", low=0.0, low_open=True, high=100.0, unit="K/W"
-        )
+        check_number(self, "resistance_ohm", low=1e-3, high=100.0, unit="ohm")
+        check_number(self, "heat_capacity_j_per_k", low=1.0, high=1e7, unit="J/K")
+        check_number(self, "thermal_resistance_k_per_w", low=1e-4, high=100.0, unit="K/W")
         check_number(self, "ambient_c", low=-40.0, high=60.0, unit="degC")
         check_number(
             self, "trip_c", low=float(self.ambient_c), low_open=True, high=300.0, unit="degC"

@@ -36,6 +36,16 @@ DEFAULT_COIL_CONSTANT: float = 2500.0
 DEFAULT_CURRENT_LIMIT_A: float = 20.0
 """Default per-coil current limit, A."""
 
+MIN_CURRENT_LIMIT_A: float = 0.01
+"""Smallest per-coil current limit accepted, A (below it nothing useful flows)."""
+
+COIL_CONSTANT_RANGE: tuple[float, float] = (1.0, 1.0e7)
+"""Physically meaningful range of K's singular values, (A/m)/A (a 20 cm Helmholtz pair of
+100 turns is about 700 (A/m)/A); outside it a K is a unit mistake."""
+
+MAX_SAFE_RAMP_S: float = 0.2
+"""Longest safe ramp (watchdog, disable, clean stop) to exactly 0 A, s."""
+
 MAX_CONDITION_NUMBER: float = 1.0e3
 """Largest accepted 2-norm condition number of K (a near-singular K amplifies errors)."""
 
@@ -54,8 +64,9 @@ def validate_calibration_matrix(
     Raises
     ------
     CoilError
-        Wrong shape, a non-finite entry, or a condition number above
-        :data:`MAX_CONDITION_NUMBER` (singular K included).
+        Wrong shape, a non-finite entry, a condition number above
+        :data:`MAX_CONDITION_NUMBER` (singular K included), or coil constants outside
+        :data:`COIL_CONSTANT_RANGE`.
     """
     arr = validate_array(name, k, error=CoilError)
     if arr.shape != (3, 3):
@@ -65,6 +76,13 @@ def validate_calibration_matrix(
         raise CoilError(
             f"{name} must be invertible with condition number <= {MAX_CONDITION_NUMBER:g}, "
             f"got {cond:g}"
+        )
+    sv = np.linalg.svd(arr, compute_uv=False)
+    low, high = COIL_CONSTANT_RANGE
+    if sv[-1] < low or sv[0] > high:
+        raise CoilError(
+            f"{name} must have coil constants (singular values) in [{low:g}, {high:g}] "
+            f"(A/m)/A, got {sv[-1]:.3g} to {sv[0]:.3g}"
         )
     out = arr.copy()
     out.flags.writeable = False
@@ -299,7 +317,7 @@ class RigConfig:
     calibration : CoilCalibration
         Model K of the rig.
     current_limit_a : float
-        Per-coil current limit, A (> 0).
+        Per-coil current limit, A, in [0.01, 1e4].
     working_field_a_per_m : float
         Field magnitude of the experiments, A/m; must be reachable in every in-plane
         direction without saturating.
@@ -310,6 +328,13 @@ class RigConfig:
     command_timeout_s : float
         Watchdog: with no request for this long the driver ramps to 0 A, s (> 0;
         infinity disables the watchdog).
+    safe_ramp_s : float
+        Duration of the safe ramp, the straight line to exactly 0 A that the watchdog, a
+        disable and a clean stop take whatever ``ramp_tau_s`` is, s, in [0.001, 0.2].
+    overcurrent_margin_a : float
+        The driver trips (latched) when a *measured* current exceeds
+        ``current_limit_a + overcurrent_margin_a``; the margin covers the current
+        sensors' noise, A, in [0.001, 0.1 current_limit_a].
     temperature_limit_c : float
         The driver faults above this coil temperature, deg C.
     power_limit_w : float
@@ -322,6 +347,8 @@ class RigConfig:
     max_field_a_per_m: float = 50_000.0
     ramp_tau_s: float = 0.05
     command_timeout_s: float = 0.5
+    safe_ramp_s: float = 0.1
+    overcurrent_margin_a: float = 0.2
     temperature_limit_c: float = 70.0
     power_limit_w: float = 1500.0
 
@@ -334,8 +361,7 @@ class RigConfig:
         limit = validate_scalar(
             "current_limit_a",
             self.current_limit_a,
-            low=0.0,
-            low_open=True,
+            low=MIN_CURRENT_LIMIT_A,
             high=1e4,
             unit="A",
             error=e,
@@ -343,8 +369,7 @@ class RigConfig:
         max_field = validate_scalar(
             "max_field_a_per_m",
             self.max_field_a_per_m,
-            low=0.0,
-            low_open=True,
+            low=1.0,
             high=1e7,
             unit="A/m",
             error=e,
@@ -365,6 +390,17 @@ class RigConfig:
             low_open=True,
             allow_inf=True,
             unit="s",
+            error=e,
+        )
+        validate_scalar(
+            "safe_ramp_s", self.safe_ramp_s, low=1e-3, high=MAX_SAFE_RAMP_S, unit="s", error=e
+        )
+        validate_scalar(
+            "overcurrent_margin_a",
+            self.overcurrent_margin_a,
+            low=1e-3,
+            high=0.1 * limit,
+            unit="A",
             error=e,
         )
         validate_scalar(
@@ -396,6 +432,8 @@ class RigConfig:
             "max_field_a_per_m",
             "ramp_tau_s",
             "command_timeout_s",
+            "safe_ramp_s",
+            "overcurrent_margin_a",
             "temperature_limit_c",
             "power_limit_w",
         ):

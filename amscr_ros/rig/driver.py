@@ -1,22 +1,37 @@
-"""The coil driver's logic, without ROS: states, field requests, ramp, watchdog, limits.
+"""The coil driver's logic, without ROS: states, field requests, ramps, watchdog, trips.
 
 :class:`CoilDriver` turns field requests (magnitude A/m, direction rad, model.md
 convention) into coil currents ``I = K^-1 H``, limits them as a whole vector
 (:func:`~amscr_ros.rig.coils.limit_currents`), ramps the commanded currents toward the
-target with a first-order lag, and sends them to a :class:`~amscr_ros.rig.backends.CoilBackend`.
-Time ``t`` (s, monotonic) is passed in; nothing here reads a clock, so tests and the
-ROS node (which calls :meth:`CoilDriver.step` from a timer) drive it the same way.
+target with a first-order lag (``ramp_tau_s``), and sends them to a
+:class:`~amscr_ros.rig.backends.CoilBackend`. Time ``t`` (s, monotonic) is passed in;
+nothing here reads a clock, so tests, ``amscr coils`` and the ROS node (which calls
+:meth:`CoilDriver.step` from a timer and on every request) drive it the same way.
 
 States (:class:`DriverMode`)::
 
     DISABLED --enable()--> ENABLED --disable()--> DISABLED
     any --emergency_stop() or a fault--> ESTOP --reset()--> DISABLED   (latched)
 
-Outside ENABLED the output is 0 A at once. In ENABLED the target is the last request's
-limited currents, or 0 A when no request arrived for ``command_timeout_s`` (watchdog,
-flagged until the next request). A backend fault, a coil temperature above
-``temperature_limit_c`` or a coil power above ``power_limit_w`` latches ESTOP with a
-``fault`` text. Every command sent passes a final per-coil clip to the current limit:
+A new driver is DISABLED with 0 A commanded and the backend's outputs off; only
+:meth:`CoilDriver.enable` switches them on.
+
+Ways to zero, each ending at exactly 0 A:
+
+- ``disable()`` and the watchdog (no request for ``command_timeout_s`` while enabled)
+  take the *safe ramp*: a straight line from the present currents to 0 A in
+  ``safe_ramp_s`` (rig.yaml, at most 0.2 s), whatever ``ramp_tau_s`` is. After a
+  ``disable()`` the outputs switch off once 0 A is reached; the watchdog keeps them on
+  at 0 A until the next request.
+- ``emergency_stop()`` and every fault: 0 A and outputs off at once, latched.
+- :meth:`CoilDriver.safe_stop` (clean shutdown): ``disable()``, then step until 0 A.
+
+Trips (latched like the e-stop, with a one-line ``fault``): a backend fault (instrument
+error, time-out, lost connection, thermal trip, the supply's watchdog), a coil
+temperature above ``temperature_limit_c``, a coil power above ``power_limit_w``, and an
+over-current: a *measured* current above ``current_limit_a + overcurrent_margin_a`` (the
+margin covers the current sensors' noise; measured currents are reported as measured,
+never clipped). Every command sent passes a final per-coil clip to the current limit:
 no input can make the driver command more.
 """
 
@@ -24,13 +39,14 @@ from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from amscr_ros.rig.backends import BackendStatus, CoilBackend, SimulatedCoilBackend
+from amscr_ros.rig.backends import AXES, BackendStatus, CoilBackend, SimulatedCoilBackend
 from amscr_ros.rig.coils import LimitedCurrents, RigConfig, in_plane_field, limit_currents
 from amscr_ros.rig.errors import CoilError, DriverError, RigInputError, validate_scalar
 
@@ -101,6 +117,10 @@ class DriverState:
         Why the driver latched ESTOP (None for a healthy driver or a plain e-stop).
     temperature_c, power_w : float or None
         From the backend status (None where the backend measures none), deg C and W.
+    output_on : bool
+        The driver has the backend's outputs switched on.
+    stopping : bool
+        The safe ramp to 0 A is running (after ``disable()`` or the watchdog).
     """
 
     t: float
@@ -116,16 +136,23 @@ class DriverState:
     fault: str | None
     temperature_c: float | None = None
     power_w: float | None = None
+    output_on: bool = False
+    stopping: bool = False
+
+    @property
+    def at_zero(self) -> bool:
+        """Every commanded current is exactly 0 A."""
+        return not bool(np.any(self.commanded_a))
 
 
 class CoilDriver:
-    """ROS-free coil driver: states, requests, ramp, watchdog, limits and faults.
+    """ROS-free coil driver: states, requests, ramps, watchdog, limits and trips.
 
     Parameters
     ----------
     backend : CoilBackend, optional
         The amplifiers; default an ideal :class:`SimulatedCoilBackend` with the
-        config's calibration.
+        config's calibration and limits.
     config : RigConfig, optional
         Calibration and limits (``config/rig.yaml``); default :class:`RigConfig`.
     """
@@ -139,7 +166,11 @@ class CoilDriver:
         self.backend: CoilBackend = (
             backend
             if backend is not None
-            else SimulatedCoilBackend(calibration=self.config.calibration)
+            else SimulatedCoilBackend(
+                calibration=self.config.calibration,
+                current_limit_a=self.config.current_limit_a,
+                overcurrent_margin_a=self.config.overcurrent_margin_a,
+            )
         )
         self._limit = self.config.current_limit_a
         self._mode = DriverMode.DISABLED
@@ -151,6 +182,10 @@ class CoilDriver:
         self._saturated = False
         self._scale = 1.0
         self._commanded = np.zeros(3)
+        self._output_on = False
+        # the safe ramp: from these currents at this time to 0 A in safe_ramp_s
+        self._stop_from: FloatArray | None = None
+        self._stop_t0: float | None = None
 
     # -- properties --------------------------------------------------------------------
     @property
@@ -168,9 +203,19 @@ class CoilDriver:
         """Currents last sent to the backend, A, shape (3,) (a copy)."""
         return self._commanded.copy()
 
+    @property
+    def output_on(self) -> bool:
+        """The driver has switched the backend's outputs on."""
+        return self._output_on
+
+    @property
+    def closed(self) -> bool:
+        """True after :meth:`shutdown`."""
+        return self._closed
+
     # -- transitions -------------------------------------------------------------------
     def enable(self) -> Transition:
-        """DISABLED -> ENABLED. Refused while ESTOP is latched (``reset()`` first)."""
+        """DISABLED -> ENABLED: outputs on. Refused while ESTOP is latched (``reset()`` first)."""
         self._check_open("enable")
         if self._mode is DriverMode.ESTOP:
             why = self._fault or "e-stop"
@@ -180,19 +225,26 @@ class CoilDriver:
         if self._mode is DriverMode.ENABLED:
             return Transition(True, "already enabled", self._mode)
         self._mode = DriverMode.ENABLED
+        self._stop_from = self._stop_t0 = None
+        if self._t is not None:
+            self._set_output(True, self._t)
         return Transition(True, "enabled", self._mode)
 
     def disable(self) -> Transition:
-        """ENABLED -> DISABLED: the output drops to 0 A at once. ESTOP stays latched."""
+        """ENABLED -> DISABLED: the safe ramp to 0 A, then outputs off. ESTOP stays latched."""
         self._check_open("disable")
         if self._mode is DriverMode.ESTOP:
             return Transition(False, "emergency stop latched; call reset() first", self._mode)
+        if self._mode is DriverMode.DISABLED:
+            return Transition(True, "already disabled", self._mode)
         self._mode = DriverMode.DISABLED
-        self._zero_now()
-        return Transition(True, "disabled", self._mode)
+        self._begin_stop()
+        return Transition(
+            True, f"disabled; ramping to 0 A in {self.config.safe_ramp_s:g} s", self._mode
+        )
 
     def emergency_stop(self, reason: str | None = None) -> Transition:
-        """Latch ESTOP from any state and command 0 A at once (at the last known time).
+        """Latch ESTOP from any state: 0 A and outputs off at once (at the last known time).
 
         Parameters
         ----------
@@ -213,6 +265,7 @@ class CoilDriver:
         self._requested = np.zeros(3)
         self._last_request_t = None
         self._saturated, self._scale = False, 1.0
+        self._stop_from = self._stop_t0 = None
         self._zero_now()
         return Transition(True, "reset; disabled", self._mode)
 
@@ -259,10 +312,12 @@ class CoilDriver:
         self._saturated = bool(limited.saturated)
         self._scale = float(limited.scale)
         self._last_request_t = t
+        if self._mode is DriverMode.ENABLED:
+            self._stop_from = self._stop_t0 = None  # a fresh request ends the watchdog's ramp
         return limited
 
     def step(self, t: float) -> DriverState:
-        """Advance to time ``t`` (s): faults, watchdog, ramp; command the backend.
+        """Advance to time ``t`` (s): ramps and watchdog, command, measure, check the trips.
 
         Returns
         -------
@@ -273,23 +328,32 @@ class CoilDriver:
         t = self._check_time(t, "step")
         dt = 0.0 if self._t is None else t - self._t
         self._t = t
-        status = self.backend.status(t)
-        self._check_status(status)
-
+        cfg = self.config
         watchdog = (
-            self._last_request_t is not None
-            and t - self._last_request_t > self.config.command_timeout_s
+            self._last_request_t is not None and t - self._last_request_t > cfg.command_timeout_s
         )
-        if self._mode is DriverMode.ENABLED:
-            target = np.zeros(3) if watchdog else self._requested
-            tau = self.config.ramp_tau_s
+        if self._mode is DriverMode.ENABLED and not watchdog:
+            target = self._requested
+            tau = cfg.ramp_tau_s
             alpha = 1.0 if tau == 0.0 else -math.expm1(-dt / tau)
             commanded = self._commanded + alpha * (target - self._commanded)
-        else:
+        elif self._mode is DriverMode.ESTOP:
+            target = commanded = np.zeros(3)
+        else:  # disabled, or the watchdog: the safe ramp to exactly 0 A
             target = np.zeros(3)
-            commanded = np.zeros(3)
+            if self._stop_from is None:
+                self._begin_stop()
+            commanded = self._safe_ramp(t)
         self._send(commanded, t)
+        if self._mode is DriverMode.ENABLED and not self._output_on:
+            self._set_output(True, t)
+        elif self._mode is DriverMode.DISABLED and self._output_on and not np.any(self._commanded):
+            self._set_output(False, t)  # the ramp is done: outputs off
         measured = np.asarray(self.backend.measured_currents(t), dtype=np.float64)
+        status = self.backend.status(t)
+        if self._check_trips(status, measured):  # latched now: zeroed, measure again
+            measured = np.asarray(self.backend.measured_currents(t), dtype=np.float64)
+            target = np.zeros(3)
         return DriverState(
             t=t,
             state=self._mode,
@@ -297,17 +361,73 @@ class CoilDriver:
             target_a=_frozen(target),
             commanded_a=_frozen(self._commanded),
             measured_a=_frozen(measured),
-            field_a_per_m=_frozen(self.config.calibration.matrix @ measured),
+            field_a_per_m=_frozen(cfg.calibration.matrix @ measured),
             saturated=self._saturated,
             saturation_scale=self._scale,
-            watchdog_tripped=bool(watchdog),
+            watchdog_tripped=bool(watchdog and self._mode is DriverMode.ENABLED),
             fault=self._fault,
             temperature_c=status.temperature_c,
             power_w=status.power_w,
+            output_on=self._output_on,
+            stopping=self._stop_from is not None and bool(np.any(self._commanded)),
         )
 
+    def safe_stop(
+        self,
+        now: Callable[[], float],
+        *,
+        sleep: Callable[[float], None],
+        period_s: float = 0.005,
+        on_state: Callable[[DriverState], None] | None = None,
+    ) -> DriverState:
+        """Bring the coils to 0 A through the safe ramp and switch the outputs off.
+
+        ``disable()`` (nothing to do in ESTOP: already 0 A), then :meth:`step` every
+        ``period_s`` until the commanded currents are exactly 0 A, which takes
+        ``safe_ramp_s``; should the clock stall, 0 A is commanded at once after twice
+        that. The caller's clean stop (``amscr coils``, the node's deactivate, cleanup,
+        shutdown, SIGINT and SIGTERM) runs this before :meth:`shutdown`.
+
+        Parameters
+        ----------
+        now : callable
+            The clock, s (monotonic; the same one the driver was stepped with).
+        sleep : callable
+            Waits the given number of seconds (``time.sleep``).
+        period_s : float
+            Time between steps, s.
+        on_state : callable, optional
+            Called with every state stepped (e.g. to publish it), the last one at 0 A.
+
+        Returns
+        -------
+        DriverState
+            The final state: 0 A commanded, outputs off.
+        """
+        self._check_open("safe_stop")
+        if self._mode is DriverMode.ENABLED:
+            self.disable()
+
+        def clock() -> float:
+            t = float(now())
+            if not math.isfinite(t):
+                raise RigInputError(f"safe_stop: the clock gave {t!r} s")
+            return max(t, self._t if self._t is not None else t)
+
+        deadline = clock() + 2.0 * self.config.safe_ramp_s
+        while True:
+            t = clock()
+            if t > deadline and self._mode is not DriverMode.ESTOP:
+                self._stop_from = np.zeros(3)  # the clock stalled: zero at once
+            state = self.step(t)
+            if on_state is not None:
+                on_state(state)
+            if state.at_zero and not state.output_on:
+                return state
+            sleep(period_s)
+
     def shutdown(self) -> None:
-        """Command 0 A, disable and close the backend. Safe to call twice."""
+        """Command 0 A at once, switch the outputs off and close the backend. Safe twice."""
         if self._closed:
             return
         self._mode = DriverMode.DISABLED if self._mode is not DriverMode.ESTOP else self._mode
@@ -337,29 +457,68 @@ class CoilDriver:
             raise RigInputError(f"{what}: time t={t!r} s is before the last step at {self._t!r} s")
         return float(t)
 
-    def _check_status(self, status: BackendStatus) -> None:
+    def _begin_stop(self) -> None:
+        self._stop_from = self._commanded.copy()
+        self._stop_t0 = self._t
+
+    def _safe_ramp(self, t: float) -> FloatArray:
+        """The safe ramp at ``t``: a straight line to exactly 0 A in ``safe_ramp_s``."""
+        start = self._stop_from if self._stop_from is not None else np.zeros(3)
+        t0 = self._stop_t0 if self._stop_t0 is not None else t
+        left = 1.0 - (t - t0) / self.config.safe_ramp_s
+        if left <= 1e-9 or not np.any(start):  # 1e-9: the end time despite float round-off
+            return np.zeros(3)
+        return start * left
+
+    def _check_trips(self, status: BackendStatus, measured: FloatArray) -> bool:
+        """Latch ESTOP on a fault, over-temperature, over-power or over-current; True if now."""
         if self._mode is DriverMode.ESTOP:
-            return
+            return False
         cfg = self.config
+        reason = None
+        trip_a = self._limit + cfg.overcurrent_margin_a
+        peak = np.abs(measured)
         if status.fault is not None:
-            self._latch(f"backend fault: {status.fault}")
+            reason = f"backend fault: {status.fault}"
+        elif not np.all(np.isfinite(measured)):
+            reason = f"measured currents not finite: {measured.tolist()} A"
+        elif np.any(peak > trip_a):
+            k = int(np.argmax(peak))
+            reason = (
+                f"over-current: coil {AXES[k]} measured {measured[k]:.4g} A, beyond the limit "
+                f"{self._limit:g} A + margin {cfg.overcurrent_margin_a:g} A"
+            )
         elif status.temperature_c is not None and status.temperature_c > cfg.temperature_limit_c:
-            self._latch(
+            reason = (
                 f"over-temperature: {status.temperature_c:.1f} degC "
                 f"> limit {cfg.temperature_limit_c:g} degC"
             )
         elif status.power_w is not None and status.power_w > cfg.power_limit_w:
-            self._latch(f"over-power: {status.power_w:.0f} W > limit {cfg.power_limit_w:g} W")
+            reason = f"over-power: {status.power_w:.0f} W > limit {cfg.power_limit_w:g} W"
+        if reason is None:
+            return False
+        self._latch(reason)
+        return True
 
     def _latch(self, reason: str | None) -> None:
         self._mode = DriverMode.ESTOP
         if reason is not None or self._fault is None:
             self._fault = reason
+        self._stop_from = self._stop_t0 = None
         self._zero_now()
 
     def _zero_now(self) -> None:
         if self._t is not None:
             self._send(np.zeros(3), self._t)
+            self._set_output(False, self._t)
+        else:
+            self._commanded = np.zeros(3)
+
+    def _set_output(self, on: bool, t: float) -> None:
+        if on == self._output_on:
+            return
+        self._output_on = on
+        self.backend.set_output(on, t)
 
     def _send(self, currents: FloatArray, t: float) -> None:
         # The ramp of limited targets stays inside the limit; this clip is the backstop.

@@ -22,6 +22,7 @@ from amscr_ros.rig.coil_effects import (
     DacQuantization,
     Thermal,
     lr_current_step,
+    quantize_currents,
 )
 from amscr_ros.rig.coils import CoilCalibration
 from amscr_ros.rig.errors import BackendError, SceneError
@@ -30,19 +31,28 @@ from amscr_ros.rig.scene import Scene, load_scene
 EXACT = 1e-12  # closed-form solutions evaluated two ways
 
 
+def scene_with(*effects: object, seed: int = 0) -> Scene:
+    return Scene(name="test", seed=seed, effects={"coils": {e.effect_name: e for e in effects}})  # type: ignore[attr-defined]
+
+
 def backend_with(
-    *effects: object, seed: int = 0, calibration: CoilCalibration | None = None
+    *effects: object, seed: int = 0, calibration: CoilCalibration | None = None, **options: object
 ) -> SimulatedCoilBackend:
-    scene = Scene(name="test", seed=seed, effects={"coils": {e.effect_name: e for e in effects}})  # type: ignore[attr-defined]
-    return SimulatedCoilBackend(scene=scene, calibration=calibration)
+    """A simulated backend with the outputs switched on at t = 0."""
+    b = SimulatedCoilBackend(
+        scene=scene_with(*effects, seed=seed), calibration=calibration, **options
+    )  # type: ignore[arg-type]
+    b.set_output(True, 0.0)
+    return b
 
 
 def test_ideal_backend_builds_nothing() -> None:
     b = make_backend("simulated")
-    assert isinstance(b, CoilBackend) and b.parts == ()
+    assert isinstance(b, CoilBackend) and b.parts == () and b.name == "simulated"
+    b.set_output(True, 10.0)
     b.command([1.0, -2.0, 3.0], 10.0)
     np.testing.assert_array_equal(b.measured_currents(10.0), [1.0, -2.0, 3.0])
-    assert b.status(10.0) == BackendStatus(None, None, None) and b.status(10.0).ok
+    assert b.status(10.0) == BackendStatus(None, None, None, True) and b.status(10.0).ok
     np.testing.assert_allclose(b.true_field(10.0), [2500.0, -5000.0, 7500.0])
 
 
@@ -222,3 +232,82 @@ def test_calibration_mismatch_changes_true_field() -> None:
     np.testing.assert_allclose(rot.true_field(0.0), [-10_000.0, 0.0, 0.0], atol=1e-9)
     with pytest.raises(SceneError, match="cross_coupling"):
         CalibrationMismatch(cross_coupling=((0.1, 0, 0), (0, 0, 0), (0, 0, 0)))
+
+
+def test_outputs_start_off_and_off_means_zero() -> None:
+    b = SimulatedCoilBackend(scene=scene_with(CoilResponse()))
+    b.command([5.0, 0.0, -5.0], 0.0)
+    assert b.status(0.5).output_on is False
+    np.testing.assert_array_equal(b.measured_currents(0.5), np.zeros(3))  # off: nothing flows
+    b.set_output(True, 0.5)
+    assert b.measured_currents(1.0)[0] == pytest.approx(5.0, rel=1e-6)  # the setpoint flows
+    b.set_output(False, 1.0)
+    assert abs(b.measured_currents(2.0)[0]) < 1e-12  # decays through L/R to 0
+    b.set_output(True, 2.0)
+    b.close()  # close switches off: nothing flows afterwards (the plant is stopped at 0)
+    assert b.closed and not b.output_on
+
+
+def test_supply_watchdog_switches_off_and_latches() -> None:
+    b = backend_with(watchdog_s=0.5)
+    b.command([3.0, 0.0, 0.0], 0.0)
+    b.command([3.0, 0.0, 0.0], 0.4)
+    assert b.measured_currents(0.8)[0] == 3.0 and b.status(0.8).ok
+    st = b.status(1.0)  # no command since 0.4 s: tripped at 0.9 s
+    assert st.fault is not None and "supply watchdog" in st.fault and st.output_on is False
+    np.testing.assert_array_equal(b.measured_currents(1.0), np.zeros(3))
+    b.set_output(True, 1.1)
+    b.command([3.0, 0.0, 0.0], 1.1)
+    assert not b.output_on and not np.any(b.measured_currents(1.2))  # latched until close
+    quiet = SimulatedCoilBackend(watchdog_s=0.5)  # outputs off: nothing to trip
+    assert quiet.status(10.0).ok
+
+
+@pytest.mark.parametrize(
+    ("bits", "full_scale_a", "worst"),
+    [(3, 30.0, "22.5"), (12, 24.0, "20.0039")],  # issue 8: both once passed
+)
+def test_dac_that_could_exceed_the_limit_is_refused(
+    bits: int, full_scale_a: float, worst: str
+) -> None:
+    scene = scene_with(DacQuantization(bits=bits, full_scale_a=full_scale_a))
+    with pytest.raises(BackendError, match=rf"dac_quantization: .*comes out as {worst}"):
+        SimulatedCoilBackend(scene=scene, current_limit_a=20.0)
+    SimulatedCoilBackend(scene=scene)  # without a limit to check against: built
+    ok = DacQuantization(bits=16, full_scale_a=20.0)
+    assert ok.max_output_a(20.0) <= 20.0
+    SimulatedCoilBackend(scene=scene_with(ok), current_limit_a=20.0)
+
+
+def test_dac_max_output_is_the_worst_case() -> None:
+    rng = np.random.default_rng(3)
+    for bits, fs in ((3, 30.0), (12, 24.0), (16, 20.0), (8, 25.5)):
+        q = DacQuantization(bits=bits, full_scale_a=fs)
+        c = np.concatenate([rng.uniform(-20.0, 20.0, 20_000), [-20.0, 20.0]])
+        worst = float(np.max(np.abs(quantize_currents(c, bits=bits, full_scale_a=fs))))
+        assert q.max_output_a(20.0) == pytest.approx(worst, abs=1e-12)
+
+
+def test_noise_that_would_trip_the_monitor_is_refused() -> None:
+    noisy = scene_with(CurrentNoise(sigma_a=0.05))
+    with pytest.raises(BackendError, match=r"current_noise: sigma_a=0.05 A: 6 sigma"):
+        SimulatedCoilBackend(scene=noisy, current_limit_a=20.0, overcurrent_margin_a=0.2)
+    SimulatedCoilBackend(scene=noisy, current_limit_a=20.0, overcurrent_margin_a=0.5)
+    for name in ("ideal", "noisy_coils", "realistic"):  # the shipped scenes pass
+        SimulatedCoilBackend(
+            scene=load_scene(name), current_limit_a=20.0, overcurrent_margin_a=0.2
+        )
+
+
+@pytest.mark.parametrize(
+    ("effect", "param"),
+    [
+        (lambda: CoilResponse(resistance_ohm=1e-320), "resistance_ohm"),
+        (lambda: CoilResponse(inductance_h=0.0), "inductance_h"),
+        (lambda: Thermal(heat_capacity_j_per_k=1e-300), "heat_capacity_j_per_k"),
+        (lambda: DacQuantization(full_scale_a=1e-320), "full_scale_a"),
+    ],
+)
+def test_subnormal_or_zero_physical_values_are_refused(effect, param: str) -> None:
+    with pytest.raises(SceneError, match=param):
+        effect()

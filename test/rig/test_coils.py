@@ -176,17 +176,29 @@ def test_shipped_rig_config_loads() -> None:
     ("text", "match"),
     [
         ("current_limt_a: 20\n", "unknown key 'current_limt_a'; known keys: coil_constant_matrix"),
-        ("current_limit_a: -1\n", r"current_limit_a must be in \(0, 10000\] A, got -1"),
+        ("current_limit_a: -1\n", r"current_limit_a must be in \[0.01, 10000\] A, got -1"),
         ("ramp_tau_s: .nan\n", "ramp_tau_s must be a finite number"),
         ("working_field_a_per_m: 60000\n", "working_field_a_per_m must be in"),
         ("coil_constant_matrix: [[1000, 0, 0], [0, 1000, 0], [0, 0, 1000]]\n", "needs up to 30 A"),
         ("coil_constant_matrix: [[1, 0], [0, 1]]\n", "3x3"),
         ("current_limit_a: [20\n", "YAML syntax error at line"),
+        ("current_limit_a: 1.0e-320\n", r"current_limit_a must be in \[0.01, 10000\] A"),
+        (
+            "coil_constant_matrix: [[1.0e-300, 0, 0], [0, 1.0e-300, 0], [0, 0, 1.0e-300]]\n",
+            r"coil constants \(singular values\) in \[1, 1e\+07\]",
+        ),
+        ("safe_ramp_s: 0.5\n", r"safe_ramp_s must be in \[0.001, 0.2\] s, got 0.5"),
+        ("safe_ramp_s: 0\n", r"safe_ramp_s must be in \[0.001, 0.2\] s"),
+        ("overcurrent_margin_a: 5.0\n", r"overcurrent_margin_a must be in \[0.001, 2\] A"),
+        ("command_timeout_s: .inf\n", None),  # documented as valid: the watchdog off
     ],
 )
-def test_rig_config_errors(tmp_path, text: str, match: str) -> None:
+def test_rig_config_errors(tmp_path, text: str, match: str | None) -> None:
     path = tmp_path / "rig.yaml"
     path.write_text(text)
+    if match is None:
+        load_rig_config(path)
+        return
     with pytest.raises(RigConfigError, match=match) as info:
         load_rig_config(path)
     assert str(path) in str(info.value)

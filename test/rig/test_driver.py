@@ -64,22 +64,124 @@ def test_ramp_matches_exponential() -> None:
     assert s.commanded_a[0] == pytest.approx(-12.0, rel=1e-2)  # 6 tau
 
 
-def test_watchdog_ramps_to_zero_until_next_request() -> None:
-    tau, timeout = 0.02, 0.5
-    d = driver(ramp_tau_s=tau, command_timeout_s=timeout)
+def test_watchdog_takes_the_safe_ramp_to_exactly_zero() -> None:
+    tau, timeout, safe = 0.02, 0.5, 0.1
+    d = driver(ramp_tau_s=tau, command_timeout_s=timeout, safe_ramp_s=safe)
     d.enable()
     d.request_field(30_000.0, 0.0, 0.0)
     s = run(d, 0.0, 0.5)
     assert not s.watchdog_tripped and s.commanded_a[1] == pytest.approx(12.0)
     held = s.commanded_a[1]
     s = d.step(0.5 + DT)
-    assert s.watchdog_tripped and np.all(s.target_a == 0.0)
-    s = run(d, 0.5 + 2 * DT, 0.7)
-    assert s.watchdog_tripped
-    assert s.commanded_a[1] == pytest.approx(held * math.exp(-(s.t - 0.5) / tau), rel=1e-6)
+    assert s.watchdog_tripped and np.all(s.target_a == 0.0) and s.stopping
+    t0 = s.t  # the ramp starts at the first step after the timeout
+    s = run(d, t0 + DT, t0 + 0.05)
+    assert s.commanded_a[1] == pytest.approx(held * (1.0 - (s.t - t0) / safe), rel=1e-9)
+    s = run(d, s.t + DT, t0 + safe)
+    assert np.all(s.commanded_a == 0.0) and s.watchdog_tripped  # exactly 0 A at safe_ramp_s
+    assert s.output_on and s.state is DriverMode.ENABLED  # on at 0 A until the next request
     d.request_field(30_000.0, 0.0, s.t)
     s = d.step(s.t + DT)
     assert not s.watchdog_tripped and s.target_a[1] == pytest.approx(12.0)
+
+
+@pytest.mark.parametrize("tau", [0.0, 0.05, 60.0])
+def test_safe_ramp_does_not_depend_on_ramp_tau(tau: float) -> None:
+    """Issue 8: with ramp_tau_s at 60 s the watchdog took 277 s to reach 1 %."""
+    d = driver(ramp_tau_s=tau, command_timeout_s=0.2, safe_ramp_s=0.2)
+    d.enable()
+    d.request_field(30_000.0, 0.4, 0.0)
+    d._commanded = d._requested.copy()  # as if the slow ramp had got there
+    s = d.step(0.0)
+    s = run(d, DT, 0.2 + 0.2 + 2 * DT)  # timeout, then at most the safe ramp
+    assert s.watchdog_tripped and np.all(s.commanded_a == 0.0)
+
+
+def test_disable_takes_the_safe_ramp_then_switches_off() -> None:
+    d = driver(ramp_tau_s=0.1, safe_ramp_s=0.05)
+    d.enable()
+    run(d, 0.0, 0.2, request=(30_000.0, 0.3))
+    assert d.backend.output_on
+    start = d.commanded_a
+    assert d.disable().ok and d.state is DriverMode.DISABLED
+    s = d.step(0.2 + 0.025)
+    np.testing.assert_allclose(s.commanded_a, 0.5 * start, rtol=1e-9)  # halfway down the line
+    assert s.output_on and s.stopping
+    s = d.step(0.2 + 0.05)
+    assert np.all(s.commanded_a == 0.0) and not s.output_on and not d.backend.output_on
+    d.request_field(30_000.0, 0.3, 0.3)  # accepted but not driven while disabled
+    assert np.all(d.step(0.3).commanded_a == 0.0)
+
+
+def test_no_current_flows_before_enable() -> None:
+    d = driver(ramp_tau_s=0.0)
+    d.request_field(40_000.0, 1.0, 0.0)
+    for k in range(50):
+        s = d.step(k * DT)
+        assert np.all(s.commanded_a == 0.0) and np.all(s.measured_a == 0.0)
+        assert not s.output_on and s.state is DriverMode.DISABLED
+    assert not d.backend.output_on
+
+
+def test_safe_stop_ends_at_zero_with_outputs_off() -> None:
+    d = driver(ramp_tau_s=0.0, safe_ramp_s=0.1)
+    d.enable()
+    d.request_field(30_000.0, 1.0, 0.0)
+    d.step(0.0)
+    clock = {"t": 0.0}
+    seen = []
+
+    def sleep(dt: float) -> None:
+        clock["t"] += dt
+
+    final = d.safe_stop(lambda: clock["t"], sleep=sleep, period_s=0.01, on_state=seen.append)
+    assert final.at_zero and not final.output_on and final.state is DriverMode.DISABLED
+    assert seen[-1] is final and any(0.0 < np.max(np.abs(x.commanded_a)) for x in seen)
+    assert clock["t"] == pytest.approx(0.1, abs=0.011)  # the safe ramp, not ramp_tau_s
+    mags = [float(np.max(np.abs(x.commanded_a))) for x in seen]
+    assert all(a >= b for a, b in zip(mags, mags[1:], strict=False))  # monotone down
+    frozen = driver(safe_ramp_s=0.1)  # a clock that never moves: 0 A after the deadline
+    frozen.enable()
+    frozen.request_field(30_000.0, 1.0, 0.0)
+    frozen.step(0.0)
+    calls = {"n": 0}
+
+    def stuck() -> float:
+        calls["n"] += 1
+        return 0.0 if calls["n"] < 3 else 1.0
+
+    assert frozen.safe_stop(stuck, sleep=lambda dt: None).at_zero
+    assert driver().safe_stop(lambda: 0.0, sleep=lambda dt: None).at_zero  # nothing on
+
+
+def test_overcurrent_on_measured_latches() -> None:
+    class Hot(SimulatedCoilBackend):
+        extra = 0.0
+
+        def measured_currents(self, t: float) -> np.ndarray:
+            return super().measured_currents(t) + np.array([0.0, self.extra, 0.0])
+
+    cfg = RigConfig()
+    backend = Hot(calibration=cfg.calibration)
+    d = CoilDriver(backend, config=cfg)
+    d.enable()
+    d.request_field(50_000.0, 0.0, 0.0)  # 20 A in coil y
+    cfg_tau = dataclasses.replace(cfg, ramp_tau_s=0.0)
+    d.config = cfg_tau
+    backend.extra = 0.19  # sensor noise within the 0.2 A margin: fine
+    s = d.step(0.0)
+    assert s.state is DriverMode.ENABLED and s.measured_a[1] == pytest.approx(20.19)
+    backend.extra = 0.25  # 20.25 A measured: trips
+    s = d.step(0.001)
+    assert s.state is DriverMode.ESTOP and "over-current: coil y measured 20.25 A" in s.fault
+    assert "limit 20 A + margin 0.2 A" in s.fault
+    assert np.all(s.commanded_a == 0.0) and not s.output_on
+    backend.extra = 0.0
+    assert not d.enable().ok  # latched
+    assert d.reset().ok and d.enable().ok
+    backend.extra = math.nan
+    s = d.step(0.002)
+    assert s.state is DriverMode.ESTOP and "not finite" in s.fault
 
 
 def test_estop_latches_and_zeroes_until_reset() -> None:
@@ -101,15 +203,6 @@ def test_estop_latches_and_zeroes_until_reset() -> None:
     assert np.all(d.step(0.03).requested_a == 0.0)  # reset dropped the old request
     d.request_field(40_000.0, 1.0, 0.04)
     assert np.any(d.step(0.04).commanded_a != 0.0)
-
-
-def test_disable_zeroes_at_once() -> None:
-    d = driver(ramp_tau_s=0.1)
-    d.enable()
-    run(d, 0.0, 0.2, request=(30_000.0, 0.3))
-    assert d.disable().ok
-    np.testing.assert_array_equal(d.backend.measured_currents(0.2), np.zeros(3))
-    assert np.all(d.step(0.2 + DT).commanded_a == 0.0)
 
 
 def test_saturation_scales_and_keeps_direction() -> None:

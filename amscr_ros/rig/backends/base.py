@@ -7,12 +7,20 @@ the same way the driver does).
 
 The contract every backend keeps (the driver relies on it):
 
-- construction opens the hardware at 0 A;
-- :meth:`CoilBackend.command` raises only for programming errors (a wrong shape, a
-  closed backend); a hardware problem is reported in :attr:`BackendStatus.fault`;
-- :meth:`CoilBackend.close` is safe to call twice.
+- construction opens the hardware with every output off and 0 A set, and refuses
+  settings that could let more than the driver's limit flow (``current_limit_a``);
+- only :meth:`CoilBackend.set_output` switches the outputs on; the driver does it on
+  ``enable()`` and switches them off after the safe ramp, on an e-stop and on any trip;
+- :meth:`CoilBackend.command` and :meth:`CoilBackend.set_output` raise only for
+  programming errors (a wrong shape, a closed backend). A hardware problem (an
+  instrument error, a time-out, a lost connection, the supply's own watchdog) is never
+  raised: the backend switches every output it can reach off, latches the problem and
+  reports it in :attr:`BackendStatus.fault` until it is closed and opened again (the
+  driver then latches its e-stop);
+- :meth:`CoilBackend.close` leaves every output off at 0 A and is safe to call twice.
 
-The driver limits what it commands before a backend sees it.
+The driver limits what it commands before a backend sees it. To add a backend, see
+docs/hardware.md.
 """
 
 from __future__ import annotations
@@ -41,11 +49,14 @@ class BackendStatus:
     fault : str or None
         A hardware fault in one line (a thermal trip, an instrument error, a time-out, a
         lost connection, the supply's watchdog), None if healthy.
+    output_on : bool or None
+        Whether the outputs are switched on (None: this backend cannot tell).
     """
 
     temperature_c: float | None = None
     power_w: float | None = None
     fault: str | None = None
+    output_on: bool | None = None
 
     @property
     def ok(self) -> bool:
@@ -57,8 +68,14 @@ class BackendStatus:
 class CoilBackend(Protocol):
     """What the coil driver needs from the hardware (or its simulation)."""
 
+    name: str
+    """Registry name of the implementation (``"simulated"``, ``"scpi"``)."""
+
     def command(self, currents_a: ArrayLike, t: float) -> None:
         """Command coil currents (A, shape (3,)) at time ``t`` (s, monotonic)."""
+
+    def set_output(self, on: bool, t: float) -> None:
+        """Switch every output on or off at time ``t`` (off: 0 A flows)."""
 
     def measured_currents(self, t: float) -> FloatArray:
         """Measured coil currents at time ``t`` (A, shape (3,))."""

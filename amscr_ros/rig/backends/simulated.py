@@ -24,12 +24,12 @@ from numpy.typing import ArrayLike, NDArray
 from amscr_ros.rig.backends.base import BackendStatus
 from amscr_ros.rig.coil_effects import IdealCoilPlant
 from amscr_ros.rig.coils import CoilCalibration
-from amscr_ros.rig.errors import BackendError, validate_array
+from amscr_ros.rig.errors import BackendError, validate_array, validate_scalar
 from amscr_ros.rig.scene import Scene
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["BackendBuilder", "SimulatedCoilBackend"]
+__all__ = ["BackendBuilder", "SimulatedCoilBackend", "check_scene_limits"]
 
 
 class _DirectTransport:
@@ -94,6 +94,9 @@ class BackendBuilder:
 class SimulatedCoilBackend:
     """Simulated amplifiers and coils, ideal unless the scene names coils effects.
 
+    The outputs start off (0 A flows whatever is commanded) until :meth:`set_output`
+    switches them on, as on a real supply.
+
     Parameters
     ----------
     scene : Scene, optional
@@ -102,6 +105,17 @@ class SimulatedCoilBackend:
     calibration : CoilCalibration, optional
         Model K (the one the driver inverts); the true K is this one unless the scene
         has ``calibration_mismatch``. Default :class:`CoilCalibration`.
+    current_limit_a : float, optional
+        The driver's per-coil limit, A. Given, the scene is refused
+        (:class:`BackendError`) if an effect could make more than this flow for a
+        command within it (a DAC whose rounding goes above it).
+    overcurrent_margin_a : float, optional
+        The driver's over-current margin, A. Given (with ``current_limit_a``), the scene
+        is refused if the current sensors' noise would trip it (6 sigma above it).
+    watchdog_s : float, optional
+        The supply-side watchdog of programmable supplies: with the outputs on and no
+        :meth:`command` for this long (s, > 0), the outputs switch off and the backend
+        reports a fault until it is closed. None: no watchdog.
 
     Attributes
     ----------
@@ -111,11 +125,50 @@ class SimulatedCoilBackend:
         The rig's true K, (A/m)/A.
     """
 
+    name = "simulated"
+
     def __init__(
-        self, *, scene: Scene | None = None, calibration: CoilCalibration | None = None
+        self,
+        *,
+        scene: Scene | None = None,
+        calibration: CoilCalibration | None = None,
+        current_limit_a: float | None = None,
+        overcurrent_margin_a: float | None = None,
+        watchdog_s: float | None = None,
     ) -> None:
         self.scene = scene if scene is not None else Scene.ideal()
+        if not isinstance(self.scene, Scene):
+            raise BackendError(f"scene must be a Scene, got {type(self.scene).__name__}")
         self.calibration = calibration if calibration is not None else CoilCalibration()
+        if current_limit_a is not None:
+            check_scene_limits(
+                self.scene,
+                validate_scalar(
+                    "current_limit_a",
+                    current_limit_a,
+                    low=0.0,
+                    low_open=True,
+                    unit="A",
+                    error=BackendError,
+                ),
+                None
+                if overcurrent_margin_a is None
+                else validate_scalar(
+                    "overcurrent_margin_a",
+                    overcurrent_margin_a,
+                    low=0.0,
+                    low_open=True,
+                    unit="A",
+                    error=BackendError,
+                ),
+            )
+        self.watchdog_s = (
+            None
+            if watchdog_s is None
+            else validate_scalar(
+                "watchdog_s", watchdog_s, low=1e-3, high=60.0, unit="s", error=BackendError
+            )
+        )
         builder = BackendBuilder(calibration=self.calibration, scene=self.scene)
         for effect in self.scene.effects_in("coils").values():
             install = getattr(effect, "install_on_backend", None)
@@ -137,6 +190,10 @@ class SimulatedCoilBackend:
         )
         self._t: float | None = None
         self._closed = False
+        self._output_on = False
+        self._setpoint = np.zeros(3)
+        self._last_command_t: float | None = None
+        self._fault: str | None = None
 
     # -- time -----------------------------------------------------------------------
     def _advance(self, t: float, what: str) -> None:
@@ -153,14 +210,31 @@ class SimulatedCoilBackend:
         # last time, so that a zero command always goes through.
         if self._t is None or t > self._t:
             self._t = float(t)
+        self._check_watchdog()
         self._transport.release(self._t)
         self._plant.advance_to(self._t)
+
+    def _check_watchdog(self) -> None:
+        if (
+            self.watchdog_s is None
+            or not self._output_on
+            or self._last_command_t is None
+            or self._t is None
+            or self._t - self._last_command_t <= self.watchdog_s
+        ):
+            return
+        # the supply switched its outputs off when the watchdog expired
+        t_trip = self._last_command_t + self.watchdog_s
+        self._fault = f"supply watchdog: no command for {self.watchdog_s:g} s; outputs off"
+        self._output_on = False
+        self._transport.submit(np.zeros(3), t_trip)
 
     # -- interface ------------------------------------------------------------------
     def command(self, currents_a: ArrayLike, t: float) -> None:
         """Command coil currents (A, shape (3,), finite) at time ``t`` (s).
 
         The backend does not limit currents (the driver does); it rejects non-finite ones.
+        With the outputs off the setpoint is kept and 0 A flows.
         """
         currents = validate_array("commanded coil currents (A)", currents_a, error=BackendError)
         if currents.shape != (3,):
@@ -170,7 +244,22 @@ class SimulatedCoilBackend:
         self._advance(t, "command")
         for apply in self._filters:
             currents = apply(currents)
-        self._transport.submit(currents.copy(), self._t)  # type: ignore[arg-type]
+        self._setpoint = currents.copy()
+        self._last_command_t = self._t
+        self._transport.submit(self._output(), self._t)  # type: ignore[arg-type]
+
+    def set_output(self, on: bool, t: float) -> None:
+        """Switch the outputs on (the setpoint flows) or off (0 A) at ``t`` (s).
+
+        After a fault (the supply's watchdog) the outputs stay off until :meth:`close`.
+        """
+        self._advance(t, "set_output")
+        self._output_on = bool(on) and self._fault is None
+        self._last_command_t = self._t
+        self._transport.submit(self._output(), self._t)  # type: ignore[arg-type]
+
+    def _output(self) -> FloatArray:
+        return self._setpoint.copy() if self._output_on else np.zeros(3)
 
     def actual_currents(self, t: float) -> FloatArray:
         """Currents really flowing at ``t`` (A, shape (3,)), before the sensors' noise."""
@@ -193,15 +282,25 @@ class SimulatedCoilBackend:
         return self.k_true @ self.actual_currents(t)
 
     def status(self, t: float) -> BackendStatus:
-        """Temperature, power and fault at ``t`` (None where the scene models none)."""
+        """Temperature, power, outputs and fault at ``t`` (None where the scene models none)."""
         self._advance(t, "status")
-        info: dict[str, object] = {"fault": None}
+        info: dict[str, object] = {"fault": self._fault, "output_on": self._output_on}
         for report in self._reporters:
             report(info)
         return BackendStatus(**info)  # type: ignore[arg-type]
 
+    def describe(self) -> str:
+        """``simulated (scene NAME)``."""
+        return f"simulated (scene {self.scene.name})"
+
     def close(self) -> None:
-        """Stop the simulation; later calls raise :class:`BackendError`. Safe to call twice."""
+        """Outputs off, stop the simulation; later calls raise :class:`BackendError`.
+
+        Safe to call twice.
+        """
+        if not self._closed and self._t is not None:
+            self._output_on = False
+            self._transport.submit(np.zeros(3), self._t)
         self._closed = True
 
     @property
@@ -209,5 +308,29 @@ class SimulatedCoilBackend:
         """True after :meth:`close`."""
         return self._closed
 
+    @property
+    def output_on(self) -> bool:
+        """The outputs are switched on."""
+        return self._output_on
+
     def __repr__(self) -> str:
         return f"SimulatedCoilBackend(scene={self.scene.name!r}, parts={self.parts!r})"
+
+
+def check_scene_limits(scene: Scene, current_limit_a: float, margin_a: float | None) -> None:
+    """Refuse a scene whose coils effects could exceed the driver's limits.
+
+    Every ``coils`` effect with a ``check_current_limit(limit_a, margin_a)`` method is
+    asked; it returns None or a one-line reason.
+
+    Raises
+    ------
+    BackendError
+        Naming the scene, the effect and what would happen.
+    """
+    where = str(scene.source) if scene.source is not None else f"scene {scene.name}"
+    for name, effect in scene.effects_in("coils").items():
+        check = getattr(effect, "check_current_limit", None)
+        why = None if check is None else check(current_limit_a, margin_a)
+        if why:
+            raise BackendError(f"{where}: effects.coils.{name}: {why}")
