@@ -114,7 +114,12 @@ class RigSimNode(Node):
         rig = load_rig_config(values["rig_config"] or None)
         self.camera = common.camera_from(values)
 
-        coils = SimulatedCoilBackend(scene=self.scene, calibration=rig.calibration)
+        coils = SimulatedCoilBackend(
+            scene=self.scene,
+            calibration=rig.calibration,
+            current_limit_a=rig.current_limit_a,
+            overcurrent_margin_a=rig.overcurrent_margin_a,
+        )
         self.k_true = np.array(coils.k_true, dtype=np.float64)
         coils.close()
         self.plant = RobotPlant(robot, scene=self.scene)
