@@ -24,6 +24,7 @@ REQUIREMENTS := $(sort $(wildcard requirements/*.txt))
 SETUP_HASH := $(shell cat $(REQUIREMENTS) tools/setup_env.sh tools/venv_env.py | sha256sum | cut -c1-16)
 STAMP := $(VENV)/.amscr-setup-$(SETUP_HASH)
 SETUP_INPUTS := $(REQUIREMENTS) tools/setup_env.sh tools/venv_env.py setup.py setup.cfg \
+	$(wildcard amscr_ros/model/*.c) \
 	package.xml $(wildcard msg_defs/amscr_msgs/*.txt msg_defs/amscr_msgs/*.xml \
 	msg_defs/amscr_msgs/msg/*.msg)
 

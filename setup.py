@@ -5,10 +5,59 @@ from __future__ import annotations
 from glob import glob
 from pathlib import Path
 
-from setuptools import find_packages, setup
+from setuptools import Extension, find_packages, setup
+from setuptools.command.build_ext import build_ext
 
 PACKAGE = "amscr_ros"
 NODES = ("coil_driver", "rig_sim", "tracker", "predictor", "recorder", "sweep")
+
+
+KERNELS = Extension(
+    f"{PACKAGE}.model._ckernels",
+    sources=[f"{PACKAGE}/model/_kernels.c"],
+    extra_compile_args=["-O3", "-std=c11", "-fno-math-errno"],
+    optional=True,  # without a compiler the package runs on its numpy path
+)
+"""The physics core's compiled kernels (amscr_ros/model/accel.py says how they are used)."""
+
+
+class BuildKernels(build_ext):
+    """build_ext that adds OpenMP when the compiler has it (else one thread, with a note)."""
+
+    def build_extensions(self) -> None:
+        omp = self._compiles_with(["-fopenmp"])
+        for ext in self.extensions:
+            if omp:
+                ext.extra_compile_args = [*ext.extra_compile_args, "-fopenmp"]
+                ext.extra_link_args = [*ext.extra_link_args, "-fopenmp"]
+            else:
+                ext.define_macros = [*ext.define_macros, ("AMSCR_NO_OPENMP", "1")]
+        if not omp:
+            print(
+                "note: the compiler has no OpenMP (-fopenmp); the compiled kernels of "
+                f"{PACKAGE}.model run on one thread"
+            )
+        super().build_extensions()
+
+    def _compiles_with(self, flags: list[str]) -> bool:
+        """Whether a small OpenMP program compiles and links with ``flags``."""
+        import os
+        import tempfile
+
+        from setuptools.errors import CompileError, LinkError
+
+        with tempfile.TemporaryDirectory() as tmp:
+            src = os.path.join(tmp, "omp_probe.c")
+            with open(src, "w") as f:
+                f.write("#include <omp.h>\nint main(void) { return omp_get_num_procs() < 1; }\n")
+            try:
+                objs = self.compiler.compile([src], output_dir=tmp, extra_postargs=flags)
+                self.compiler.link_executable(
+                    objs, "omp_probe", output_dir=tmp, extra_postargs=flags
+                )
+            except (CompileError, LinkError):
+                return False
+        return True
 
 
 def _data_files() -> list[tuple[str, list[str]]]:
@@ -29,8 +78,10 @@ setup(
     packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
     package_data={PACKAGE: ["py.typed"]},
     data_files=_data_files(),
+    ext_modules=[KERNELS],
+    cmdclass={"build_ext": BuildKernels},
     install_requires=["setuptools"],
-    zip_safe=True,
+    zip_safe=False,
     maintainer="amscr_ros maintainers",
     maintainer_email="maintainers@amscr-ros.org",
     description="Energy-model engine and ROS 2 nodes for magnetic soft continuum robots",

@@ -6,6 +6,7 @@ angle from +y, counter-clockwise positive; H = |H| (-sin phi, cos phi, 0); SI un
 
 from __future__ import annotations
 
+from amscr_ros.model import accel
 from amscr_ros.model.continuation import BranchEvent, ContinuationOptions, advance, follow
 from amscr_ros.model.design import (
     Calibration,
@@ -53,6 +54,7 @@ __all__ = [
     "TipScan",
     "Workspace",
     "WorkspaceBatch",
+    "accel",
     "advance",
     "calibrate",
     "compare_patterns",

@@ -18,12 +18,14 @@ Speed: one batched Newton solve per tip-angle row over all phi at once.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from amscr_ros.model import energy as E
+from amscr_ros.model.accel import compiled, default_threads, resolve_engine
 from amscr_ros.model.errors import ModelInputError, validate_finite
 from amscr_ros.model.linalg import factor_and_solve
 from amscr_ros.model.robot import Robot
@@ -100,21 +102,61 @@ def grid_deg(low: float, high: float, step: float, name: str) -> Array:
 
 
 def energy_map(
-    robot: Robot, phi_rad: ArrayLike, tip_rad: ArrayLike, *, progress: object = None
+    robot: Robot,
+    phi_rad: ArrayLike,
+    tip_rad: ArrayLike,
+    *,
+    progress: Callable[[int], object] | None = None,
+    engine: str | None = None,
 ) -> EnergyMap:
     """Reduced energy map of ``robot`` on the grid phi_rad x tip_rad (see module docstring).
 
     Parameters
     ----------
+    robot : Robot
+    phi_rad : (P,) array
+        Field directions (rad), strictly increasing, at least 3.
+    tip_rad : (T,) array
+        Tip angles (rad), strictly increasing, at least 3.
     progress : callable, optional
         Called with the number of tip rows finished (for progress bars).
+    engine : str, optional
+        ``"c"``, ``"numpy"`` or None (the default engine, see :mod:`amscr_ros.model.accel`);
+        both give the same map.
     """
     phis = _validate_grid("map phi (rad)", phi_rad)
     tips = _validate_grid("map tip angle (rad)", tip_rad)
+    kernel = MAP_KERNELS[resolve_engine(engine)]
     n = robot.n
-    npsi, ntip = phis.size, tips.size
-    alpha = phis[:, None] - robot.psi[None, :]
     mu = robot.lam * robot.weights / n**2
+    total, elastic, magnetic, stable = kernel(phis, tips, robot.psi, mu, progress)
+    return EnergyMap(
+        phis, tips, total, elastic, magnetic, stable, robot.params.energy_scale_j(n), robot
+    )
+
+
+MapKernel = Callable[
+    [Array, Array, Array, Array, "Callable[[int], object] | None"],
+    tuple[Array, Array, Array, NDArray[np.bool_]],
+]
+
+
+def _map_numpy(
+    phis: Array,
+    tips: Array,
+    psi: Array,
+    mu: Array,
+    progress: Callable[[int], object] | None = None,
+) -> tuple[Array, Array, Array, NDArray[np.bool_]]:
+    """The map's arrays (total, elastic, magnetic, inner_stable), each (T, P): numpy path.
+
+    One batched Newton solve per tip row over all columns at once, rows warm-started by
+    the exact tangent d theta / d theta_n (a first-order predictor); columns Newton does
+    not settle go to the safe minimizer.
+    """
+    n = psi.size
+    npsi, ntip = phis.size, tips.size
+    alpha = phis[:, None] - psi[None, :]
     total = np.empty((ntip, npsi))
     elastic = np.empty((ntip, npsi))
     magnetic = np.empty((ntip, npsi))
@@ -126,21 +168,11 @@ def energy_map(
     def solve_row(j: int, theta: Array) -> tuple[Array, Array]:
         nonlocal done_rows
         theta[:, -1] = tips[j]
-        th, ok, el, mg, tangent = _newton_row(theta, alpha, mu)
-        stable[j] = ok
-        if not np.all(ok):
-            # the few columns Newton did not settle go to the safe minimizer
-            bad = np.flatnonzero(~ok)
-            res = minimize(theta[bad], alpha[bad], mu, n_free=n - 1)
-            th[bad] = res.theta
-            stable[j, bad] = res.stable
-            el[bad] = E.elastic_energy(th[bad])
-            mg[bad] = E.magnetic_energy(th[bad], alpha[bad], mu)
-            tangent[bad] = _tip_tangent(th[bad], alpha[bad], mu)
+        th, stable[j], el, mg, tangent = _solve_points(theta, alpha, mu)
         elastic[j], magnetic[j], total[j] = el, mg, el + mg
         done_rows += 1
         if progress is not None:
-            progress(done_rows)  # type: ignore[operator]
+            progress(done_rows)
         return th, tangent
 
     first = np.tile(ramp * tips[start], (npsi, 1))
@@ -152,13 +184,158 @@ def energy_map(
             th = th + (tips[j] - tips[j - direction]) * tangent
             th, tangent = solve_row(j, th)
             j += direction
-    return EnergyMap(
-        phis, tips, total, elastic, magnetic, stable, robot.params.energy_scale_j(n), robot
-    )
+    return total, elastic, magnetic, stable
+
+
+PERIOD_TOL_RAD = 1e-12
+"""Columns whose field directions differ by whole turns to within this (rad) are one column:
+the energy depends on phi only through cos(phi - psi - theta)."""
+
+_C_ROWS_PER_CALL = 64
+"""Rows per call of the compiled kernel (progress granularity; sin/cos resync period)."""
+
+
+def periodic_columns(phis: Array) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Group field directions that are the same modulo 2 pi.
+
+    Returns the index of one representative per group (G,) and each column's group (P,).
+    """
+    two_pi = 2.0 * np.pi
+    r = np.mod(phis, two_pi)
+    r = np.where(r >= two_pi - PERIOD_TOL_RAD, r - two_pi, r)
+    order = np.argsort(r, kind="stable")
+    rs = r[order]
+    first = np.concatenate([[True], np.diff(rs) > PERIOD_TOL_RAD])
+    group = np.empty(phis.size, dtype=np.int64)
+    group[order] = np.cumsum(first) - 1
+    return order[first].astype(np.int64), group
+
+
+def _map_c(
+    phis: Array,
+    tips: Array,
+    psi: Array,
+    mu: Array,
+    progress: Callable[[int], object] | None = None,
+) -> tuple[Array, Array, Array, NDArray[np.bool_]]:
+    """The map's arrays (total, elastic, magnetic, inner_stable): compiled kernel.
+
+    The same continuation in the tip angle as :func:`_map_numpy`, column by column in
+    SIMD blocks of columns on every core, with a second-order predictor (the exact
+    tangent and its derivative, so that about one Newton step per point suffices), sin and
+    cos carried from row to row by exact rotations, and each field direction modulo one
+    turn computed once. Where a column's Newton does not settle (above the convexity
+    limit, where the inner minimum followed ends), the kernel stops that column and the
+    row is solved as :func:`_map_numpy` solves it (from its first-order prediction, the
+    safe minimizer where Newton fails); the column then goes on from there. So both paths
+    report the same inner minimum.
+    """
+    ck = compiled()
+    n = psi.size
+    if ck is None or n == 1:  # n = 1: nothing free, numpy is exact and instant
+        return _map_numpy(phis, tips, psi, mu, progress)
+    npsi, ntip = phis.size, tips.size
+    reps, group = periodic_columns(phis)
+    ncols = reps.size
+    col_idx = np.argsort(group, kind="stable").astype(np.int64)
+    col_ptr = np.zeros(ncols + 1, dtype=np.int64)
+    np.cumsum(np.bincount(group, minlength=ncols), out=col_ptr[1:])
+    alpha = np.ascontiguousarray(phis[reps][:, None] - psi[None, :])
+    mu_c = np.ascontiguousarray(mu, dtype=np.float64)
+    total = np.empty((ntip, npsi))
+    elastic = np.empty((ntip, npsi))
+    magnetic = np.empty((ntip, npsi))
+    stable = np.zeros((ntip, npsi), dtype=bool)
+    start = int(np.argmin(np.abs(tips)))
+    theta = np.tile(np.arange(1, n + 1) / n * tips[start], (ncols, 1))
+    dth = np.zeros_like(theta)
+    d2th = np.zeros_like(theta)
+    pos = np.zeros(ncols, dtype=np.int64)
+    threads = default_threads()
+    done_rows = 0
+
+    def settle(part: NDArray[np.int64]) -> None:
+        """Columns the kernel stopped: their row as the numpy path solves it, then on."""
+        cols = np.flatnonzero(pos < part.size)
+        r = pos[cols]
+        tip = tips[part[r]]
+        pred = theta[cols] + (tip - theta[cols, -1])[:, None] * dth[cols]
+        pred[:, -1] = tip
+        th, ok, el, mg, tangent = _solve_points(pred, alpha[cols], mu)
+        for j, c in enumerate(cols):
+            out = col_idx[col_ptr[c] : col_ptr[c + 1]]
+            row = part[r[j]]
+            total[row, out] = el[j] + mg[j]
+            elastic[row, out] = el[j]
+            magnetic[row, out] = mg[j]
+            stable[row, out] = ok[j]
+        theta[cols] = th
+        dth[cols] = tangent
+        d2th[cols] = _tip_curvature(th, alpha[cols], mu, tangent)
+        pos[cols] += 1
+
+    def march(rows: NDArray[np.int64]) -> None:
+        nonlocal done_rows
+        for k in range(0, rows.size, _C_ROWS_PER_CALL):
+            part = np.ascontiguousarray(rows[k : k + _C_ROWS_PER_CALL], dtype=np.int64)
+            pos[...] = 0
+            while True:
+                early = ck.map_rows(
+                    theta, dth, d2th, alpha, mu_c, np.ascontiguousarray(tips[part]), part,
+                    total, elastic, magnetic, stable, col_ptr, col_idx, pos,
+                    _MAP_XTOL, _MAP_MAX_STEP, _MAP_MAX_ITER, _C_ROWS_PER_CALL, threads,
+                )  # fmt: skip
+                if not early:
+                    break
+                settle(part)
+            done_rows += part.size
+            if progress is not None:
+                progress(done_rows)
+
+    march(np.array([start], dtype=np.int64))
+    saved = theta.copy(), dth.copy(), d2th.copy()
+    march(np.arange(start + 1, ntip, dtype=np.int64))
+    theta[...], dth[...], d2th[...] = saved
+    march(np.arange(start - 1, -1, -1, dtype=np.int64))
+    return total, elastic, magnetic, stable
+
+
+MAP_KERNELS: dict[str, MapKernel] = {"numpy": _map_numpy, "c": _map_c}
+"""The map's kernels by engine name (same arguments, same results)."""
+
+_MAP_XTOL = 1e-10
+_MAP_MAX_STEP = 0.5
+_MAP_MAX_ITER = 6
+
+
+def _solve_points(
+    theta: Array, alpha: Array, mu: Array
+) -> tuple[Array, NDArray[np.bool_], Array, Array, Array]:
+    """Map points from predicted states (P, n), the tip held: the numpy path's rule.
+
+    Newton (:func:`_newton_row`); the points it does not settle go to the safe minimizer.
+    Returns states, inner stability (P,), elastic and magnetic energies (P,) and the tip
+    tangents (P, n).
+    """
+    th, ok, el, mg, tangent = _newton_row(theta, alpha, mu)
+    if not np.all(ok):
+        bad = np.flatnonzero(~ok)
+        res = minimize(theta[bad], alpha[bad], mu, n_free=theta.shape[1] - 1)
+        th[bad] = res.theta
+        ok[bad] = res.stable
+        el[bad] = E.elastic_energy(th[bad])
+        mg[bad] = E.magnetic_energy(th[bad], alpha[bad], mu)
+        tangent[bad] = _tip_tangent(th[bad], alpha[bad], mu)
+    return th, ok, el, mg, tangent
 
 
 def _newton_row(
-    theta: Array, alpha: Array, mu: Array, *, xtol: float = 1e-10, max_iter: int = 6
+    theta: Array,
+    alpha: Array,
+    mu: Array,
+    *,
+    xtol: float = _MAP_XTOL,
+    max_iter: int = _MAP_MAX_ITER,
 ) -> tuple[Array, NDArray[np.bool_], Array, Array, Array]:
     """Newton on the inner problem (tip held) for one row of the map.
 
@@ -189,6 +366,24 @@ def _newton_row(
         tan[i] = tan[i + 1] / d[i]
     tan[:k] = np.where(pd, tan[:k], 0.0)
     return np.ascontiguousarray(tt.T), cols.converged, el, mg, np.ascontiguousarray(tan.T)
+
+
+def _tip_curvature(theta: Array, alpha: Array, mu: Array, tangent: Array) -> Array:
+    """(P, n) d2 theta / d theta_n^2 of the inner minimizer (0 where H_ff is not PD).
+
+    Differentiating H_ff u = e_{n-1} along the tip angle: H_ff u' = -mu sin(c) u^2
+    (c = alpha - theta, free angles only); the tip's own entry is 0.
+    """
+    n = theta.shape[1]
+    out = np.zeros_like(theta)
+    if n == 1:
+        return out
+    k = n - 1
+    c = alpha[:, :k] - theta[:, :k]
+    hd = E.stiffness_diagonal(n)[:k] + mu[:k] * np.cos(c)
+    x, pd = factor_and_solve(hd, -mu[:k] * np.sin(c) * tangent[:, :k] ** 2)
+    out[:, :k] = np.where(pd[:, None], x, 0.0)
+    return out
 
 
 def _tip_tangent(theta: Array, alpha: Array, mu: Array) -> Array:

@@ -86,6 +86,12 @@ class Tolerances:
     """model.md: the plateau is where |theta_max-| is within 0.1 deg of the optimum."""
     parabola: float = 1e-12
     """refine_extreme on exact parabolas (round-off of three-point divided differences)."""
+    engines_energy: float = 1e-9
+    """Map energies of the compiled kernel vs the numpy path: both Newton to xtol 1e-10 (the
+    compiled one's energies at the final iterate, numpy's with the phase one step before);
+    measured 2e-10 above the convexity limit, 1e-11 below."""
+    small_sincos_ulp: float = 1.0
+    """fdlibm's sin/cos kernels on |x| <= pi/4: within one ulp of the correctly rounded value."""
     map_energy_abs: float = 1e-9
     """E* vs scipy.optimize.minimize (BFGS, gtol 1e-12).
 
