@@ -87,6 +87,7 @@ def test_layout_and_metadata(all_topics_bag: Path) -> None:
     assert meta["files"][0]["message_count"] == meta["message_count"]
     assert meta["compression_mode"] == ""
     assert meta["custom_data"] == {"experiment": "unit"}
+    assert meta["ros_distro"] == "jazzy"
     topics = {t["topic_metadata"]["name"]: t for t in meta["topics_with_message_count"]}
     assert set(topics) == set(T.TOPICS)
     for name, entry in topics.items():
@@ -164,7 +165,13 @@ def test_plain_mcap_reader(all_topics_bag: Path) -> None:
         schema, channel, message = messages[0]
         msg = M.deserialize(message.data, schema.name)
         assert msg.magnitude_a_per_m == 30e3 and message.log_time == T0
-        assert [m.name for m in reader.iter_metadata()] == ["rosbag2"]
+        # written at the start and at the end, as rosbag2 does; readers take the last
+        records = list(reader.iter_metadata())
+        assert [m.name for m in records] == ["rosbag2", "rosbag2"]
+        assert {m.metadata["ROS_DISTRO"] for m in records} == {"jazzy"}
+        final = yaml.safe_load(records[-1].metadata["serialized_metadata"])
+        assert final["message_count"] == FRAMES * len(T.DEFAULT_TOPICS)
+        assert final["custom_data"] == {"experiment": "unit"}
 
 
 def test_write_serialized_round_trip(tmp_path: Path) -> None:
