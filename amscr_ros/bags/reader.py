@@ -1,19 +1,27 @@
 """Read rosbag2 bags (a folder with ``metadata.yaml``, or a bare ``.mcap`` file) without ROS.
 
-:func:`open_bag` returns a :class:`Bag`: its topics with types and message counts, its
-time range, and :meth:`Bag.messages` to iterate ``(topic, t_ns, msg)`` in time order,
+:func:`open_bag` returns a :class:`Bag`: its topics with types, QoS and message counts,
+its time range, and :meth:`Bag.messages` to iterate ``(topic, t_ns, msg)`` in time order,
 optionally for some topics only. Messages are deserialized with the definitions embedded
 in the bag (so a bag stays readable after our ``.msg`` files change); a bag without
 embedded definitions falls back to :func:`amscr_ros.bags.types.get_typestore`.
 
-Reading is done by rosbags' rosbag2 ``Reader``, which needs a complete MCAP file (footer
-and summary). A damaged or truncated bag raises :class:`BagReadError` with one line naming
-the file and the problem. With ``allow_partial=True`` a file that rosbags cannot open is
-scanned from its start with the ``mcap`` package's ``StreamReader`` instead, and every
-record up to the first damaged one is used (in practice: the complete chunks of a
-recording that was killed before it could write its summary). Such a bag has
-``partial=True`` and the reason in ``warning``; its messages come in file order, sorted by
-time within each chunk.
+MCAP files are read by :mod:`amscr_ros.bags.mcap_reader` (CRCs checked; ``.db3`` files
+of the sqlite3 storage by rosbags' ``Reader``).
+
+Damaged bags
+------------
+By default a bag must be complete: a file without a valid summary (truncated, or never
+finished; a damaged summary) raises :class:`BagReadError` with one line naming the file
+and the problem, and so does a damaged chunk met while iterating.
+
+With ``allow_partial=True`` everything readable is used: a file without a usable summary
+is scanned from its start, every chunk is checked (CRC, compression, records) when the
+bag is opened, a damaged chunk is skipped, and the damage is reported: :attr:`Bag.damage`
+lists the damaged regions and how many messages they held (when the message indexes
+after them say so), :attr:`Bag.partial` is True and :attr:`Bag.warning` says in one line
+what was read and what was lost. A file that holds only its header (a recording that has
+not flushed yet) is an empty partial bag.
 
 A folder without ``metadata.yaml`` (a recording that never finished) is read through its
 single ``.mcap`` file.
@@ -21,21 +29,23 @@ single ``.mcap`` file.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Iterator, Mapping
-from dataclasses import dataclass, field
+import heapq
+from collections.abc import Iterable, Iterator, Mapping
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType, TracebackType
 from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
+from amscr_ros.bags import mcap_reader as MR
 from amscr_ros.bags.errors import BagReadError
 from amscr_ros.bags.types import deserialize_cdr
 
 if TYPE_CHECKING:
-    from mcap.records import Channel, Message, Schema
     from rosbags.typesys.store import Typestore
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 _IDL_SEPARATOR = "=" * 80 + "\n"
+_PARTIAL_HINT = "open_bag(..., allow_partial=True) reads what is intact"
 
 
 class BagMessage(NamedTuple):
@@ -44,6 +54,17 @@ class BagMessage(NamedTuple):
     topic: str
     t_ns: int
     msg: Any
+
+
+class BagRecord(NamedTuple):
+    """One message as stored: topic, type, log and publish times (ns), sequence, CDR bytes."""
+
+    topic: str
+    msgtype: str
+    t_ns: int
+    publish_ns: int
+    sequence: int
+    data: bytes
 
 
 @dataclass(frozen=True)
@@ -56,11 +77,16 @@ class BagTopic:
     msgtype : str
         ``pkg/msg/Name``.
     count : int
-        Messages on the topic.
+        Messages on the topic (the readable ones, in a partial bag).
     reliability : str
         Offered QoS reliability: ``"reliable"``, ``"best_effort"`` or ``"unknown"``.
     serialization_format : str
         ``"cdr"`` for ROS 2 bags.
+    offered_qos_profiles : tuple of dict
+        As rosbag2 writes them (``history``, ``depth``, ``reliability``, ...); empty when
+        the bag does not say.
+    type_hash : str
+        RIHS01 hash of the type description (``topic_type_hash``); empty when unknown.
     """
 
     name: str
@@ -68,13 +94,54 @@ class BagTopic:
     count: int
     reliability: str = "unknown"
     serialization_format: str = "cdr"
+    offered_qos_profiles: tuple[Mapping[str, Any], ...] = ()
+    type_hash: str = ""
 
 
 @dataclass(frozen=True)
-class _Schema:
-    msgtype: str
-    encoding: str  # "ros2msg", "ros2idl" or "" (no definition)
-    text: str
+class DamageReport:
+    """What could not be read from a bag's files.
+
+    Attributes
+    ----------
+    regions : tuple of (file name, DamagedRegion)
+    messages_lost : int
+        Messages known to have been in the damaged regions.
+    unknown_regions : int
+        Damaged regions whose message count is unknown (a record cut off at the end of
+        the file, a damaged record header): more may be lost.
+    """
+
+    regions: tuple[tuple[str, MR.DamagedRegion], ...] = ()
+
+    @property
+    def messages_lost(self) -> int:
+        return sum(region.messages_lost or 0 for _, region in self.regions)
+
+    @property
+    def unknown_regions(self) -> int:
+        return sum(1 for _, region in self.regions if region.messages_lost is None)
+
+    def __bool__(self) -> bool:
+        return bool(self.regions)
+
+    def describe(self) -> str:
+        """One line: how many regions, how many messages lost (empty when undamaged)."""
+        if not self.regions:
+            return ""
+        n = len(self.regions)
+        reasons = "; ".join(f"{name}: {region.reason}" for name, region in self.regions[:2])
+        more = f"; {n - 2} more" if n > 2 else ""
+        text = (
+            f"{n} damaged region{'s' if n > 1 else ''} skipped ({reasons}{more}), "
+            f"{self.messages_lost} messages lost"
+        )
+        if self.unknown_regions:
+            text += f" (and an unknown number in {self.unknown_regions} of them)"
+        return text
+
+
+_NO_DAMAGE = DamageReport()
 
 
 @dataclass(frozen=True, eq=False)
@@ -86,18 +153,23 @@ class Bag:
     path : Path
         What was opened (folder or file).
     storage_path : Path
-        The MCAP (or sqlite3) file holding the messages.
+        The (first) MCAP or sqlite3 file holding the messages.
     topics : Mapping[str, BagTopic]
         Topics by name, sorted by name.
     message_count : int
+        Messages that can be read.
     start_ns, end_ns : int or None
         Log times of the first and the last message in ns (None when empty).
     partial : bool
-        True when only the readable beginning of a damaged file is used.
+        True when the bag is damaged or unfinished and only what is intact is used.
     warning : str
         Why the bag is partial (or was read without its metadata.yaml); empty otherwise.
     custom_data : Mapping[str, str]
         ``custom_data`` of the rosbag2 metadata (empty when unknown).
+    damage : DamageReport
+        The damaged regions and the messages they held (empty when intact or unchecked).
+    ros_distro : str
+        As the bag says (``metadata.yaml`` or the MCAP ``rosbag2`` record); may be empty.
     """
 
     path: Path
@@ -109,8 +181,11 @@ class Bag:
     partial: bool = False
     warning: str = ""
     custom_data: Mapping[str, str] = field(default_factory=dict)
+    damage: DamageReport = _NO_DAMAGE
+    ros_distro: str = ""
     _typestore: Any = field(default=None, repr=False)
-    _source: Any = field(default=None, repr=False)
+    _layouts: tuple[MR.Layout, ...] = field(default=(), repr=False)
+    _rosbags_target: Path | None = field(default=None, repr=False)
 
     @property
     def duration_ns(self) -> int:
@@ -119,15 +194,75 @@ class Bag:
             return 0
         return self.end_ns - self.start_ns
 
+    @property
+    def typestore(self) -> Typestore:
+        """The typestore of the bag's own message definitions."""
+        if self._typestore is None:
+            from amscr_ros.bags.types import get_typestore
+
+            return get_typestore()
+        return self._typestore
+
     def count(self, topic: str) -> int:
         """Messages on ``topic`` (0 when the bag does not have it)."""
         info = self.topics.get(topic)
         return info.count if info else 0
 
+    def records(self, topics: Iterable[str] | str | None = None) -> Iterator[BagRecord]:
+        """Iterate the messages as stored (:class:`BagRecord`), in log-time order.
+
+        Parameters
+        ----------
+        topics : str or iterable of str, optional
+            Only these topics (names the bag does not have are ignored). Default all.
+
+        Raises
+        ------
+        BagReadError
+            A damaged chunk in a bag opened without ``allow_partial`` (one line: the
+            file, the offset, what is wrong), or the file became unreadable.
+        """
+        if isinstance(topics, str):
+            topics = [topics]
+        wanted = set(self.topics) if topics is None else set(topics) & set(self.topics)
+        if not wanted:
+            return
+        if self._rosbags_target is not None:
+            yield from _rosbags_records(self.path, self._rosbags_target, wanted)
+            return
+        sources = [self._layout_records(layout, wanted) for layout in self._layouts]
+        if len(sources) == 1:
+            yield from sources[0]
+        else:
+            yield from heapq.merge(*sources, key=lambda r: r.t_ns)
+
+    def _layout_records(self, layout: MR.Layout, wanted: set[str]) -> Iterator[BagRecord]:
+        channels = {
+            cid: (ch.topic, layout.schemas[ch.schema_id].name)
+            for cid, ch in layout.channels.items()
+            if ch.topic in wanted and ch.schema_id in layout.schemas
+        }
+        if not channels:
+            return
+
+        def skip(segment: MR.Segment, err: MR.ChunkError) -> None:
+            """A chunk that passed the check at opening fails now: the file changed."""
+
+        try:
+            for m in MR.iter_messages(layout, channels, on_damage=skip if self.partial else None):
+                topic, msgtype = channels[m.channel_id]
+                yield BagRecord(topic, msgtype, m.log_time, m.publish_time, m.sequence, m.data)
+        except MR.ChunkError as err:
+            raise BagReadError(
+                f"cannot read bag {self.path}: {layout.path.name}: {err}; {_PARTIAL_HINT}"
+            ) from err
+        except (OSError, MR.McapFormatError) as err:
+            raise BagReadError(f"cannot read bag {self.path}: {err}") from err
+
     def messages(
         self, topics: Iterable[str] | str | None = None, *, raw: bool = False
     ) -> Iterator[BagMessage]:
-        """Iterate the messages as ``(topic, t_ns, msg)``.
+        """Iterate the messages as ``(topic, t_ns, msg)`` in log-time order.
 
         Parameters
         ----------
@@ -140,26 +275,21 @@ class Bag:
         Raises
         ------
         BagReadError
-            The file became unreadable, or a message cannot be deserialized (the error
-            names the topic and the time).
+            A damaged chunk (without ``allow_partial``), the file became unreadable, or a
+            message cannot be deserialized (the error names the topic and the time).
         """
-        if isinstance(topics, str):
-            topics = [topics]
-        wanted = set(self.topics) if topics is None else set(topics) & set(self.topics)
-        if not wanted:
-            return
-        for topic, t_ns, msgtype, data in self._source(wanted):
+        for record in self.records(topics):
             if raw:
-                yield BagMessage(topic, t_ns, data)
+                yield BagMessage(record.topic, record.t_ns, record.data)
                 continue
             try:
-                msg = deserialize_cdr(self._typestore, data, msgtype)
+                msg = deserialize_cdr(self.typestore, record.data, record.msgtype)
             except Exception as err:  # SerdeError, struct.error, ValueError, ...
                 raise BagReadError(
-                    f"bag {self.path}: cannot deserialize {msgtype} on {topic} "
-                    f"at t={t_ns} ns: {err}"
+                    f"bag {self.path}: cannot deserialize {record.msgtype} on {record.topic} "
+                    f"at t={record.t_ns} ns: {err}"
                 ) from err
-            yield BagMessage(topic, t_ns, msg)
+            yield BagMessage(record.topic, record.t_ns, msg)
 
     def __iter__(self) -> Iterator[BagMessage]:
         return self.messages()
@@ -208,137 +338,205 @@ def open_bag(path: Path | str, *, allow_partial: bool = False) -> Bag:
         Bag folder (with ``metadata.yaml``, or an unfinished one with a single ``.mcap``)
         or an ``.mcap`` / ``.db3`` file.
     allow_partial : bool
-        If the file is damaged or truncated, use its readable beginning instead of raising
-        (the result has ``partial=True`` and a ``warning``).
+        Use what is intact of a damaged, truncated or unfinished bag instead of raising
+        (see the module docstring); the result says what was lost.
 
     Raises
     ------
     BagReadError
         Missing path, not a bag, damaged or truncated file (without ``allow_partial``, or
-        with it when not even the beginning is readable). One line naming file and problem.
+        with it when nothing of it is an MCAP file). One line naming file and problem.
     """
     bag_path = Path(path)
-    target, storage_path, note = _resolve(bag_path)
-    try:
-        return _open_complete(bag_path, target, storage_path, note)
-    except BagReadError:
-        raise
-    except Exception as err:  # rosbags ReaderError, struct.error, OSError, YAML errors ...
-        reason = _describe_failure(storage_path, err)
-        if allow_partial and storage_path.suffix == ".mcap":
-            bag = _open_partial(bag_path, storage_path, reason)
-            if bag is not None:
-                return bag
-        hint = ""
-        if not allow_partial and _looks_truncated(storage_path):
-            hint = "; open_bag(..., allow_partial=True) reads the complete chunks before it"
-        raise BagReadError(f"cannot read bag {bag_path}: {reason}{hint}") from err
+    files, metadata, notes = _resolve(bag_path, allow_partial)
+    if files[0].suffix == ".db3":
+        return _open_rosbags(bag_path, bag_path if bag_path.is_dir() else files[0], notes)
+    layouts = [_layout(bag_path, f, allow_partial) for f in files]
+    info = metadata.get("rosbag2_bagfile_information", {}) if metadata else {}
+    if not info:
+        info = _metadata_from_records(layouts)
+    return _bag(bag_path, files, layouts, info, notes)
 
 
-def _resolve(path: Path) -> tuple[Path, Path, str]:
-    """(what rosbags opens, the storage file, a note) for a bag path."""
+def _resolve(
+    path: Path, allow_partial: bool
+) -> tuple[list[Path], dict[str, Any] | None, list[str]]:
+    """(storage files, parsed metadata.yaml or None, notes) of a bag path."""
     if not path.exists():
         raise BagReadError(f"cannot read bag {path}: no such file or folder")
-    if path.is_dir():
-        metadata = path / "metadata.yaml"
-        if metadata.is_file():
-            storage = _storage_from_metadata(path)
-            return path, storage, ""
-        mcaps = sorted(path.glob("*.mcap"))
-        if len(mcaps) == 1:
-            return (
-                mcaps[0],
-                mcaps[0],
-                (
-                    f"{path} has no metadata.yaml (recording not "
-                    f"finished?); read {mcaps[0].name} directly"
-                ),
+    if not path.is_dir():
+        return [path], None, []
+    metadata_file = path / "metadata.yaml"
+    if metadata_file.is_file():
+        try:
+            import yaml
+
+            metadata = yaml.safe_load(metadata_file.read_text(encoding="utf-8"))
+            names = metadata["rosbag2_bagfile_information"]["relative_file_paths"]
+            files = [path / Path(str(name)).name for name in names]
+            if not files:
+                raise ValueError("relative_file_paths is empty")
+            missing = [f.name for f in files if not f.is_file()]
+            if missing:
+                raise ValueError(f"its storage file(s) {missing} are missing")
+            return files, metadata, []
+        except Exception as err:  # YAML errors, missing keys, wrong types
+            reason = " ".join(str(err).split()) or type(err).__name__
+            if not allow_partial:
+                raise BagReadError(
+                    f"cannot read bag {path}: metadata.yaml: {reason}; {_PARTIAL_HINT}"
+                ) from err
+            note = f"metadata.yaml unusable ({reason}); read the storage file itself"
+    else:
+        note = f"{path} has no metadata.yaml (recording not finished?)"
+    mcaps = sorted(path.glob("*.mcap"))
+    if len(mcaps) == 1:
+        return mcaps, None, [f"{note}; read {mcaps[0].name} directly"]
+    what = "no .mcap file" if not mcaps else f"{len(mcaps)} .mcap files"
+    raise BagReadError(f"cannot read bag {path}: not a bag folder (no metadata.yaml, {what})")
+
+
+def _layout(bag_path: Path, file: Path, allow_partial: bool) -> MR.Layout:
+    """The checked layout of one MCAP file (see the module docstring)."""
+    try:
+        size = file.stat().st_size
+        if allow_partial and size < len(MCAP_MAGIC) and MR.starts_like_mcap(file):
+            # a recording that has just been created: nothing written yet
+            return _empty_layout(file, f"holds no data yet ({size} bytes)")
+        layout = MR.read_layout(file)
+        if layout is not None:
+            return MR.verify_layout(layout) if allow_partial else layout
+        problem = MR.summary_problem(file)
+        if not allow_partial:
+            raise BagReadError(
+                f"cannot read bag {bag_path}: {file.name} {problem}; {_PARTIAL_HINT}"
             )
-        what = "no .mcap file" if not mcaps else f"{len(mcaps)} .mcap files"
-        raise BagReadError(f"cannot read bag {path}: not a bag folder (no metadata.yaml, {what})")
-    return path, path, ""
+        layout = MR.scan_layout(file, reason=problem)
+        if not (layout.segments or layout.channels or layout.damage):
+            # a recording that has written its header and nothing else yet
+            return replace(layout, reason=f"holds no data yet ({size} bytes)")
+        return layout
+    except MR.McapFormatError as err:
+        raise BagReadError(f"cannot read bag {bag_path}: {err}") from err
+    except OSError as err:
+        raise BagReadError(
+            f"cannot read bag {bag_path}: {file.name}: {err.strerror or err}"
+        ) from err
 
 
-def _storage_from_metadata(folder: Path) -> Path:
-    """The first storage file named in metadata.yaml (for diagnostics), best effort."""
+def _empty_layout(file: Path, reason: str) -> MR.Layout:
+    return MR.Layout(file, 0, "", "", {}, {}, (), (), None, False, reason, (), True)
+
+
+def _metadata_from_records(layouts: list[MR.Layout]) -> dict[str, Any]:
+    """rosbag2_bagfile_information from the last ``rosbag2`` MCAP metadata record, if any."""
+    import yaml
+
+    for layout in reversed(layouts):
+        for name, data in reversed(layout.metadata):
+            if name != "rosbag2":
+                continue
+            info: dict[str, Any] = {}
+            try:
+                parsed = yaml.safe_load(data.get("serialized_metadata", "") or "{}")
+                if isinstance(parsed, dict):
+                    info.update(parsed)
+            except yaml.YAMLError:
+                pass
+            if data.get("ROS_DISTRO"):
+                info.setdefault("ros_distro", data["ROS_DISTRO"])
+            return info
+    return {}
+
+
+def _qos_profiles(metadata: Mapping[str, str]) -> tuple[Mapping[str, Any], ...]:
     try:
         import yaml
 
-        info = yaml.safe_load((folder / "metadata.yaml").read_text(encoding="utf-8"))
-        name = info["rosbag2_bagfile_information"]["relative_file_paths"][0]
-        return folder / Path(name).name
-    except Exception:  # the reader reports a bad metadata.yaml itself
-        mcaps = sorted(folder.glob("*.mcap"))
-        return mcaps[0] if mcaps else folder / f"{folder.name}.mcap"
+        profiles = yaml.safe_load(metadata.get("offered_qos_profiles", "")) or []
+        return tuple(dict(p) for p in profiles if isinstance(p, dict))
+    except Exception:  # noqa: BLE001 - the QoS is informational
+        return ()
 
 
-def _open_complete(bag_path: Path, target: Path, storage_path: Path, note: str) -> Bag:
-    from rosbags.interfaces import ConnectionExtRosbag2, MessageDefinitionFormat, QosReliability
-    from rosbags.rosbag2 import Reader
+def _reliability(profiles: tuple[Mapping[str, Any], ...]) -> str:
+    if not profiles:
+        return "unknown"
+    value = profiles[0].get("reliability")
+    names = {1: "reliable", 2: "best_effort", "reliable": "reliable", "best_effort": "best_effort"}
+    return names.get(value.lower() if isinstance(value, str) else value, "unknown")
 
-    with Reader(target) as reader:
-        connections = list(reader.connections)
-        count = reader.message_count
-        start = reader.start_time if count else None
-        end = reader.end_time - 1 if count else None  # rosbags' end_time is exclusive
-        custom = dict(getattr(reader.storage.metadata, "custom", None) or {})
-    formats = {MessageDefinitionFormat.MSG: "ros2msg", MessageDefinitionFormat.IDL: "ros2idl"}
-    schemas = {
-        c.msgtype: _Schema(c.msgtype, formats.get(c.msgdef.format, ""), c.msgdef.data)
-        for c in connections
-    }
-    typestore = _typestore_for(bag_path, schemas.values())
+
+def _bag(
+    bag_path: Path,
+    files: list[Path],
+    layouts: list[MR.Layout],
+    info: Mapping[str, Any],
+    notes: list[str],
+) -> Bag:
+    schemas: list[_Schema] = []
     topics: dict[str, BagTopic] = {}
-    for conn in connections:
-        qos = conn.ext.offered_qos_profiles if isinstance(conn.ext, ConnectionExtRosbag2) else []
-        reliability = "unknown"
-        if qos and qos[0].reliability in (QosReliability.RELIABLE, QosReliability.BEST_EFFORT):
-            reliability = qos[0].reliability.name.lower()
-        previous = topics.get(conn.topic)
-        topics[conn.topic] = BagTopic(
-            conn.topic,
-            conn.msgtype,
-            conn.msgcount + (previous.count if previous else 0),
-            reliability,
-            getattr(conn.ext, "serialization_format", "cdr"),
-        )
-    source = _complete_source(bag_path, target)
+    regions: list[tuple[str, MR.DamagedRegion]] = []
+    starts, ends = [], []
+    for layout in layouts:
+        counts = layout.counts
+        for cid, ch in layout.channels.items():
+            schema = layout.schemas.get(ch.schema_id)
+            if schema is None:
+                notes.append(f"topic {ch.topic} skipped: its schema is missing")
+                continue
+            schemas.append(
+                _Schema(schema.name, schema.encoding, schema.data.decode("utf-8", "replace"))
+            )
+            profiles = _qos_profiles(ch.metadata)
+            previous = topics.get(ch.topic)
+            topics[ch.topic] = BagTopic(
+                ch.topic,
+                schema.name,
+                counts.get(cid, 0) + (previous.count if previous else 0),
+                _reliability(profiles),
+                ch.message_encoding,
+                profiles,
+                ch.metadata.get("topic_type_hash", ""),
+            )
+        regions.extend((layout.path.name, region) for region in layout.damage)
+        span = layout.time_range()
+        if span is not None:
+            starts.append(span[0])
+            ends.append(span[1])
+        if not layout.complete:
+            chunks = sum(1 for s in layout.segments if not s.loose)
+            total = sum(counts.values())
+            notes.append(
+                f"partial read: {layout.path.name} {layout.reason}; using {total} messages "
+                f"from {chunks} complete chunks"
+            )
+    damage = DamageReport(tuple(regions))
+    if damage:
+        notes.append(damage.describe())
+    custom = info.get("custom_data") or {}
     return Bag(
         bag_path,
-        storage_path,
+        files[0],
         MappingProxyType(dict(sorted(topics.items()))),
-        count,
-        start,
-        end,
-        False,
-        note,
-        MappingProxyType(custom),
-        typestore,
-        source,
+        sum(t.count for t in topics.values()),
+        min(starts) if starts else None,
+        max(ends) if ends else None,
+        any(not layout.complete for layout in layouts) or bool(damage),
+        "; ".join(notes),
+        MappingProxyType({str(k): str(v) for k, v in dict(custom).items()}),
+        damage,
+        str(info.get("ros_distro") or ""),
+        _typestore_for(bag_path, schemas),
+        tuple(layouts),
     )
 
 
-_Raw = tuple[str, int, str, bytes]  # topic, log time (ns), message type, CDR bytes
-_Source = Callable[[set[str]], Iterator[_Raw]]
-
-
-def _complete_source(bag_path: Path, target: Path) -> _Source:
-    """Raw messages of a complete bag, in time order, through rosbags' reader."""
-
-    def source(wanted: set[str]) -> Iterator[_Raw]:
-        from rosbags.rosbag2 import Reader
-
-        try:
-            with Reader(target) as reader:
-                conns = [c for c in reader.connections if c.topic in wanted]
-                for conn, t_ns, data in reader.messages(connections=conns):
-                    yield conn.topic, t_ns, conn.msgtype, data
-        except BagReadError:
-            raise
-        except Exception as err:
-            raise BagReadError(f"cannot read bag {bag_path}: {err}") from err
-
-    return source
+@dataclass(frozen=True)
+class _Schema:
+    msgtype: str
+    encoding: str  # "ros2msg", "ros2idl" or "" (no definition)
+    text: str
 
 
 def _typestore_for(bag_path: Path, schemas: Iterable[_Schema]) -> Typestore:
@@ -356,7 +554,7 @@ def _typestore_for(bag_path: Path, schemas: Iterable[_Schema]) -> Typestore:
     typs: dict[str, Any] = {}
     missing = []
     try:
-        for schema in schemas:
+        for schema in {s.msgtype: s for s in schemas}.values():
             if schema.encoding == "ros2msg" and schema.text:
                 typs.update(get_types_from_msg(schema.text, schema.msgtype))
             elif schema.encoding == "ros2idl" and schema.text:
@@ -385,197 +583,70 @@ def _typestore_for(bag_path: Path, schemas: Iterable[_Schema]) -> Typestore:
     return store
 
 
-# --------------------------------------------------------------------------- damage
+# --------------------------------------------------------------------------- sqlite3
 
 
-def _file_ends(path: Path) -> tuple[int, bytes, bytes]:
+def _open_rosbags(bag_path: Path, target: Path, notes: list[str]) -> Bag:
+    """A bag of the sqlite3 storage, through rosbags' reader (complete bags only)."""
+    from rosbags.interfaces import ConnectionExtRosbag2, MessageDefinitionFormat, QosReliability
+    from rosbags.rosbag2 import Reader
+
     try:
-        size = path.stat().st_size
-        with path.open("rb") as stream:
-            head = stream.read(8)
-            stream.seek(max(0, size - 8))
-            tail = stream.read(8)
-        return size, head, tail
-    except OSError:
-        return -1, b"", b""
-
-
-def _looks_truncated(path: Path) -> bool:
-    size, head, tail = _file_ends(path)
-    return size > 8 and head == MCAP_MAGIC and tail != MCAP_MAGIC
-
-
-def _describe_failure(path: Path, err: BaseException) -> str:
-    """One line saying what is wrong with a storage file that could not be opened."""
-    size, head, tail = _file_ends(path)
-    if size < 0:
-        return f"{path.name}: cannot be read ({err})"
-    if size == 0:
-        return f"{path.name} is empty"
-    if path.suffix == ".mcap" or head == MCAP_MAGIC:
-        if head != MCAP_MAGIC:
-            return f"{path.name} is not an MCAP file (bad magic at the start)"
-        if tail != MCAP_MAGIC:
-            return f"{path.name} is truncated or unfinished (no MCAP footer; {size} bytes)"
-    text = str(err).strip() or type(err).__name__
-    return f"{path.name}: {text}"
-
-
-def _reliability(channel_metadata: Mapping[str, str]) -> str:
-    """Reliability of the first offered QoS profile in MCAP channel metadata (YAML text)."""
-    try:
-        import yaml
-
-        profiles = yaml.safe_load(channel_metadata.get("offered_qos_profiles", "")) or []
-        value = profiles[0]["reliability"]
-    except Exception:
-        return "unknown"
-    names = {1: "reliable", 2: "best_effort", "reliable": "reliable", "best_effort": "best_effort"}
-    return names.get(value.lower() if isinstance(value, str) else value, "unknown")
-
-
-class _Scan:
-    """State of a sequential scan of an MCAP file (filled while :meth:`batches` runs)."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        self.schemas: dict[int, _Schema] = {}
-        self.channels: dict[int, tuple[str, int, str]] = {}  # id -> (topic, schema, QoS)
-        self.counts: dict[int, int] = {}
-        self.start: int | None = None
-        self.end: int | None = None
-        self.error = ""
-        self.chunks = 0
-
-    def batches(self) -> Iterator[list[Any]]:
-        """Yield the messages from the start of the file up to the first damaged record.
-
-        Each complete chunk's messages come sorted by log time, then each top-level message;
-        at a damaged record the generator stops and keeps the reason in :attr:`error`.
-        """
-        from mcap.records import Channel, Chunk, Footer, Message, Schema
-        from mcap.stream_reader import StreamReader, breakup_chunk
-
-        try:
-            with self.path.open("rb") as stream:
-                reader = StreamReader(stream, emit_chunks=True, validate_crcs=True)
-                for record in reader.records:
-                    if isinstance(record, Footer):
-                        return
-                    if isinstance(record, Chunk):
-                        records = breakup_chunk(record, validate_crc=True)
-                        self.chunks += 1
-                    elif isinstance(record, (Schema, Channel, Message)):
-                        records = [record]
-                    else:
-                        continue
-                    messages = self._take(records, Schema, Channel, Message)
-                    if messages:
-                        yield messages
-        except Exception as err:  # EndOfFile, struct.error, CRC, zstd errors, ...
-            self.error = f"{type(err).__name__}: {err}" if str(err) else type(err).__name__
-
-    def _take(
-        self,
-        records: list[Any],
-        schema_cls: type[Schema],
-        channel_cls: type[Channel],
-        message_cls: type[Message],
-    ) -> list[Message]:
-        messages: list[Message] = []
-        for record in records:
-            if isinstance(record, schema_cls):
-                self.schemas[record.id] = _Schema(
-                    record.name, record.encoding, record.data.decode("utf-8", "replace")
-                )
-            elif isinstance(record, channel_cls):
-                self.channels[record.id] = (
-                    record.topic,
-                    record.schema_id,
-                    _reliability(record.metadata),
-                )
-            elif isinstance(record, message_cls):
-                messages.append(record)
-        messages.sort(key=lambda m: m.log_time)
-        for message in messages:
-            self.counts[message.channel_id] = self.counts.get(message.channel_id, 0) + 1
-            t = message.log_time
-            self.start = t if self.start is None else min(self.start, t)
-            self.end = t if self.end is None else max(self.end, t)
-        return messages
-
-
-def _empty_partial(bag_path: Path, storage_path: Path, warning: str) -> Bag:
-    """An empty partial Bag: a recording that has written nothing but its header yet."""
-
-    def source(wanted: set[str]) -> Iterator[_Raw]:
-        return iter(())
-
-    return Bag(
-        bag_path,
-        storage_path,
-        MappingProxyType({}),
-        0,
-        None,
-        None,
-        True,
-        f"partial read: {warning}",
-        MappingProxyType({}),
-        None,
-        source,
-    )
-
-
-def _open_partial(bag_path: Path, storage_path: Path, reason: str) -> Bag | None:
-    """A partial Bag from the readable beginning of an MCAP file, or None if nothing is."""
-    size, head, _ = _file_ends(storage_path)
-    if size == 0:
-        return _empty_partial(bag_path, storage_path, f"{storage_path.name} is empty (0 bytes)")
-    if head != MCAP_MAGIC:
-        return None
-    scan = _Scan(storage_path)
-    for _ in scan.batches():
-        pass
-    if not scan.channels:
-        if scan.chunks == 0 and not scan.schemas:
-            # a writer that has just started: rosbags keeps Schema and Channel records in
-            # the pending chunk, so until the first flush the file is its header only
-            return _empty_partial(
-                bag_path, storage_path, f"{storage_path.name} holds no data yet ({size} bytes)"
-            )
-        return None
+        with Reader(target) as reader:
+            connections = list(reader.connections)
+            count = reader.message_count
+            start = reader.start_time if count else None
+            end = reader.end_time - 1 if count else None  # rosbags' end_time is exclusive
+            custom = dict(getattr(reader.storage.metadata, "custom", None) or {})
+    except Exception as err:  # rosbags ReaderError, sqlite errors, YAML errors ...
+        raise BagReadError(f"cannot read bag {bag_path}: {' '.join(str(err).split())}") from err
+    formats = {MessageDefinitionFormat.MSG: "ros2msg", MessageDefinitionFormat.IDL: "ros2idl"}
+    schemas = [
+        _Schema(c.msgtype, formats.get(c.msgdef.format, ""), c.msgdef.data) for c in connections
+    ]
     topics: dict[str, BagTopic] = {}
-    for cid, (topic, sid, reliability) in scan.channels.items():
-        previous = topics.get(topic)
-        total = scan.counts.get(cid, 0) + (previous.count if previous else 0)
-        msgtype = scan.schemas[sid].msgtype if sid in scan.schemas else ""
-        topics[topic] = BagTopic(topic, msgtype, total, reliability)
-    typestore = _typestore_for(bag_path, list(scan.schemas.values()))
-    total = sum(scan.counts.values())
-    stop = f" (stopped at: {scan.error})" if scan.error else ""
-    warning = (
-        f"partial read of {storage_path.name}: {reason}; using {total} messages from "
-        f"{scan.chunks} complete chunks{stop}"
-    )
-
-    def source(wanted: set[str]) -> Iterator[_Raw]:
-        rescan = _Scan(storage_path)
-        for messages in rescan.batches():
-            for m in messages:
-                topic, sid, _ = rescan.channels.get(m.channel_id, ("", 0, ""))
-                if topic in wanted and sid in rescan.schemas:
-                    yield topic, m.log_time, rescan.schemas[sid].msgtype, m.data
-
+    for conn in connections:
+        qos = conn.ext.offered_qos_profiles if isinstance(conn.ext, ConnectionExtRosbag2) else []
+        reliability = "unknown"
+        if qos and qos[0].reliability in (QosReliability.RELIABLE, QosReliability.BEST_EFFORT):
+            reliability = qos[0].reliability.name.lower()
+        previous = topics.get(conn.topic)
+        topics[conn.topic] = BagTopic(
+            conn.topic,
+            conn.msgtype,
+            conn.msgcount + (previous.count if previous else 0),
+            reliability,
+            getattr(conn.ext, "serialization_format", "cdr"),
+            type_hash=conn.digest,
+        )
+    storage = target if target.is_file() else next(iter(sorted(target.glob("*.db3"))), target)
     return Bag(
         bag_path,
-        storage_path,
+        storage,
         MappingProxyType(dict(sorted(topics.items()))),
-        total,
-        scan.start,
-        scan.end,
-        True,
-        warning,
-        MappingProxyType({}),
-        typestore,
-        source,
+        count,
+        start,
+        end,
+        False,
+        "; ".join(notes),
+        MappingProxyType(custom),
+        _NO_DAMAGE,
+        "",
+        _typestore_for(bag_path, schemas),
+        (),
+        target,
     )
+
+
+def _rosbags_records(bag_path: Path, target: Path, wanted: set[str]) -> Iterator[BagRecord]:
+    from rosbags.rosbag2 import Reader
+
+    try:
+        with Reader(target) as reader:
+            conns = [c for c in reader.connections if c.topic in wanted]
+            for conn, t_ns, data in reader.messages(connections=conns):
+                yield BagRecord(conn.topic, conn.msgtype, t_ns, t_ns, 0, bytes(data))
+    except BagReadError:
+        raise
+    except Exception as err:
+        raise BagReadError(f"cannot read bag {bag_path}: {err}") from err

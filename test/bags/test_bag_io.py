@@ -401,7 +401,7 @@ def test_header_only_file_is_an_empty_partial_bag(tmp_path: Path) -> None:
     (tmp_path / "zero").mkdir()
     (tmp_path / "zero" / "zero.mcap").write_bytes(b"")
     bag = open_bag(tmp_path / "zero", allow_partial=True)
-    assert bag.partial and bag.message_count == 0 and "empty" in bag.warning
+    assert bag.partial and bag.message_count == 0 and "no data yet" in bag.warning
     assert (bag.start_ns, bag.end_ns, bag.duration_ns) == (None, None, 0)
     from mcap.writer import Writer
 
