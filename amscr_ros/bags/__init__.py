@@ -28,7 +28,7 @@ from amscr_ros.bags.errors import (
 )
 
 if TYPE_CHECKING:
-    from amscr_ros.bags.reader import Bag, BagMessage, BagTopic, open_bag
+    from amscr_ros.bags.reader import Bag, BagMessage, BagRecord, BagTopic, DamageReport, open_bag
     from amscr_ros.bags.replay import (
         Comparison,
         ErrorStats,
@@ -42,6 +42,7 @@ if TYPE_CHECKING:
         plot_hysteresis,
         zoh,
     )
+    from amscr_ros.bags.salvage import SalvageResult, salvage_bag
     from amscr_ros.bags.topics import DEFAULT_TOPICS, TOPICS, TopicSpec, topic_spec
     from amscr_ros.bags.types import (
         deserialize,
@@ -68,7 +69,8 @@ if TYPE_CHECKING:
     from amscr_ros.bags.writer import BagWriter
 
 _MODULES: dict[str, tuple[str, ...]] = {
-    "reader": ("Bag", "BagMessage", "BagTopic", "open_bag"),
+    "reader": ("Bag", "BagMessage", "BagRecord", "BagTopic", "DamageReport", "open_bag"),
+    "salvage": ("SalvageResult", "salvage_bag"),
     "writer": ("BagWriter",),
     "replay": (
         "Comparison",
@@ -116,15 +118,18 @@ __all__ = [
     "BagError",
     "BagInputError",
     "BagMessage",
+    "BagRecord",
     "BagReadError",
     "BagTopic",
     "BagTypeError",
     "BagWriteError",
     "BagWriter",
     "Comparison",
+    "DamageReport",
     "ErrorStats",
     "Event",
     "Run",
+    "SalvageResult",
     "Snap",
     "TopicSpec",
     "compare",
@@ -151,6 +156,7 @@ __all__ = [
     "new_typestore",
     "open_bag",
     "plot_hysteresis",
+    "salvage_bag",
     "serialize",
     "stamp_ns",
     "topic_spec",

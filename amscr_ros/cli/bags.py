@@ -1,4 +1,8 @@
-"""Bag commands of ``amscr``: replay a recorded run against the model (no ROS needed)."""
+"""Bag commands of ``amscr`` (no ROS needed).
+
+``amscr replay BAG``   compare a recorded run with the model: the table, the errors, a plot;
+``amscr salvage BAG``  copy what is intact of a damaged or unfinished bag into a valid one.
+"""
 
 from __future__ import annotations
 
@@ -107,8 +111,27 @@ def cmd_replay(args: argparse.Namespace) -> dict[str, Any]:
     )
 
 
+def cmd_salvage(args: argparse.Namespace) -> dict[str, Any]:
+    from amscr_ros.bags.salvage import salvage_bag
+
+    bag = Path(args.bag)
+    if not bag.exists():
+        raise CliError(f"bag {bag} not found")
+    name = bag.stem if bag.is_file() else bag.name
+    target = Path(args.out) if args.out else bag.parent / f"{name}_salvaged"
+    if target.exists():
+        raise CliError(f"--out {target} exists already; give a new folder (never overwritten)")
+    compression = None if args.compression == "none" else args.compression
+    result = salvage_bag(bag, target, compression=compression)
+    if not args.json:
+        print(result.describe())
+        for topic, n in result.per_topic.items():
+            print(f"  {topic:<24} {n:>8}")
+    return result.as_dict()
+
+
 def register(add: AddCommand) -> dict[str, Handler]:
-    """Add ``replay``; return its handler."""
+    """Add ``replay`` and ``salvage``; return their handlers."""
     p = add("replay", "compare a recorded bag with the model (no ROS needed)", robot=False)
     p.add_argument("bag", help="bag folder (rosbag2 layout) or .mcap file")
     p.add_argument("--out", help="folder of the plot (default: out/replay/BAGNAME)")
@@ -119,4 +142,17 @@ def register(add: AddCommand) -> dict[str, Handler]:
         help="recompute predictions from the recorded field instead of using the recorded ones",
     )
 
-    return {"replay": cmd_replay}
+    p = add(
+        "salvage",
+        "copy what is intact of a damaged or unfinished bag into a new, valid bag",
+        robot=False,
+    )
+    p.add_argument("bag", help="bag folder (rosbag2 layout) or .mcap file")
+    p.add_argument("--out", help="the new bag folder (default: BAG_salvaged beside it)")
+    p.add_argument(
+        "--compression",
+        choices=("none", "zstd"),
+        default="none",
+        help="chunk compression of the new bag (default none)",
+    )
+    return {"replay": cmd_replay, "salvage": cmd_salvage}
