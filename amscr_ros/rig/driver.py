@@ -48,7 +48,13 @@ from numpy.typing import NDArray
 
 from amscr_ros.rig.backends import AXES, BackendStatus, CoilBackend, SimulatedCoilBackend
 from amscr_ros.rig.coils import LimitedCurrents, RigConfig, in_plane_field, limit_currents
-from amscr_ros.rig.errors import CoilError, DriverError, RigInputError, validate_scalar
+from amscr_ros.rig.errors import (
+    CoilError,
+    DriverError,
+    RigInputError,
+    validate_scalar,
+    validate_time,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -447,12 +453,7 @@ class CoilDriver:
             raise DriverError(f"{what}: the coil driver is shut down")
 
     def _check_time(self, t: Any, what: str) -> float:
-        if (
-            isinstance(t, bool)
-            or not isinstance(t, (int, float, np.integer, np.floating))
-            or not math.isfinite(t)
-        ):
-            raise RigInputError(f"{what}: time t must be a finite number of seconds, got {t!r}")
+        t = validate_time(what, t)
         if self._t is not None and t < self._t:
             raise RigInputError(f"{what}: time t={t!r} s is before the last step at {self._t!r} s")
         return float(t)

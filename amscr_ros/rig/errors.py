@@ -9,7 +9,10 @@ error class to raise, so the scene loader, the coil kernels and the driver share
 
 from __future__ import annotations
 
+import math
 from functools import partial
+
+import numpy as np
 
 from amscr_ros import validation as _validation
 from amscr_ros.errors import AmscrError, InputError
@@ -47,6 +50,14 @@ class ExperimentError(RigInputError):
     """An experiment file is invalid; the message names the file, the step and the key."""
 
 
+class InstrumentError(RigError):
+    """An instrument could not be opened or set up (not found, no answer, an error).
+
+    Raised only while a backend opens; once open, a backend latches hardware problems
+    as a fault instead of raising (see :mod:`amscr_ros.rig.backends.base`).
+    """
+
+
 class DriverError(RigError):
     """The coil driver was used in a way its state does not allow (e.g. after shutdown)."""
 
@@ -56,3 +67,18 @@ class DriverError(RigError):
 validate_array = partial(_validation.validate_array, error=RigInputError)
 validate_scalar = partial(_validation.validate_scalar, error=RigInputError)
 validate_int = partial(_validation.validate_int, error=RigInputError)
+
+
+def validate_time(what: str, t: object, *, error: type[InputError] = RigInputError) -> float:
+    """``t`` as a float if it is a finite number of seconds (not a bool), else ``error``.
+
+    The rig's clocks are passed in (a driver step, a backend call, a plant update); the
+    message names the call: ``"step: time t must be a finite number of seconds, got nan"``.
+    """
+    if (
+        isinstance(t, bool)
+        or not isinstance(t, (int, float, np.integer, np.floating))
+        or not math.isfinite(t)
+    ):
+        raise error(f"{what}: time t must be a finite number of seconds, got {t!r}")
+    return float(t)

@@ -46,7 +46,7 @@ from amscr_ros.model.discretization import DISCRETIZATIONS, get_discretization
 from amscr_ros.model.response import BranchFollower
 from amscr_ros.model.robot import MAX_SEGMENTS, Robot, RobotParams
 from amscr_ros.rig.coils import field_magnitude_direction
-from amscr_ros.rig.errors import RigInputError, SceneError, validate_array
+from amscr_ros.rig.errors import RigInputError, SceneError, validate_array, validate_time
 from amscr_ros.rig.scene import Scene, check_number, check_parameter, register_effect
 
 __all__ = [
@@ -442,15 +442,7 @@ class RobotPlant:
         h = validate_array("field at the robot (A/m)", field_a_per_m, error=RigInputError)
         if h.shape != (3,):
             raise RigInputError(f"field at the robot (A/m) must have shape (3,), got {h.shape}")
-        if (
-            isinstance(t, bool)
-            or not isinstance(t, (int, float, np.integer, np.floating))
-            or not math.isfinite(t)
-        ):
-            raise RigInputError(
-                f"plant update: time t must be a finite number of seconds, got {t!r}"
-            )
-        t = float(t)
+        t = validate_time("plant update", t)
         dt = 0.0 if self._t is None else max(0.0, t - self._t)
         self._t = t if self._t is None else max(self._t, t)
         mag, phi = field_magnitude_direction(h, reference_rad=self.follower.phi_rad)

@@ -73,7 +73,7 @@ def test_only_named_effects_are_built() -> None:
 
 def test_make_backend_unknown_lists_known() -> None:
     with pytest.raises(
-        BackendError, match="unknown coil backend 'hardware'; known backends: simulated"
+        BackendError, match="unknown coil backend 'hardware'; known backends: scpi, simulated"
     ):
         make_backend("hardware")
     assert BACKENDS["simulated"] is SimulatedCoilBackend

@@ -83,5 +83,8 @@ class CoilBackend(Protocol):
     def status(self, t: float) -> BackendStatus:
         """Temperatures, power and fault at time ``t``."""
 
+    def describe(self) -> str:
+        """One line naming the hardware (logs, diagnostics' ``hardware_id``)."""
+
     def close(self) -> None:
         """Switch the outputs off at 0 A and release the hardware; safe to call twice."""

@@ -14,9 +14,9 @@ command still takes effect).
 from __future__ import annotations
 
 import collections
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -24,7 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 from amscr_ros.rig.backends.base import BackendStatus
 from amscr_ros.rig.coil_effects import IdealCoilPlant
 from amscr_ros.rig.coils import CoilCalibration
-from amscr_ros.rig.errors import BackendError, validate_array, validate_scalar
+from amscr_ros.rig.errors import BackendError, validate_array, validate_scalar, validate_time
 from amscr_ros.rig.scene import Scene
 
 FloatArray = NDArray[np.float64]
@@ -127,6 +127,9 @@ class SimulatedCoilBackend:
 
     name = "simulated"
 
+    OPTIONS: tuple[str, ...] = ("scene", "supply_watchdog_s")
+    """Keyword options of :meth:`from_config` (the coil driver's parameters of these names)."""
+
     def __init__(
         self,
         *,
@@ -195,16 +198,49 @@ class SimulatedCoilBackend:
         self._last_command_t: float | None = None
         self._fault: str | None = None
 
+    @classmethod
+    def from_config(
+        cls, config: Any, *, scene: Scene | str = "ideal", supply_watchdog_s: float = 0.0
+    ) -> SimulatedCoilBackend:
+        """The simulated rig for a :class:`~amscr_ros.rig.coils.RigConfig`.
+
+        Parameters
+        ----------
+        config : RigConfig
+            Its calibration is the model K; its limit and over-current margin refuse
+            scenes that could exceed them.
+        scene : Scene or str
+            A scene, or a name / path for :func:`~amscr_ros.rig.scene.load_scene`.
+        supply_watchdog_s : float
+            The supplies' watchdog delay, s; 0 leaves it off (the default: in one
+            process with the driver it could only fire when the driver stalls, which
+            rig_sim's own watchdog already models).
+        """
+        if isinstance(scene, str):
+            from amscr_ros.rig.scene import load_scene
+
+            scene = load_scene(scene)
+        wd = validate_scalar(
+            "supply_watchdog_s",
+            supply_watchdog_s,
+            low=0.0,
+            high=60.0,
+            unit="s",
+            error=BackendError,
+        )
+        return cls(
+            scene=scene,
+            calibration=config.calibration,
+            current_limit_a=config.current_limit_a,
+            overcurrent_margin_a=config.overcurrent_margin_a,
+            watchdog_s=wd or None,
+        )
+
     # -- time -----------------------------------------------------------------------
     def _advance(self, t: float, what: str) -> None:
         if self._closed:
             raise BackendError(f"{what}: the backend is closed")
-        if (
-            isinstance(t, bool)
-            or not isinstance(t, (int, float, np.integer, np.floating))
-            or not math.isfinite(t)
-        ):
-            raise BackendError(f"{what}: time t must be a finite number of seconds, got {t!r}")
+        t = validate_time(what, t, error=BackendError)
         # Simulated time never goes back: a call stamped before the last one (another
         # consumer's clock read a moment earlier, or a stale e-stop stamp) acts at the
         # last time, so that a zero command always goes through.
