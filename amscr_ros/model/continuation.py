@@ -27,7 +27,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from amscr_ros.model import energy as E
-from amscr_ros.model.linalg import factor_and_solve, is_positive_definite, smallest_eigenpair
+from amscr_ros.model.accel import compiled, resolve_engine
+from amscr_ros.model.linalg import (
+    factor_and_solve,
+    is_positive_definite,
+    smallest_eigenpair,
+    two_smallest_eigenvalues,
+)
 from amscr_ros.model.solver import DEFAULT_XTOL, minimize, newton_correct
 
 Array = NDArray[np.float64]
@@ -262,7 +268,7 @@ def advance(
             shrink = failed & bracketed & ~verify
             t_fail[act[shrink]] = t_try[shrink]
             fold = act[failed & verify]
-            if np.any(suspect) and n <= _FOLD_SOLVE_MAX_N:
+            if np.any(suspect):
                 cand = act[suspect]
                 th_f, t_star, found = solve_fold(theta[cand], t[cand], path, cand)
                 found &= (t_star >= t[cand] - 1e-12) & (t_star <= t_fail[cand] + 1e-12)
@@ -312,10 +318,6 @@ def advance(
     return AdvanceResult(theta, t, stopped, events, samples, steps)
 
 
-_FOLD_SOLVE_MAX_N = 48
-"""Up to this n, folds are located by a dense Newton solve of the fold system."""
-
-
 def solve_fold(
     theta: Array,
     t0: Array,
@@ -325,94 +327,89 @@ def solve_fold(
     max_iter: int = 12,
     tol: float = 1e-12,
 ) -> tuple[Array, Array, NDArray[np.bool_]]:
-    """Locate folds (limit points) of the branches through ``theta`` (Moore-Spence system).
+    """Locate folds (limit points) of the branches through ``theta``, at any n in O(n).
 
-    Unknowns theta (n), v (n) and the path fraction t; equations g(theta, t) = 0,
-    H(theta, t) v = 0 and l.v = 1 with l the critical eigenvector at the start. Newton on
-    the dense (2n + 1) system, batched. Returns the fold states, their t, and which
-    members converged to a fold whose Hessian has exactly one zero eigenvalue and is
-    otherwise positive definite (a regular fold, not a pitchfork or a saddle).
+    Unknowns theta (n) and the path fraction t; equations g(theta, t) = 0 and
+    d_n(theta, t) = 0, where d_n = h_n - e^T H_ff^-1 e is the last LDL^T pivot of the
+    Hessian (its Schur complement over the free block H_ff = H[:n-1, :n-1]): H is singular
+    exactly where d_n vanishes while H_ff is positive definite, and at a fold H_ff is
+    positive definite (the eigenvalues of H_ff interlace those of H strictly, the
+    off-diagonal being -1). Newton on the bordered system, eliminated through H_ff: with
+    v = (H_ff^-1 e, 1) (the null vector at the fold), d d_n / d theta_i =
+    mu_i sin(c_i) v_i^2 and d d_n / dt = sum dh_i/dt v_i^2; each iteration is three
+    tridiagonal solves and a 2 x 2 system, batched. Returns the fold states, their t, and
+    which members converged to a regular fold (one zero eigenvalue, the rest clearly
+    positive: not a pitchfork or a saddle).
     """
     m, n = theta.shape
-    th = theta.copy()
+    k = n - 1
+    th = np.array(theta, dtype=np.float64, copy=True)
     t = np.array(t0, dtype=np.float64, copy=True)
-    _, _, a0, m0 = path.at(idx, t)
-    _, v = smallest_eigenpair(E.hessian_diagonal(th, a0, m0))
-    ell = v.copy()
     dphi = path.dphi[idx][:, None]
     dmu = path.dlam[idx][:, None] * path.wn
     kd = E.stiffness_diagonal(n)
     ok = np.zeros(m, dtype=bool)
-    size = 2 * n + 1
-    r = np.arange(n)
     live = np.arange(m)
-    full_idx = idx
     res_prev = np.full(m, np.inf)
     for it in range(max_iter):
-        idx = full_idx[live]
-        _, _, a, mu = path.at(idx, t[live])
-        th_l, v_l = th[live], v[live]
+        _, _, a, mu = path.at(idx[live], t[live])
+        th_l = th[live]
         c = a - th_l
         sn, co = np.sin(c), np.cos(c)
-        hdiag = kd + mu * co
+        hd = kd + mu * co
         g = E.stiffness_product(th_l) - mu * sn
-        hv = hdiag * v_l
-        hv[:, :-1] -= v_l[:, 1:]
-        hv[:, 1:] -= v_l[:, :-1]
-        res = np.concatenate([g, hv, (np.sum(ell[live] * v_l, axis=1) - 1.0)[:, None]], axis=1)
+        g_t = -dmu[live] * sn - mu * co * dphi[live]
+        h_t = dmu[live] * co - mu * sn * dphi[live]
         ml = live.size
-        dph, dm = dphi[live], dmu[live]
-        jac = np.zeros((ml, size, size))
-        # dg/dtheta = H, dg/dt
-        jac[:, r, r] = hdiag
-        jac[:, r[:-1], r[1:]] = -1.0
-        jac[:, r[1:], r[:-1]] = -1.0
-        jac[:, r, size - 1] = -dm * sn - mu * co * dph
-        # d(Hv)/dtheta = diag(mu sin c v), d(Hv)/dv = H, d(Hv)/dt
-        jac[:, n + r, r] = mu * sn * v_l
-        jac[:, n + r, n + r] = hdiag
-        jac[:, n + r[:-1], n + r[1:]] = -1.0
-        jac[:, n + r[1:], n + r[:-1]] = -1.0
-        jac[:, n + r, size - 1] = (dm * co - mu * sn * dph) * v_l
-        jac[:, size - 1, n + r] = ell[live]
-        try:
-            step = np.linalg.solve(jac, -res[..., None])[..., 0]
-        except np.linalg.LinAlgError:
-            break
-        step = np.where(np.isfinite(step), step, 0.0)
-        big = np.max(np.abs(step[:, :n]), axis=1)
-        step *= np.minimum(1.0, 0.3 / np.maximum(big, 1e-300))[:, None]
-        th[live] += step[:, :n]
-        v[live] += step[:, n : 2 * n]
-        t[live] += step[:, -1]
-        rnorm = np.max(np.abs(res), axis=1)
-        conv = (np.max(np.abs(step), axis=1) <= tol) & (rnorm <= 1e-9)
+        if k:
+            e_last = np.zeros((ml, k))
+            e_last[:, -1] = 1.0
+            sol, pd3 = factor_and_solve(
+                np.vstack([hd[:, :k]] * 3), np.vstack([-g[:, :k], -g_t[:, :k], e_last])
+            )
+            af, cf, uf = sol[:ml], sol[ml : 2 * ml], sol[2 * ml :]
+            pd = pd3[:ml]
+        else:
+            af = cf = uf = np.zeros((ml, 0))
+            pd = np.ones(ml, dtype=bool)
+        u_last = uf[:, -1] if k else np.zeros(ml)
+        a_last = af[:, -1] if k else np.zeros(ml)
+        c_last = cf[:, -1] if k else np.zeros(ml)
+        dn = hd[:, -1] - u_last
+        v = np.concatenate([uf, np.ones((ml, 1))], axis=1)
+        q = mu * sn * v**2
+        a11, a12, b1 = dn, g_t[:, -1] - c_last, a_last - g[:, -1]
+        a21 = np.sum(q * v, axis=1)
+        a22 = np.sum(q[:, :k] * cf, axis=1) + np.sum(h_t * v**2, axis=1)
+        b2 = -dn - np.sum(q[:, :k] * af, axis=1)
+        det = a11 * a22 - a12 * a21
+        good = pd & np.isfinite(det) & (det != 0.0)
+        safe = np.where(good, det, 1.0)
+        d_tip = (b1 * a22 - a12 * b2) / safe
+        d_t = (a11 * b2 - a21 * b1) / safe
+        step = np.concatenate([af + d_t[:, None] * cf + d_tip[:, None] * uf, d_tip[:, None]], 1)
+        good &= np.all(np.isfinite(step), axis=1) & np.isfinite(d_t)
+        step = np.where(good[:, None], step, 0.0)
+        d_t = np.where(good, d_t, 0.0)
+        big = np.max(np.abs(step), axis=1)
+        scale = np.minimum(1.0, 0.3 / np.maximum(big, 1e-300))
+        th[live] += scale[:, None] * step
+        t[live] += scale * d_t
+        rnorm = np.maximum(np.max(np.abs(g), axis=1), np.abs(dn))
+        conv = good & (scale * np.maximum(big, np.abs(d_t)) <= tol) & (rnorm <= 1e-9)
         ok[live] = conv
-        # drop members that converged, or whose residual stopped shrinking
+        # drop members that converged, failed, or whose residual stopped shrinking
         diverging = (it >= 3) & (rnorm > 0.5 * res_prev[live])
         res_prev[live] = rnorm
-        live = live[~conv & ~diverging]
+        live = live[~conv & ~diverging & good]
         if live.size == 0:
             break
-    idx = full_idx
     _, _, a, mu = path.at(idx, t)
     hdiag = E.hessian_diagonal(th, a, mu)
-    lam1 = _two_smallest(hdiag)
+    lam1 = two_smallest_eigenvalues(hdiag)
     scale = 1e-6 * (1.0 + np.max(np.abs(hdiag), axis=1))
     ok &= (np.abs(lam1[:, 0]) <= scale) & (lam1[:, 1] > 10 * scale) & np.isfinite(t)
     return th, t, ok
-
-
-def _two_smallest(hdiag: Array) -> NDArray[np.floating]:
-    m, n = hdiag.shape
-    if n == 1:
-        return np.column_stack([hdiag[:, 0], np.full(m, np.inf)])
-    dense = np.zeros((m, n, n))
-    r = np.arange(n)
-    dense[:, r, r] = hdiag
-    dense[:, r[:-1], r[1:]] = -1.0
-    dense[:, r[1:], r[:-1]] = -1.0
-    return np.linalg.eigvalsh(dense)[:, :2]
 
 
 def _relax(
@@ -532,6 +529,29 @@ class PathResult:
     solves: int
 
 
+def _add_segment_events(events: list[BranchEvent], new: list[BranchEvent], segment: int) -> int:
+    """Append the events of waypoint segment ``segment`` to ``events``; returns how many.
+
+    A pitchfork that fell on a waypoint is seen by the end of one segment and by the
+    start of the next: it is reported once.
+    """
+    added = 0
+    for ev in new:
+        prev = events[-1] if events else None
+        if (
+            prev is not None
+            and prev.kind == ev.kind == "bifurcation"
+            and prev.member == segment - 1
+            and ev.t <= 1e-6
+            and prev.t >= 1.0 - 1e-6
+        ):
+            events[-1] = replace(prev, tip_after=ev.tip_after, theta_after=ev.theta_after)
+            continue
+        events.append(replace(ev, member=segment))
+        added += 1
+    return added
+
+
 def follow(
     theta0: Array,
     psi: Array,
@@ -543,6 +563,7 @@ def follow(
     options: ContinuationOptions = ContinuationOptions(),
     chunk: int = 16,
     max_chunk: int = 256,
+    engine: str | None = None,
 ) -> PathResult:
     """Follow one robot's stable branch through a sequence of waypoints (phi_k, Lambda_k).
 
@@ -563,11 +584,18 @@ def follow(
         Quadrature weights.
     phis, lams : (K,) arrays
         Field direction (rad) and Lambda at each waypoint.
+    engine : str, optional
+        ``"c"``, ``"numpy"`` or None (the default, :mod:`amscr_ros.model.accel`). The
+        compiled march steps waypoint by waypoint (a direct corrector step, the adaptive
+        :func:`advance` logic where that fails, folds located exactly) and hands each
+        branch end back here to snap; both engines give the same states and events.
     """
     phis = np.asarray(phis, dtype=np.float64)
     lams = np.asarray(lams, dtype=np.float64)
     psi = np.asarray(psi, dtype=np.float64)
     w = np.asarray(w, dtype=np.float64)
+    if resolve_engine(engine) == "c":
+        return _follow_c(theta0, psi, w, phis, lams, stop_at_fold=stop_at_fold, options=options)
     n = psi.size
     k_total = phis.size
     wn = w / float(n * n)
@@ -632,22 +660,7 @@ def follow(
             options=options,
         )
         solves += seg.steps
-        new_events = 0
-        for ev in seg.events:
-            prev = events[-1] if events else None
-            if (
-                prev is not None
-                and prev.kind == ev.kind == "bifurcation"
-                and prev.member == i - 1
-                and ev.t <= 1e-6
-                and prev.t >= 1.0 - 1e-6
-            ):
-                # one pitchfork that fell on a waypoint: the end of one segment and the
-                # start of the next saw the same branch change; report it once
-                events[-1] = replace(prev, tip_after=ev.tip_after, theta_after=ev.theta_after)
-                continue
-            events.append(replace(ev, member=i))
-            new_events += 1
+        new_events = _add_segment_events(events, seg.events, i)
         if stop_at_fold and seg.stopped[0]:
             return PathResult(out, i + 1, stable, branch, events, solves)
         current_branch += new_events
@@ -657,3 +670,120 @@ def follow(
         i += 1
         c = max(1, int(chunk))
     return PathResult(out, k_total, stable, branch, events, solves)
+
+
+MARCH_DONE, MARCH_FOLD, MARCH_STEPS = 0, 1, 2
+"""Outcomes of the compiled march kernel (``_kernels.c``: rod_march)."""
+
+_EVENT_KINDS = ("snap", "bifurcation", "fold")
+"""The compiled kernel's event kinds, by code."""
+
+MAX_ADAPTIVE_STEPS = 1_000_000
+"""Adaptive steps per waypoint segment before the compiled march gives up (then numpy)."""
+
+
+def kernel_options(options: ContinuationOptions) -> tuple[float | int, ...]:
+    """``options`` as the compiled kernels take them, with this module's corrector settings.
+
+    (max_step, max_lambda_step, min_step, jump_tol, xtol, kick, snap_min_jump, Newton max
+    step, waypoint iterations (:func:`follow`: 8), adaptive-step iterations (newton_correct:
+    12), step limit).
+    """
+    return (
+        float(options.max_step),
+        float(options.max_lambda_step),
+        float(options.min_step),
+        float(options.jump_tol),
+        float(options.xtol),
+        float(options.kick),
+        float(options.snap_min_jump),
+        0.5,
+        8,
+        12,
+        MAX_ADAPTIVE_STEPS,
+    )
+
+
+def _kernel_event(raw: tuple[object, ...], n: int) -> tuple[bool, BranchEvent]:
+    """(from the start relaxation, the event) of one event tuple of the compiled march."""
+    start, seg, t, phi, lam, tip_b, tip_a, margin, kind, th_b, th_a = raw
+    ev = BranchEvent(
+        int(seg),  # type: ignore[call-overload]
+        float(t),  # type: ignore[arg-type]
+        float(phi),  # type: ignore[arg-type]
+        float(lam),  # type: ignore[arg-type]
+        float(tip_b),  # type: ignore[arg-type]
+        float(tip_a),  # type: ignore[arg-type]
+        float(margin),  # type: ignore[arg-type]
+        _EVENT_KINDS[int(kind)],  # type: ignore[call-overload]
+        np.frombuffer(th_b, dtype=np.float64, count=n).copy(),  # type: ignore[call-overload]
+        np.frombuffer(th_a, dtype=np.float64, count=n).copy(),  # type: ignore[call-overload]
+    )
+    return bool(start), ev
+
+
+def _follow_c(
+    theta0: Array,
+    psi: Array,
+    w: Array,
+    phis: Array,
+    lams: Array,
+    *,
+    stop_at_fold: bool,
+    options: ContinuationOptions,
+) -> PathResult:
+    """:func:`follow` by the compiled march: the same steps, snaps and events."""
+    ck = compiled()
+    assert ck is not None  # resolve_engine checked it
+    n = psi.size
+    k_total = phis.size
+    wn = np.ascontiguousarray(w / float(n * n))
+    psi_c = np.ascontiguousarray(psi)
+    phis_c = np.ascontiguousarray(phis)
+    lams_c = np.ascontiguousarray(lams)
+    out = np.full((k_total, n), np.nan)
+    th = np.array(theta0, dtype=np.float64, copy=True).reshape(n)
+    opts = kernel_options(options)
+    events: list[BranchEvent] = []
+    start_events = 0
+    seg, t, solves, check = 0, 0.0, 0, True
+    while True:
+        status, stop, t_stop, _, raw = ck.march(
+            th, psi_c, wn, phis_c, lams_c, out, seg, t, check, stop_at_fold, opts
+        )
+        solves += 1
+        for item in raw:
+            from_start, ev = _kernel_event(item, n)
+            if from_start:
+                events.append(ev)
+                start_events += 1
+            else:
+                _add_segment_events(events, [ev], ev.member)
+        if status != MARCH_STEPS:
+            break
+        # a segment the kernel gave up on (its step limit): the numpy path finishes it
+        i = int(stop)
+        dphi, dlam = phis[i + 1] - phis[i], lams[i + 1] - lams[i]
+        seg_res = advance(
+            th[None, :], psi, w, phi0=phis[i] + t_stop * dphi, lam0=lams[i] + t_stop * dlam,
+            phi1=phis[i + 1], lam1=lams[i + 1], stop_at_fold=stop_at_fold, options=options,
+        )  # fmt: skip
+        solves += seg_res.steps
+        _add_segment_events(events, seg_res.events, i)
+        th = seg_res.theta[0].copy()
+        out[i + 1] = th
+        if stop_at_fold and seg_res.stopped[0]:
+            status, stop = MARCH_FOLD, i
+            break
+        seg, t, check = i + 1, 0.0, False
+        if seg >= k_total - 1:
+            break
+    reached = k_total if status != MARCH_FOLD else int(stop) + 1
+    stable = np.zeros(k_total, dtype=bool)
+    stable[:reached] = True
+    # branch index at each waypoint: +1 after every snap or bifurcation before it
+    branch = np.full(k_total, start_events, dtype=np.int64)
+    for ev in events[start_events:]:
+        if ev.kind != "fold":
+            branch[ev.member + 1 :] += 1
+    return PathResult(out, reached, stable, branch, events, solves)

@@ -79,6 +79,7 @@ def scan_tip_angle(
     sides: tuple[int, ...] = (-1,),
     phi_limit_rad: float = 2.0 * np.pi,
     options: ContinuationOptions = ContinuationOptions(),
+    engine: str | None = None,
 ) -> TipScan:
     """Workspaces of ``robot`` with ``pattern`` at every psi_tip in ``tips_rad`` (batched).
 
@@ -95,7 +96,13 @@ def scan_tip_angle(
         raise ModelInputError("psi_tip (rad) needs at least one value")
     psi = np.stack([Pattern(pattern, float(t))(robot.s_nodes) for t in tips])
     ws = workspace_batch(
-        psi, robot.weights, robot.lam, options=options, sides=sides, phi_limit_rad=phi_limit_rad
+        psi,
+        robot.weights,
+        robot.lam,
+        options=options,
+        sides=sides,
+        phi_limit_rad=phi_limit_rad,
+        engine=engine,
     )
     return TipScan(pattern, tips, ws)
 
@@ -104,11 +111,16 @@ def compare_patterns(
     robot: Robot,
     tip_rad: float,
     patterns: tuple[str, ...] = ("uniform", "linear", "square", "exponential", "sinusoidal"),
+    *,
+    engine: str | None = None,
 ) -> dict[str, Workspace]:
     """Workspace of each pattern at equal psi_tip (rad)."""
     validate_scalar("psi_tip (rad)", tip_rad, low=-10.0, high=10.0)
     return {
-        name: workspace(robot.with_(pattern=Pattern(name, 0.0 if name == "uniform" else tip_rad)))
+        name: workspace(
+            robot.with_(pattern=Pattern(name, 0.0 if name == "uniform" else tip_rad)),
+            engine=engine,
+        )
         for name in patterns
     }
 
@@ -130,6 +142,7 @@ def calibrate(
     *,
     lam_bracket: tuple[float, float] = (0.05, 200.0),
     xtol: float = 1e-10,
+    engine: str | None = None,
 ) -> Calibration:
     """Find Lambda so that theta_max+ of ``robot`` equals ``target_rad`` (brentq).
 
@@ -140,7 +153,7 @@ def calibrate(
 
     def extreme(lam: float) -> float:
         r = robot.with_(params=robot.params.with_lambda(lam))
-        return workspace(r).max_plus
+        return workspace(r, engine=engine).max_plus
 
     lo, hi = lam_bracket
     f_lo, f_hi = extreme(lo) - target, extreme(hi) - target

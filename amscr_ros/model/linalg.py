@@ -123,12 +123,7 @@ def smallest_eigenpair(h: Array) -> tuple[Array, Array]:
     h = np.asarray(h, dtype=np.float64)
     bsz, n = h.shape
     if n <= _DENSE_EIG_MAX_N:
-        dense = np.zeros((bsz, n, n))
-        idx = np.arange(n)
-        dense[:, idx, idx] = h
-        dense[:, idx[:-1], idx[1:]] = -1.0
-        dense[:, idx[1:], idx[:-1]] = -1.0
-        w, v = np.linalg.eigh(dense)
+        w, v = np.linalg.eigh(dense_tridiagonal(h))
         lam, vec = w[:, 0], v[:, :, 0]
     else:
         lam = np.empty(bsz)
@@ -141,6 +136,41 @@ def smallest_eigenpair(h: Array) -> tuple[Array, Array]:
             lam[b], vec[b] = w[0], v[:, 0]
     sign = np.where(vec[:, -1] < 0.0, -1.0, 1.0)
     return lam, vec * sign[:, None]
+
+
+def dense_tridiagonal(h: Array) -> Array:
+    """(B, n, n) the matrices tridiag(-1, h, -1) of the diagonals h (B, n), dense."""
+    bsz, n = h.shape
+    dense = np.zeros((bsz, n, n))
+    idx = np.arange(n)
+    dense[:, idx, idx] = h
+    dense[:, idx[:-1], idx[1:]] = -1.0
+    dense[:, idx[1:], idx[:-1]] = -1.0
+    return dense
+
+
+def two_smallest_eigenvalues(h: Array) -> Array:
+    """(B, 2) the two smallest eigenvalues of tridiag(-1, h, -1) (the second inf if n = 1).
+
+    Dense and batched up to n = 48, LAPACK's tridiagonal bisection (O(n)) per problem above;
+    rows with a non-finite entry give nan.
+    """
+    h = np.asarray(h, dtype=np.float64)
+    bsz, n = h.shape
+    out = np.full((bsz, 2), np.nan)
+    fine = np.all(np.isfinite(h), axis=1)
+    if n == 1:
+        out[fine] = np.column_stack([h[fine, 0], np.full(int(fine.sum()), np.inf)])
+        return out
+    if n <= _DENSE_EIG_MAX_N:
+        out[fine] = np.linalg.eigvalsh(dense_tridiagonal(h[fine]))[:, :2]
+        return out
+    off = -np.ones(n - 1)
+    for b in np.flatnonzero(fine):
+        out[b] = scipy.linalg.eigvalsh_tridiagonal(
+            h[b], off, select="i", select_range=(0, 1), check_finite=False
+        )
+    return out
 
 
 def smallest_eigenvalue(h: Array) -> Array:

@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from amscr_ros.model import energy as E
+from amscr_ros.model.accel import resolve_engine
 from amscr_ros.model.continuation import BranchEvent, ContinuationOptions, PathResult, follow
 from amscr_ros.model.errors import ModelInputError, validate_finite, validate_scalar
 from amscr_ros.model.linalg import smallest_eigenpair, smallest_eigenvalue
@@ -163,6 +164,7 @@ def ramp_up(
     lam: float,
     *,
     options: ContinuationOptions = ContinuationOptions(),
+    engine: str | None = None,
 ) -> PathResult:
     """Straight robot, no field -> Lambda = ``lam`` at direction ``phi_rad``.
 
@@ -177,6 +179,7 @@ def ramp_up(
         np.full(lams.size, phi_rad),
         lams,
         options=options,
+        engine=engine,
     )
 
 
@@ -254,6 +257,7 @@ def respond(
     magnitude_a_per_m: ArrayLike | None = None,
     *,
     options: ContinuationOptions = ContinuationOptions(),
+    engine: str | None = None,
 ) -> Response:
     """Quasi-static response to a field history, starting straight with no field.
 
@@ -264,13 +268,17 @@ def respond(
         Field direction at each waypoint (rad, unwrapped).
     magnitude_a_per_m : float or (K,) array, optional
         Field magnitude (A/m); default: the robot's working field.
+    engine : str, optional
+        ``"c"``, ``"numpy"`` or None (the default, :mod:`amscr_ros.model.accel`).
     """
     phis = np.atleast_1d(validate_phi("phi (rad)", phi_rad)).astype(np.float64).ravel()
     lams = np.broadcast_to(_field_lambda(robot, magnitude_a_per_m), phis.shape).astype(np.float64)
     if phis.size == 0:
         raise ModelInputError("phi (rad) needs at least one direction")
-    ramp = ramp_up(robot, float(phis[0]), float(lams[0]), options=options)
-    path = follow(ramp.theta[-1], robot.psi, robot.weights, phis, lams, options=options)
+    ramp = ramp_up(robot, float(phis[0]), float(lams[0]), options=options, engine=engine)
+    path = follow(
+        ramp.theta[-1], robot.psi, robot.weights, phis, lams, options=options, engine=engine
+    )
     events = tuple(_snap_from_event(ev) for ev in ramp.events) + tuple(
         _snap_from_event(ev) for ev in path.events
     )
@@ -294,10 +302,15 @@ class BranchFollower:
     """
 
     def __init__(
-        self, robot: Robot, *, options: ContinuationOptions = ContinuationOptions()
+        self,
+        robot: Robot,
+        *,
+        options: ContinuationOptions = ContinuationOptions(),
+        engine: str | None = None,
     ) -> None:
         self.robot = robot
         self.options = options
+        self.engine = resolve_engine(engine)
         self.theta = np.zeros(robot.n)
         self.phi_rad = 0.0
         self.lam = 0.0
@@ -331,7 +344,13 @@ class BranchFollower:
         phis = np.linspace(self.phi_rad, phi, k + 1)
         lams = np.linspace(self.lam, lam, k + 1)
         res = follow(
-            self.theta, self.robot.psi, self.robot.weights, phis, lams, options=self.options
+            self.theta,
+            self.robot.psi,
+            self.robot.weights,
+            phis,
+            lams,
+            options=self.options,
+            engine=self.engine,
         )
         self.theta = res.theta[-1].copy()
         self.phi_rad, self.lam = phi, lam

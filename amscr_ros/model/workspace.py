@@ -22,9 +22,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from amscr_ros.model.continuation import ContinuationOptions, advance, follow
+from amscr_ros.model.accel import compiled, default_threads, resolve_engine
+from amscr_ros.model.continuation import ContinuationOptions, advance, follow, kernel_options
 from amscr_ros.model.errors import validate_scalar
-from amscr_ros.model.response import ramp_up
+from amscr_ros.model.response import RAMP_WAYPOINTS
 from amscr_ros.model.robot import Robot
 
 Array = NDArray[np.float64]
@@ -173,6 +174,7 @@ def workspace(
     phi_limit_rad: float = DEFAULT_PHI_LIMIT_RAD,
     step_rad: float = DEFAULT_STEP_RAD,
     options: ContinuationOptions = ContinuationOptions(),
+    engine: str | None = None,
 ) -> Workspace:
     """Workspace of one robot (see module docstring).
 
@@ -181,57 +183,126 @@ def workspace(
     phi_limit_rad : float
         How far each side is swept when it does not snap (rad).
     step_rad : float
-        Sampling step of phi (rad); folds are located to ``options.min_step``.
+        Sampling step of phi (rad); extremes and folds are solved exactly between samples.
+    engine : str, optional
+        ``"c"``, ``"numpy"`` or None (the default, :mod:`amscr_ros.model.accel`); the
+        compiled one runs the whole workspace (ramp, sweeps, folds, extremes) in C.
     """
     limit = validate_scalar("phi limit (rad)", phi_limit_rad, low=1e-3, high=1e4)
     step = validate_scalar("phi step (rad)", step_rad, low=1e-6, high=1.0)
-    start = ramp_up(robot, 0.0, robot.lam, options=options).theta[-1]
     grid = np.arange(0.0, limit + 0.5 * step, step)
-    sides = []
-    peaks: list[tuple[int, Array, float, float, float]] = []  # side, theta, vertex, lo, hi
-    for side, sign in enumerate((1.0, -1.0)):
-        phis = sign * grid
-        res = follow(
-            start,
-            robot.psi,
-            robot.weights,
-            phis,
-            np.full(phis.size, robot.lam),
-            stop_at_fold=True,
-            options=options,
-        )
-        tips = res.theta[: res.reached, -1]
-        ph = phis[: res.reached]
-        folds = [ev for ev in res.events if ev.kind == "fold"]
-        if folds:
-            ph = np.append(ph, folds[0].phi)
-            tips = np.append(tips, folds[0].tip_before)
-            snap_phi, snap_tip = folds[0].phi, folds[0].tip_before
-        else:
-            snap_phi = snap_tip = float("nan")
-        x_ext, y_ext = refine_extreme(ph, tips, maximum=sign > 0)
-        k = int(np.argmax(tips if sign > 0 else -tips))
-        if 0 < k < res.reached - 1:
-            peaks.append(
-                (side, res.theta[k], x_ext, min(ph[k - 1], ph[k + 1]), max(ph[k - 1], ph[k + 1]))
+    kernel = _workspaces_c if resolve_engine(engine) == "c" else _workspaces_numpy
+    tip0, ext, phi_ext, snap_phi, snap_tip = (
+        a[..., 0]
+        for a in kernel(
+            robot.psi[None, :], robot.weights, np.array([robot.lam]), grid, (1, -1), options
+        )  # fmt: skip
+    )
+    return Workspace(
+        robot.lam, float(tip0), float(ext[0]), float(ext[1]), float(phi_ext[0]),
+        float(phi_ext[1]), float(snap_phi[0]), float(snap_tip[0]), float(snap_phi[1]),
+        float(snap_tip[1]),
+    )  # fmt: skip
+
+
+WorkspaceArrays = tuple[Array, Array, Array, Array, Array]
+"""tip0 (B,), and per side (S, B): extreme tip angle, its phi, snap phi, snap tip (rad)."""
+
+
+def _workspaces_numpy(
+    psi: Array,
+    weights: Array,
+    lam: Array,
+    grid: Array,
+    sides: tuple[int, ...],
+    options: ContinuationOptions,
+) -> WorkspaceArrays:
+    """Workspaces of robots psi (B, n), lam (B,), one by one (numpy path of :func:`workspace`).
+
+    Each side ``sign`` of ``sides`` is swept through ``sign * grid``.
+    """
+    bsz, n = psi.shape
+    nside = len(sides)
+    tip0 = np.empty(bsz)
+    ext, phi_ext, snap_phi, snap_tip = (np.full((nside, bsz), np.nan) for _ in range(4))
+    for b in range(bsz):
+        ramp = follow(
+            np.zeros(n), psi[b], weights, np.zeros(RAMP_WAYPOINTS),
+            np.linspace(0.0, lam[b], RAMP_WAYPOINTS), options=options, engine="numpy",
+        )  # fmt: skip
+        start = ramp.theta[-1]
+        tip0[b] = start[-1]
+        peaks: list[tuple[int, Array, float, float, float]] = []  # side, theta, x, lo, hi
+        for side, sign in enumerate(sides):
+            phis = sign * grid
+            res = follow(
+                start, psi[b], weights, phis, np.full(phis.size, lam[b]),
+                stop_at_fold=True, options=options, engine="numpy",
+            )  # fmt: skip
+            tips = res.theta[: res.reached, -1]
+            ph = phis[: res.reached]
+            folds = [ev for ev in res.events if ev.kind == "fold"]
+            if folds:
+                ph = np.append(ph, folds[0].phi)
+                tips = np.append(tips, folds[0].tip_before)
+                snap_phi[side, b], snap_tip[side, b] = folds[0].phi, folds[0].tip_before
+            phi_ext[side, b], ext[side, b] = refine_extreme(ph, tips, maximum=sign > 0)
+            k = int(np.argmax(tips if sign > 0 else -tips))
+            if 0 < k < res.reached - 1:
+                lo, hi = min(ph[k - 1], ph[k + 1]), max(ph[k - 1], ph[k + 1])
+                peaks.append((side, res.theta[k], phi_ext[side, b], lo, hi))
+        if peaks:
+            # the sides' interior extremes solved exactly in one batch
+            px, py, good = refine_peaks(
+                np.array([p[1] for p in peaks]),
+                np.array([p[2] for p in peaks]),
+                np.array([p[3] for p in peaks]),
+                np.array([p[4] for p in peaks]),
+                np.tile(psi[b], (len(peaks), 1)),
+                weights,
+                np.full(len(peaks), lam[b]),
             )
-        sides.append([x_ext, y_ext, snap_phi, snap_tip])
-    if peaks:
-        # both sides' interior extremes solved exactly in one batch
-        px, py, good = refine_peaks(
-            np.array([p[1] for p in peaks]),
-            np.array([p[2] for p in peaks]),
-            np.array([p[3] for p in peaks]),
-            np.array([p[4] for p in peaks]),
-            np.tile(robot.psi, (len(peaks), 1)),
-            robot.weights,
-            np.full(len(peaks), robot.lam),
-        )
-        for (side, *_), x, y, ok in zip(peaks, px, py, good, strict=True):
-            if ok:
-                sides[side][0], sides[side][1] = float(x), float(y)
-    (pp, tp, sp, stp), (pm, tm, sm, stm) = sides
-    return Workspace(robot.lam, float(start[-1]), tp, tm, pp, pm, sp, stp, sm, stm)
+            for (side, *_), x, y, ok in zip(peaks, px, py, good, strict=True):
+                if ok:
+                    phi_ext[side, b], ext[side, b] = float(x), float(y)
+    return tip0, ext, phi_ext, snap_phi, snap_tip
+
+
+def _workspaces_c(
+    psi: Array,
+    weights: Array,
+    lam: Array,
+    grid: Array,
+    sides: tuple[int, ...],
+    options: ContinuationOptions,
+) -> WorkspaceArrays:
+    """:func:`_workspaces_numpy` by the compiled kernel, the robots on every core.
+
+    The same steps in C (the ramp, each side waypoint by waypoint to its first fold,
+    located exactly, the extreme refined by Newton on d tip / d phi = 0). A robot it hands
+    back (a segment beyond its step limit) is computed by the numpy path.
+    """
+    ck = compiled()
+    assert ck is not None  # resolve_engine checked it
+    bsz, n = psi.shape
+    nside = len(sides)
+    tip0 = np.empty(bsz)
+    ext, phi_ext, snap_phi, snap_tip = (np.full((nside, bsz), np.nan) for _ in range(4))
+    status = np.zeros(bsz, dtype=np.uint8)
+    ck.workspaces(
+        np.ascontiguousarray(psi), np.ascontiguousarray(weights / float(n * n)),
+        np.ascontiguousarray(lam, dtype=np.float64), np.ascontiguousarray(grid),
+        np.asarray(sides, dtype=np.int64), np.linspace(0.0, 1.0, RAMP_WAYPOINTS),
+        tip0, ext, phi_ext, snap_phi, snap_tip, status, kernel_options(options),
+        default_threads(),
+    )  # fmt: skip
+    back = np.flatnonzero(status)
+    if back.size:  # only a step limit hands a robot back
+        sub = _workspaces_numpy(psi[back], weights, lam[back], grid, sides, options)
+        tip0[back] = sub[0]
+        for arr, part in zip((ext, phi_ext, snap_phi, snap_tip), sub[1:], strict=True):
+            arr[:, back] = part
+    return tip0, ext, phi_ext, snap_phi, snap_tip
 
 
 @dataclass(frozen=True)
@@ -271,11 +342,30 @@ def workspace_batch(
     phi_limit_rad: float = DEFAULT_PHI_LIMIT_RAD,
     options: ContinuationOptions = ContinuationOptions(),
     sides: tuple[int, ...] = (1, -1),
+    engine: str | None = None,
 ) -> WorkspaceBatch:
-    """Workspaces of a batch of robots (psi (B, n), lam (B,) or scalar) in lock-step."""
+    """Workspaces of a batch of robots (psi (B, n), lam (B,) or scalar).
+
+    The numpy engine runs them in lock-step (:func:`advance`, every accepted state a
+    sample); the compiled one runs each as :func:`workspace` does (``DEFAULT_STEP_RAD``
+    samples), on every core. Extremes and folds are solved exactly either way, so both
+    agree to the solver tolerance.
+    """
     psi = np.atleast_2d(np.asarray(psi, dtype=np.float64))
     bsz, n = psi.shape
     lam_b = np.broadcast_to(np.asarray(lam, dtype=np.float64), (bsz,)).copy()
+    if resolve_engine(engine) == "c":
+        grid = np.arange(0.0, phi_limit_rad + 0.5 * DEFAULT_STEP_RAD, DEFAULT_STEP_RAD)
+        tip0, ext, _, snap_phi, snap_tip = _workspaces_c(psi, weights, lam_b, grid, sides, options)
+        nan = np.full(bsz, np.nan)
+
+        def side(arr: Array, s: int) -> Array:
+            return arr[sides.index(s)] if s in sides else nan
+
+        return WorkspaceBatch(
+            lam_b, tip0, side(ext, 1), side(ext, -1), side(snap_phi, 1), side(snap_tip, 1),
+            side(snap_phi, -1), side(snap_tip, -1),
+        )  # fmt: skip
     ramp = advance(
         np.zeros((bsz, n)), psi, weights, phi0=0.0, lam0=0.0, phi1=0.0, lam1=lam_b, options=options
     )

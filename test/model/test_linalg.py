@@ -144,3 +144,22 @@ def test_tridiagonal_matvec_matches_dense() -> None:
         rtol=1e-14,
         atol=1e-14,
     )
+
+
+@pytest.mark.parametrize("n", [1, 2, 9, 48, 49, 300])
+def test_two_smallest_eigenvalues_match_eigvalsh(n: int, tol) -> None:
+    rng = np.random.default_rng(n)
+    h = rng.uniform(-1.0, 4.0, size=(4, n))
+    h[2, n // 2] = np.nan
+    got = linalg.two_smallest_eigenvalues(h)
+    for b in range(4):
+        if b == 2:
+            assert np.all(np.isnan(got[b]))
+            continue
+        dense = np.diag(h[b]) - np.eye(n, k=1) - np.eye(n, k=-1)
+        want = np.linalg.eigvalsh(dense)
+        assert got[b, 0] == pytest.approx(want[0], abs=tol.eig_abs)
+        if n > 1:
+            assert got[b, 1] == pytest.approx(want[1], abs=tol.eig_abs)
+        else:
+            assert got[b, 1] == np.inf

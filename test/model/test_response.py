@@ -54,10 +54,14 @@ def test_branch_follower_ramps_and_resets(robot: Robot, tol) -> None:
 
 
 def test_reference_sweep_solver_work_is_capped(robot: Robot, tol) -> None:
-    """Work cap (like scipy's nfev < 40): 0 -> 360 -> -360 -> 0 deg in 0.5 deg steps."""
+    """Work cap (like scipy's nfev < 40): 0 -> 360 -> -360 -> 0 deg in 0.5 deg steps.
+
+    Batched corrector calls of the numpy engine; the compiled march's Newton iterations per
+    waypoint are capped in test_engines.py.
+    """
     phis = sweep_path(REFERENCE_SWEEP_DEG, 0.5)
     assert phis.size == 2881
-    res = respond(robot, phis)
+    res = respond(robot, phis, engine="numpy")
     assert res.stable.all() and len(res.snaps) == 4
     assert 0 < res.solves < tol.reference_sweep_solves
 

@@ -90,6 +90,17 @@ class Tolerances:
     """Map energies of the compiled kernel vs the numpy path: both Newton to xtol 1e-10 (the
     compiled one's energies at the final iterate, numpy's with the phase one step before);
     measured 2e-10 above the convexity limit, 1e-11 below."""
+    engines_state: float = 1e-9
+    """States (rad) of the compiled march vs the numpy path: both correct to xtol 1e-10
+    (measured 1e-13 on the reference sweep)."""
+    engines_fold_phi: float = 1e-9
+    """Snap phi of both engines: the same exact fold (Newton to 1e-12) + min_step / 2."""
+    march_newton_per_waypoint: float = 3.0
+    """Compiled march, reference sweep: Newton iterations per waypoint (measured 2.2: a
+    tangent predictor over 0.5 deg, then two iterations, the second confirming)."""
+    exact_fold_tip: float = 1e-9
+    """Tip (rad) at a snap vs the fold of the extended system (root, xtol 1e-13): the snap
+    now starts from the located fold state itself, at every n."""
     small_sincos_ulp: float = 1.0
     """fdlibm's sin/cos kernels on |x| <= pi/4: within one ulp of the correctly rounded value."""
     map_energy_abs: float = 1e-9
