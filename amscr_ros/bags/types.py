@@ -14,15 +14,16 @@ package. The files are looked for, in this order:
 The typestore is built once per process (:func:`get_typestore`, thread-safe) and must not
 be modified; :func:`new_typestore` gives a private one.
 
-Messages are the typestore's dataclasses. Their constructors want every field, so the
-``make_*`` helpers build them from plain Python values (SI units, rad, A/m, ns), filling
-the fields not given with zeros, empty strings and empty arrays (:func:`make_message`).
-Numeric arrays are numpy arrays, as rosbags expects.
+Messages are the typestore's dataclasses. Their constructors want every field, so
+:func:`make_message` fills the fields not given with zeros, empty strings and empty
+arrays (numeric arrays are numpy arrays, as rosbags expects). The ``make_*`` helpers are
+the message builders of :mod:`amscr_ros.bags.builders` (the one family the nodes use
+too, through :mod:`amscr_ros.nodes.convert`) bound to it: plain Python values in (SI
+units, rad, A/m, ns), typestore messages out.
 """
 
 from __future__ import annotations
 
-import math
 import os
 import sys
 import threading
@@ -33,12 +34,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from amscr_ros.bags import builders as B
 from amscr_ros.bags.errors import BagInputError, BagTypeError
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
 
-MSG_PACKAGE = "amscr_msgs"
+MSG_PACKAGE = B.MSG_PACKAGE
 """ROS package of our message types (``amscr_msgs/msg/<Name>``)."""
 
 MSG_DIR_ENV = "AMSCR_MSG_DIR"
@@ -333,14 +335,16 @@ def _coerce(store: Typestore, desc: tuple[Any, Any], value: Any, where: str) -> 
     from rosbags.interfaces import Nodetype
 
     kind, arg = desc
+    if kind == Nodetype.NAME and isinstance(value, Mapping):
+        return make_message(arg, typestore=store, **value)  # a nested message's fields
     if kind in (Nodetype.ARRAY, Nodetype.SEQUENCE):
         sub, count = arg
         if sub[0] == Nodetype.BASE and sub[1][0] in _NUMPY_DTYPES:
-            array = np.asarray(value, dtype=_NUMPY_DTYPES[sub[1][0]]).reshape(-1)
+            array = np.ascontiguousarray(value, dtype=_NUMPY_DTYPES[sub[1][0]]).reshape(-1)
             if kind == Nodetype.ARRAY and array.size != count:
                 raise BagInputError(f"{where}: expected {count} values, got {array.size}")
             return array
-        return list(value)
+        return [_coerce(store, sub, item, where) for item in value]
     return value
 
 
@@ -353,7 +357,8 @@ def make_message(msgtype: str, *, typestore: Typestore | None = None, **fields: 
         Type name, ``pkg/msg/Name``.
     **fields
         Field values. Numeric arrays may be any array-like (converted to numpy with the
-        field's dtype; fixed-size arrays must have the right length).
+        field's dtype; fixed-size arrays must have the right length); a nested message
+        may be given as a dict of its fields.
 
     Raises
     ------
@@ -378,224 +383,78 @@ def make_message(msgtype: str, *, typestore: Typestore | None = None, **fields: 
     return store.types[msgtype](**values)
 
 
-def _check_ns(t_ns: int, name: str = "t_ns") -> int:
-    if isinstance(t_ns, bool) or not isinstance(t_ns, (int, np.integer)):
-        raise BagInputError(f"{name} must be an integer number of ns, got {t_ns!r}")
-    value = int(t_ns)
-    if not 0 <= value < 2**63:
-        raise BagInputError(f"{name} must be in [0, 2**63) ns, got {value}")
-    return value
-
-
-def _check_finite(value: float, name: str, *, minimum: float | None = None) -> float:
-    number = float(value)
-    if not math.isfinite(number) or (minimum is not None and number < minimum):
-        allowed = "finite" if minimum is None else f"finite and >= {minimum}"
-        raise BagInputError(f"{name} must be {allowed}, got {value!r}")
-    return number
+def rosbags_message(msgtype: str, /, **fields: Any) -> Any:
+    """The builders' factory for rosbags: :func:`make_message` with the process typestore."""
+    return make_message(msgtype, **fields)
 
 
 def make_time(t_ns: int) -> Any:
     """``builtin_interfaces/msg/Time`` for a time in ns (>= 0)."""
-    value = _check_ns(t_ns)
-    sec, nanosec = divmod(value, 1_000_000_000)
-    if sec >= 2**31:
-        raise BagInputError(f"t_ns={value} does not fit builtin_interfaces/Time (int32 seconds)")
-    return make_message("builtin_interfaces/msg/Time", sec=sec, nanosec=nanosec)
+    return B.time(rosbags_message, t_ns)
 
 
 def make_header(t_ns: int, frame_id: str = "") -> Any:
     """``std_msgs/msg/Header`` with the stamp ``t_ns`` (ns) and a frame id."""
-    return make_message("std_msgs/msg/Header", stamp=make_time(t_ns), frame_id=frame_id)
+    return B.header(rosbags_message, t_ns, frame_id)
 
 
-def stamp_ns(header_or_msg: Any) -> int:
-    """Stamp of a Header (or of a message with a ``header`` field) in ns."""
-    header = getattr(header_or_msg, "header", header_or_msg)
-    stamp = header.stamp
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+stamp_ns = B.stamp_ns
 
 
 def make_field_request(
     t_ns: int, magnitude: float, direction: float, *, frame_id: str = ""
 ) -> Any:
-    """``amscr_msgs/msg/FieldRequest``: |H| in A/m (>= 0) and direction phi in rad."""
-    return make_message(
-        f"{MSG_PACKAGE}/msg/FieldRequest",
-        header=make_header(t_ns, frame_id),
-        magnitude_a_per_m=_check_finite(magnitude, "magnitude", minimum=0.0),
-        direction_rad=_check_finite(direction, "direction"),
-    )
+    """``amscr_msgs/msg/FieldRequest``: |H| in A/m and direction phi in rad."""
+    return B.field_request(rosbags_message, t_ns, magnitude, direction, frame_id=frame_id)
 
 
 def make_field_state(t_ns: int, magnitude: float, direction: float, *, frame_id: str = "") -> Any:
     """``amscr_msgs/msg/FieldState`` of the in-plane field H = |H| (-sin phi, cos phi, 0)."""
-    mag = _check_finite(magnitude, "magnitude", minimum=0.0)
-    phi = _check_finite(direction, "direction")
-    vector = make_message(
-        "geometry_msgs/msg/Vector3", x=-mag * math.sin(phi), y=mag * math.cos(phi), z=0.0
-    )
-    return make_message(
-        f"{MSG_PACKAGE}/msg/FieldState",
-        header=make_header(t_ns, frame_id),
-        field_a_per_m=vector,
-        magnitude_a_per_m=mag,
-        direction_rad=phi,
-    )
+    return B.field_state(rosbags_message, t_ns, magnitude, direction, frame_id=frame_id)
 
 
-def make_coil_currents(
-    t_ns: int,
-    *,
-    requested: ArrayLike = (0.0, 0.0, 0.0),
-    commanded: ArrayLike = (0.0, 0.0, 0.0),
-    measured: ArrayLike = (0.0, 0.0, 0.0),
-    state: int = 1,
-    saturated: bool = False,
-    saturation_scale: float = 1.0,
-    watchdog_tripped: bool = False,
-    fault: str = "",
-    frame_id: str = "",
-) -> Any:
-    """``amscr_msgs/msg/CoilCurrents``: three currents per kind in A (x, y, z coil pairs)."""
-    return make_message(
-        f"{MSG_PACKAGE}/msg/CoilCurrents",
-        header=make_header(t_ns, frame_id),
-        state=state,
-        requested_a=requested,
-        commanded_a=commanded,
-        measured_a=measured,
-        saturated=bool(saturated),
-        saturation_scale=float(saturation_scale),
-        watchdog_tripped=bool(watchdog_tripped),
-        fault=fault,
-    )
+def make_coil_currents(t_ns: int, **fields: Any) -> Any:
+    """``amscr_msgs/msg/CoilCurrents`` (see :func:`amscr_ros.bags.builders.coil_currents`)."""
+    return B.coil_currents(rosbags_message, t_ns, **fields)
 
 
-def make_posture(
-    t_ns: int,
-    segment_angles: ArrayLike,
-    *,
-    tip_angle: float | None = None,
-    shape_x: ArrayLike = (),
-    shape_y: ArrayLike = (),
-    branch: int = 0,
-    stable: bool = True,
-    stability_margin: float = 0.0,
-    field_magnitude: float = 0.0,
-    field_direction: float = 0.0,
-    snapped: bool = False,
-    frame_id: str = "",
-) -> Any:
-    """``amscr_msgs/msg/Posture``.
-
-    Parameters
-    ----------
-    segment_angles : array-like, shape (n,)
-        Absolute segment angles theta_i in rad (may be empty).
-    tip_angle : float, optional
-        Tip angle in rad; default the last segment angle (0 when there is none).
-    shape_x, shape_y : array-like, shape (k,)
-        Centreline points in m.
-    """
-    angles = np.asarray(segment_angles, dtype=np.float64).reshape(-1)
-    if tip_angle is None:
-        tip_angle = float(angles[-1]) if angles.size else 0.0
-    return make_message(
-        f"{MSG_PACKAGE}/msg/Posture",
-        header=make_header(t_ns, frame_id),
-        segment_angles_rad=angles,
-        tip_angle_rad=float(tip_angle),
-        shape_x_m=shape_x,
-        shape_y_m=shape_y,
-        branch=int(branch),
-        stable=bool(stable),
-        stability_margin=float(stability_margin),
-        field_magnitude_a_per_m=float(field_magnitude),
-        field_direction_rad=float(field_direction),
-        snapped=bool(snapped),
-    )
+def make_posture(t_ns: int, segment_angles: ArrayLike, **fields: Any) -> Any:
+    """``amscr_msgs/msg/Posture`` (see :func:`amscr_ros.bags.builders.posture`)."""
+    return B.posture(rosbags_message, t_ns, segment_angles, **fields)
 
 
-def make_tip_measurement(
-    t_ns: int,
-    tip_angle: float,
-    *,
-    valid: bool = True,
-    reason: str = "",
-    tip_x_mm: float = 0.0,
-    tip_y_mm: float = 0.0,
-    confidence: float = 1.0,
-    frame_id: str = "camera",
-) -> Any:
-    """``amscr_msgs/msg/TipMeasurement``: tip angle in rad, tip position in mm."""
-    return make_message(
-        f"{MSG_PACKAGE}/msg/TipMeasurement",
-        header=make_header(t_ns, frame_id),
-        valid=bool(valid),
-        reason=reason,
-        tip_angle_rad=float(tip_angle),
-        tip_x_mm=float(tip_x_mm),
-        tip_y_mm=float(tip_y_mm),
-        confidence=float(confidence),
-    )
+def make_tip_measurement(t_ns: int, tip_angle: float, **fields: Any) -> Any:
+    """``amscr_msgs/msg/TipMeasurement`` (see :func:`amscr_ros.bags.builders.tip_measurement`)."""
+    return B.tip_measurement(rosbags_message, t_ns, tip_angle, **fields)
 
 
 def make_experiment_event(
-    t_ns: int,
-    kind: int,
-    experiment: str,
-    phase: str = "",
-    *,
-    step_index: int = 0,
-    repeat_index: int = 0,
-    target_magnitude: float = 0.0,
-    target_direction: float = 0.0,
-    detail: str = "",
-    frame_id: str = "",
+    t_ns: int, kind: int, experiment: str, phase: str = "", **fields: Any
 ) -> Any:
     """``amscr_msgs/msg/ExperimentEvent``; ``kind`` is one of its KIND_* constants."""
-    return make_message(
-        f"{MSG_PACKAGE}/msg/ExperimentEvent",
-        header=make_header(t_ns, frame_id),
-        kind=int(kind),
-        experiment=experiment,
-        phase=phase,
-        step_index=int(step_index),
-        repeat_index=int(repeat_index),
-        target_magnitude_a_per_m=float(target_magnitude),
-        target_direction_rad=float(target_direction),
-        detail=detail,
-    )
+    return B.experiment_event(rosbags_message, t_ns, kind, experiment, phase, **fields)
 
 
 def make_image(t_ns: int, pixels: ArrayLike, *, frame_id: str = "camera") -> Any:
     """``sensor_msgs/msg/Image`` (mono8) from a 2-D uint8 array of shape (height, width)."""
-    image = np.asarray(pixels)
-    if image.ndim != 2 or image.dtype != np.uint8:
-        raise BagInputError(
-            f"pixels must be a 2-D uint8 array (mono8), got shape {image.shape} "
-            f"dtype {image.dtype}"
-        )
-    height, width = image.shape
-    return make_message(
-        "sensor_msgs/msg/Image",
-        header=make_header(t_ns, frame_id),
-        height=height,
-        width=width,
-        encoding="mono8",
-        is_bigendian=0,
-        step=width,
-        data=np.ascontiguousarray(image).reshape(-1),
-    )
+    return B.image_mono8(rosbags_message, t_ns, pixels, frame_id=frame_id)
 
 
 def image_pixels(msg: Any) -> NDArray[np.uint8]:
-    """The pixels of a mono8 ``sensor_msgs/msg/Image`` as an array of shape (height, width)."""
+    """The pixels of a mono8 ``sensor_msgs/msg/Image`` as an array of shape (height, width).
+
+    Raises
+    ------
+    BagInputError
+        Another encoding, or a malformed image (the reason of
+        :func:`amscr_ros.bags.builders.image_array`).
+    """
     if msg.encoding != "mono8":
         raise BagInputError(f"image encoding {msg.encoding!r} is not supported (mono8 only)")
-    rows = np.asarray(msg.data, dtype=np.uint8).reshape(msg.height, msg.step)
-    return rows[:, : msg.width]
+    pixels, why = B.image_array(msg)
+    if pixels is None:
+        raise BagInputError(why)
+    return pixels
 
 
 def make_camera_info(
@@ -612,87 +471,27 @@ def make_camera_info(
     frame_id: str = "camera",
 ) -> Any:
     """``sensor_msgs/msg/CameraInfo`` of a pinhole camera (pixels), identity rectification."""
-    k = [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0]
-    p = [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0]
-    return make_message(
-        "sensor_msgs/msg/CameraInfo",
-        header=make_header(t_ns, frame_id),
-        height=int(height),
-        width=int(width),
-        distortion_model=distortion_model if distortion else "",
-        d=list(distortion),
-        k=k,
-        r=[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-        p=p,
+    return B.camera_info(
+        rosbags_message,
+        t_ns,
+        width=width,
+        height=height,
+        k=B.pinhole_k(fx, fy, cx, cy),
+        d=distortion,
+        distortion_model=distortion_model if len(distortion) else "",
+        frame_id=frame_id,
     )
 
 
-def make_line_strip_marker(
-    t_ns: int,
-    x_m: ArrayLike,
-    y_m: ArrayLike,
-    *,
-    ns: str = "amscr",
-    marker_id: int = 0,
-    width_m: float = 0.001,
-    rgba: Sequence[float] = (0.1, 0.6, 1.0, 1.0),
-    frame_id: str = "rig",
-) -> Any:
+def make_line_strip_marker(t_ns: int, x_m: ArrayLike, y_m: ArrayLike, **fields: Any) -> Any:
     """``visualization_msgs/msg/Marker`` LINE_STRIP through points (x, y, 0) in m."""
     xs = np.asarray(x_m, dtype=np.float64).reshape(-1)
     ys = np.asarray(y_m, dtype=np.float64).reshape(-1)
     if xs.shape != ys.shape:
         raise BagInputError(f"x_m and y_m must have the same length, got {xs.size} and {ys.size}")
-    points = [
-        make_message("geometry_msgs/msg/Point", x=float(x), y=float(y), z=0.0)
-        for x, y in zip(xs, ys, strict=True)
-    ]
-    r, g, b, a = (float(c) for c in rgba)
-    store = get_typestore()
-    # the generated class: its constants are not in rosbags' MsgType annotation
-    marker_cls: Any = store.types["visualization_msgs/msg/Marker"]
-    pose = make_message(
-        "geometry_msgs/msg/Pose", orientation=make_message("geometry_msgs/msg/Quaternion", w=1.0)
-    )
-    return make_message(
-        "visualization_msgs/msg/Marker",
-        header=make_header(t_ns, frame_id),
-        ns=ns,
-        id=int(marker_id),
-        type=marker_cls.LINE_STRIP,
-        action=marker_cls.ADD,
-        pose=pose,
-        scale=make_message("geometry_msgs/msg/Vector3", x=float(width_m)),
-        color=make_message("std_msgs/msg/ColorRGBA", r=r, g=g, b=b, a=a),
-        points=points,
-    )
+    return B.line_strip_marker(rosbags_message, t_ns, np.column_stack([xs, ys]), **fields)
 
 
 def make_diagnostic_array(t_ns: int, statuses: Iterable[Mapping[str, Any]]) -> Any:
-    """``diagnostic_msgs/msg/DiagnosticArray``.
-
-    Parameters
-    ----------
-    statuses : iterable of mappings
-        Each with ``name`` and optionally ``level`` (0 OK, 1 WARN, 2 ERROR, 3 STALE),
-        ``message``, ``hardware_id`` and ``values`` (a mapping of str to str).
-    """
-    items = []
-    for status in statuses:
-        values = [
-            make_message("diagnostic_msgs/msg/KeyValue", key=str(k), value=str(v))
-            for k, v in dict(status.get("values", {})).items()
-        ]
-        items.append(
-            make_message(
-                "diagnostic_msgs/msg/DiagnosticStatus",
-                level=int(status.get("level", 0)),
-                name=str(status["name"]),
-                message=str(status.get("message", "")),
-                hardware_id=str(status.get("hardware_id", "")),
-                values=values,
-            )
-        )
-    return make_message(
-        "diagnostic_msgs/msg/DiagnosticArray", header=make_header(t_ns), status=items
-    )
+    """``diagnostic_msgs/msg/DiagnosticArray`` (see :mod:`amscr_ros.bags.builders`)."""
+    return B.diagnostic_array(rosbags_message, t_ns, statuses)

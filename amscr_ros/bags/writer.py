@@ -49,10 +49,11 @@ from typing import TYPE_CHECKING, Any, BinaryIO, Literal
 
 import yaml
 
+from amscr_ros.bags.builders import check_ns as _check_ns
 from amscr_ros.bags.errors import BagError, BagInputError, BagWriteError
 from amscr_ros.bags.mcap_writer import CHUNK_SIZE, McapFileWriter
 from amscr_ros.bags.topics import QOS_KINDS, QOS_RELIABLE, QOS_SENSOR_DATA, TopicSpec
-from amscr_ros.bags.types import _check_ns, get_typestore, msgtype_of, serialize
+from amscr_ros.bags.types import get_typestore, msgtype_of, serialize
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore

@@ -1,4 +1,10 @@
-"""Messages <-> arrays: the one place where amscr_msgs fields meet the core's numbers.
+"""Messages <-> arrays for the nodes: the builders of :mod:`amscr_ros.bags.builders` in rclpy.
+
+The field layout of every message lives in :mod:`amscr_ros.bags.builders` (ROS-free, the
+same builders make the offline rosbags messages); this module only supplies the rclpy
+factory (:func:`rclpy_message`) and keeps the signatures the nodes call, with
+``builtin_interfaces/Time`` stamps and the core's objects (a DriverState, a TipResult, a
+camera-info dict).
 
 Angles in rad, fields in A/m, currents in A, positions in m (Posture) or mm
 (TipMeasurement), as the .msg files say.
@@ -6,35 +12,139 @@ Angles in rad, fields in A/m, currents in A, positions in m (Posture) or mm
 
 from __future__ import annotations
 
+import array
+import importlib
 from typing import Any, cast
 
 import numpy as np
-from amscr_msgs.msg import CoilCurrents, FieldRequest, FieldState, Posture, TipMeasurement
 from builtin_interfaces.msg import Time
 from numpy.typing import NDArray
 
+from amscr_ros.bags import builders as B
+
 Array = NDArray[np.float64]
+
+_SMALL = 256  # sequences up to this many numbers are handed to rclpy as lists
+_CLASSES: dict[str, type] = {}
+_FIELD_TYPES: dict[type, dict[str, str]] = {}
+_OCTETS: dict[type, frozenset[str]] = {}
+_TYPECODES = {
+    "double": "d",
+    "float": "f",
+    "int8": "b",
+    "uint8": "B",
+    "octet": "B",
+    "int16": "h",
+    "uint16": "H",
+    "int32": "i",
+    "uint32": "I",
+    "int64": "q",
+    "uint64": "Q",
+}
+
+
+class MessageTypeError(ValueError):
+    """A message type name that no installed ROS package provides."""
+
+
+def message_class(msgtype: str) -> type:
+    """The rclpy message class of a rosbag2 type name (``pkg/msg/Name``), cached.
+
+    Raises
+    ------
+    MessageTypeError
+        Not ``pkg/msg/Name``, or its package is not importable.
+    """
+    cls = _CLASSES.get(msgtype)
+    if cls is None:
+        try:
+            pkg, kind, name = msgtype.split("/")
+            cls = getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+            types = dict(cls.get_fields_and_field_types())
+        except (ValueError, ImportError, AttributeError) as err:
+            raise MessageTypeError(f"message type {msgtype!r} is not importable: {err}") from err
+        _FIELD_TYPES[cls] = types
+        _OCTETS[cls] = frozenset(name for name, kind in types.items() if kind == "octet")
+        _CLASSES[msgtype] = cls
+    return cls
+
+
+def _rclpy_array(kind: str, value: NDArray[Any]) -> Any:
+    """A numpy array in the form rclpy's setter of a field of type ``kind`` takes."""
+    if not kind.startswith("sequence<"):
+        return value  # a fixed-size array: rclpy keeps those as numpy arrays
+    if value.size <= _SMALL:
+        return value.tolist()  # cheaper than an array.array for a few numbers
+    element = kind[len("sequence<") :].split(",")[0].rstrip(">").strip()
+    code = _TYPECODES.get(element)
+    if code is None:
+        return value.tolist()
+    out = array.array(code)
+    flat = np.ascontiguousarray(value, dtype=np.dtype(code)).reshape(-1)
+    out.frombytes(flat.view(np.uint8).data)
+    return out
+
+
+def rclpy_message(msgtype: str, /, **fields: Any) -> Any:
+    """The builders' factory for rclpy: a message of ``msgtype`` with these fields.
+
+    The message is constructed with its defaults and the fields are set on it; a nested
+    message given as a dict fills the nested message in place. Numeric arrays become what
+    rclpy's setters take (``array.array`` for sequences, numpy for fixed-size arrays); an
+    int for a ``byte`` field becomes one byte.
+    """
+    msg = (_CLASSES.get(msgtype) or message_class(msgtype))()
+    _fill(msg, fields)
+    return msg
+
+
+def _fill(msg: Any, fields: dict[str, Any]) -> None:
+    cls = type(msg)
+    types = _FIELD_TYPES.get(cls)
+    if types is None:
+        message_class(f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}")
+        types = _FIELD_TYPES[cls]
+    for name, value in fields.items():
+        if type(value) is dict:
+            _fill(getattr(msg, name), value)
+            continue
+        if isinstance(value, np.ndarray):
+            value = _rclpy_array(types[name], value)
+        elif type(value) is list and value and type(value[0]) is dict:
+            element = types[name][len("sequence<") :].split(",")[0].rstrip(">").strip()
+            pkg, _, type_name = element.partition("/")
+            item_cls = message_class(f"{pkg}/msg/{type_name}")
+            if all(type(v) in (int, float, str, bool) for v in value[0].values()):
+                value = [item_cls(**item_fields) for item_fields in value]  # flat: direct
+            else:
+                items = []
+                for item_fields in value:
+                    item = item_cls()
+                    _fill(item, item_fields)
+                    items.append(item)
+                value = items
+        elif type(value) is int and name in _OCTETS[cls]:
+            value = bytes([value])
+        setattr(msg, name, value)
 
 
 def stamp_from_ns(t_ns: int) -> Time:
     """builtin_interfaces/Time from nanoseconds."""
-    return Time(sec=int(t_ns // 1_000_000_000), nanosec=int(t_ns % 1_000_000_000))
+    return B.time(rclpy_message, t_ns)
 
 
 def ns_from_stamp(stamp: Time) -> int:
-    """Nanoseconds from builtin_interfaces/Time."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+    """Nanoseconds from builtin_interfaces/Time (or a header, or a stamped message)."""
+    return B.stamp_ns(stamp)
 
 
 def field_request(
     magnitude_a_per_m: float, direction_rad: float, stamp: Time, frame_id: str = "rig"
-) -> FieldRequest:
-    msg = FieldRequest()
-    msg.header.stamp = stamp
-    msg.header.frame_id = frame_id
-    msg.magnitude_a_per_m = float(magnitude_a_per_m)
-    msg.direction_rad = float(direction_rad)
-    return msg
+) -> Any:
+    """amscr_msgs/FieldRequest: |H| (A/m), phi (rad)."""
+    return B.field_request(
+        rclpy_message, stamp, magnitude_a_per_m, direction_rad, frame_id=frame_id
+    )
 
 
 def field_state(
@@ -43,32 +153,33 @@ def field_state(
     direction_rad: float,
     stamp: Time,
     frame_id: str = "rig",
-) -> FieldState:
-    msg = FieldState()
-    msg.header.stamp = stamp
-    msg.header.frame_id = frame_id
-    msg.field_a_per_m.x, msg.field_a_per_m.y, msg.field_a_per_m.z = (
-        float(v) for v in field_a_per_m
+) -> Any:
+    """amscr_msgs/FieldState: the field vector (3,) in A/m, |H| and phi (rad)."""
+    return B.field_state(
+        rclpy_message,
+        stamp,
+        magnitude,
+        direction_rad,
+        field_a_per_m=field_a_per_m,
+        frame_id=frame_id,
     )
-    msg.magnitude_a_per_m = float(magnitude)
-    msg.direction_rad = float(direction_rad)
-    return msg
 
 
-def coil_currents(state: Any, stamp: Time, state_code: int, frame_id: str = "rig") -> CoilCurrents:
-    """CoilCurrents from a :class:`amscr_ros.rig.driver.DriverState`."""
-    msg = CoilCurrents()
-    msg.header.stamp = stamp
-    msg.header.frame_id = frame_id
-    msg.state = int(state_code)
-    msg.requested_a = [float(v) for v in state.requested_a]
-    msg.commanded_a = [float(v) for v in state.commanded_a]
-    msg.measured_a = [float(v) for v in state.measured_a]
-    msg.saturated = bool(state.saturated)
-    msg.saturation_scale = float(state.saturation_scale)
-    msg.watchdog_tripped = bool(state.watchdog_tripped)
-    msg.fault = str(state.fault or "")
-    return msg
+def coil_currents(state: Any, stamp: Time, state_code: int, frame_id: str = "rig") -> Any:
+    """amscr_msgs/CoilCurrents from a :class:`amscr_ros.rig.driver.DriverState`."""
+    return B.coil_currents(
+        rclpy_message,
+        stamp,
+        requested=state.requested_a,
+        commanded=state.commanded_a,
+        measured=state.measured_a,
+        state=state_code,
+        saturated=state.saturated,
+        saturation_scale=state.saturation_scale,
+        watchdog_tripped=state.watchdog_tripped,
+        fault=state.fault or "",
+        frame_id=frame_id,
+    )
 
 
 def posture(
@@ -83,29 +194,26 @@ def posture(
     direction_rad: float,
     snapped: bool = False,
     frame_id: str = "rig",
-) -> Posture:
-    """Posture from the core's angles (n,) and centreline points (n + 1, 2)."""
-    msg = Posture()
-    msg.header.stamp = stamp
-    msg.header.frame_id = frame_id
-    msg.segment_angles_rad = np.asarray(theta, dtype=np.float64).tolist()
-    msg.tip_angle_rad = float(theta[-1])
-    msg.shape_x_m = np.asarray(shape_xy_m[:, 0], dtype=np.float64).tolist()
-    msg.shape_y_m = np.asarray(shape_xy_m[:, 1], dtype=np.float64).tolist()
-    msg.branch = int(branch)
-    msg.stable = bool(stable)
-    msg.stability_margin = float(margin)
-    msg.field_magnitude_a_per_m = float(magnitude_a_per_m)
-    msg.field_direction_rad = float(direction_rad)
-    msg.snapped = bool(snapped)
-    return msg
-
-
-def posture_shape(msg: Posture) -> Array:
-    """(k, 2) centreline points (m) of a Posture."""
-    return np.column_stack(
-        [np.asarray(msg.shape_x_m, dtype=np.float64), np.asarray(msg.shape_y_m, dtype=np.float64)]
+) -> Any:
+    """amscr_msgs/Posture from the core's angles (n,) and centreline points (n + 1, 2)."""
+    shape = np.asarray(shape_xy_m, dtype=np.float64)
+    return B.posture(
+        rclpy_message,
+        stamp,
+        theta,
+        shape_x=shape[:, 0],
+        shape_y=shape[:, 1],
+        branch=branch,
+        stable=stable,
+        stability_margin=margin,
+        field_magnitude=magnitude_a_per_m,
+        field_direction=direction_rad,
+        snapped=snapped,
+        frame_id=frame_id,
     )
+
+
+posture_shape = B.posture_shape
 
 
 def line_strip_marker(
@@ -121,116 +229,48 @@ def line_strip_marker(
 ) -> Any:
     """visualization_msgs/Marker LINE_STRIP through the (k, 2) points (m) in the plane z = 0.
 
-    ``width_m`` is the line width (``scale.x``, m); ``rgba`` the colour, each 0..1. The
-    marker never expires (``lifetime`` 0); publishing it again with the same ``ns`` and
-    ``marker_id`` replaces it.
-
-    ``out``: a marker made by this function with as many points, updated in place and
-    returned (stamp, colour, point coordinates; the rest is kept). About 10x cheaper than
-    a new message (for a publisher at a high rate: rclpy serializes at ``publish``, so
-    the object may be reused at once).
+    See :func:`amscr_ros.bags.builders.line_strip_marker` (``out`` updates a marker of as
+    many points in place, about 10x cheaper than a new one).
     """
-    from geometry_msgs.msg import Point
-    from visualization_msgs.msg import Marker
-
-    pts = np.asarray(points_xy_m, dtype=np.float64)
-    if pts.ndim != 2 or pts.shape[1] != 2:
-        raise ValueError(f"points_xy_m must be a (k, 2) array of metres, got shape {pts.shape}")
-    if out is not None and len(out.points) == pts.shape[0]:
-        out.header.stamp = stamp
-        out.color.r, out.color.g, out.color.b, out.color.a = (float(v) for v in rgba)
-        for point, (x, y) in zip(out.points, pts.tolist(), strict=True):
-            point.x, point.y = x, y
-        return out
-    msg = Marker()
-    msg.header.stamp = stamp
-    msg.header.frame_id = frame_id
-    msg.ns = ns
-    msg.id = int(marker_id)
-    msg.type = Marker.LINE_STRIP
-    msg.action = Marker.ADD
-    msg.pose.orientation.w = 1.0
-    msg.scale.x = float(width_m)
-    msg.color.r, msg.color.g, msg.color.b, msg.color.a = (float(v) for v in rgba)
-    msg.points = [Point(x=x, y=y, z=0.0) for x, y in pts.tolist()]
-    return msg
+    return B.line_strip_marker(
+        rclpy_message,
+        stamp,
+        points_xy_m,
+        ns=ns,
+        marker_id=marker_id,
+        width_m=width_m,
+        rgba=rgba,
+        frame_id=frame_id,
+        out=out,
+    )
 
 
-def tip_measurement(result: Any, header: Any) -> TipMeasurement:
-    """TipMeasurement from a :class:`amscr_ros.vision.tip.TipResult` and the image header."""
-    msg = TipMeasurement()
-    msg.header = header
-    msg.valid = bool(result.valid)
-    msg.reason = str(result.reason or "")
-    nan = float("nan")
-    msg.tip_angle_rad = float(result.tip_angle_rad) if result.valid else nan
-    msg.tip_x_mm = float(result.tip_x_mm) if result.valid else nan
-    msg.tip_y_mm = float(result.tip_y_mm) if result.valid else nan
-    msg.confidence = float(result.confidence) if result.valid else 0.0
-    return msg
+def tip_measurement(result: Any, header: Any) -> Any:
+    """amscr_msgs/TipMeasurement of a :class:`amscr_ros.vision.TipResult` and its image header."""
+    return B.tip_measurement_of(rclpy_message, header.stamp, result, frame_id=header.frame_id)
+
+
+def experiment_event(
+    stamp: Time, kind: int, experiment: str, phase: str = "", **fields: Any
+) -> Any:
+    """amscr_msgs/ExperimentEvent (see :func:`amscr_ros.bags.builders.experiment_event`)."""
+    return B.experiment_event(rclpy_message, stamp, kind, experiment, phase, **fields)
+
+
+def diagnostic_array(stamp: Time, statuses: Any) -> Any:
+    """diagnostic_msgs/DiagnosticArray (see :func:`amscr_ros.bags.builders.diagnostic_array`)."""
+    return B.diagnostic_array(rclpy_message, stamp, statuses)
 
 
 # ------------------------------------------------------------------------ camera
-_IMAGE_CHANNELS = {
-    "mono8": 1,
-    "8UC1": 1,
-    "bgr8": 3,
-    "rgb8": 3,
-    "8UC3": 3,
-    "bgra8": 4,
-    "rgba8": 4,
-    "8UC4": 4,
-}
-"""8-bit encodings the tracker can read, with their channel counts.
-
-Names as in sensor_msgs/image_encodings.
-"""
 
 
 def image_mono8(image: NDArray[np.uint8], stamp: Time, frame_id: str = "camera") -> Any:
     """sensor_msgs/Image (mono8) from a (H, W) uint8 frame."""
-    import array
-
-    from sensor_msgs.msg import Image
-
-    img = np.ascontiguousarray(image, dtype=np.uint8)
-    if img.ndim != 2:
-        raise ValueError(f"image must be a (H, W) uint8 array for mono8, got shape {img.shape}")
-    msg = Image()
-    msg.header.stamp = stamp
-    msg.header.frame_id = frame_id
-    msg.height, msg.width = int(img.shape[0]), int(img.shape[1])
-    msg.encoding = "mono8"
-    msg.is_bigendian = 0
-    msg.step = int(img.shape[1])
-    msg.data = array.array("B", img.tobytes())
-    return msg
+    return B.image_mono8(rclpy_message, stamp, image, frame_id=frame_id)
 
 
-def image_array(msg: Any) -> tuple[NDArray[np.uint8] | None, str]:
-    """The pixels of a sensor_msgs/Image as (H, W) or (H, W, C) uint8 (BGR order), or None and why.
-
-    Reads 8-bit mono, BGR(A) and RGB(A) (RGB is reordered to BGR, as OpenCV expects);
-    any other encoding, an empty frame or a buffer shorter than ``step * height`` gives
-    None and a one-line reason. Never raises for a bad message.
-    """
-    enc = str(msg.encoding)
-    channels = _IMAGE_CHANNELS.get(enc)
-    if channels is None:
-        return None, f"unsupported image encoding {enc!r}; supported: {', '.join(_IMAGE_CHANNELS)}"
-    h, w, step = int(msg.height), int(msg.width), int(msg.step)
-    if h == 0 or w == 0:
-        return None, f"empty image ({w} x {h} px)"
-    if step < w * channels:
-        return None, f"image step {step} B is less than width {w} x {channels} channel(s)"
-    buf = np.frombuffer(msg.data, dtype=np.uint8)
-    if buf.size < step * h:
-        return None, f"image data has {buf.size} B, expected step x height = {step * h} B"
-    rows = buf[: step * h].reshape(h, step)[:, : w * channels]
-    img = rows.reshape(h, w) if channels == 1 else rows.reshape(h, w, channels)
-    if enc in ("rgb8", "rgba8"):
-        img = img[..., [2, 1, 0]] if channels == 3 else img[..., [2, 1, 0, 3]]
-    return np.ascontiguousarray(img), ""
+image_array = B.image_array
 
 
 def compressed_image_array(msg: Any) -> tuple[NDArray[np.uint8] | None, str]:
@@ -254,20 +294,20 @@ def compressed_image_array(msg: Any) -> tuple[NDArray[np.uint8] | None, str]:
         )
     if img.dtype != np.uint8:
         return None, f"compressed image decodes to {img.dtype}, expected 8-bit"
-    return cast(NDArray[np.uint8], img), ""  # its dtype checked just above
+    return cast(NDArray[np.uint8], img), ""
 
 
 def camera_info(info: dict[str, Any], stamp: Time, frame_id: str = "camera") -> Any:
     """sensor_msgs/CameraInfo from :func:`amscr_ros.rig.camera.camera_info`'s dict."""
-    from sensor_msgs.msg import CameraInfo
-
-    msg = CameraInfo()
-    msg.header.stamp = stamp
-    msg.header.frame_id = frame_id
-    msg.width, msg.height = int(info["width"]), int(info["height"])
-    msg.distortion_model = str(info["distortion_model"])
-    msg.d = [float(v) for v in np.asarray(info["d"], dtype=np.float64).ravel()]
-    msg.k = [float(v) for v in np.asarray(info["k"], dtype=np.float64).ravel()]
-    msg.r = [float(v) for v in np.asarray(info["r"], dtype=np.float64).ravel()]
-    msg.p = [float(v) for v in np.asarray(info["p"], dtype=np.float64).ravel()]
-    return msg
+    return B.camera_info(
+        rclpy_message,
+        stamp,
+        width=info["width"],
+        height=info["height"],
+        k=info["k"],
+        d=info["d"],
+        r=info["r"],
+        p=info["p"],
+        distortion_model=info["distortion_model"],
+        frame_id=frame_id,
+    )

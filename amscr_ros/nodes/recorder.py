@@ -45,7 +45,6 @@ at once).
 
 from __future__ import annotations
 
-import importlib
 import signal
 import threading
 import time
@@ -63,7 +62,7 @@ from amscr_ros.bags import BagError, BagWriteError, BagWriter
 from amscr_ros.bags import topics as topic_table
 from amscr_ros.bags.topics import DEFAULT_TOPICS, TopicSpec
 from amscr_ros.errors import InputError
-from amscr_ros.nodes import common, params
+from amscr_ros.nodes import common, convert, params
 from amscr_ros.params import ParamSpec
 
 NODE_NAME = "recorder"
@@ -79,10 +78,9 @@ class RecorderConfigError(InputError):
 def message_class(msgtype: str) -> type:
     """The rclpy message class of a rosbag2 type name (``pkg/msg/Name``)."""
     try:
-        pkg, kind, name = msgtype.split("/")
-        return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
-    except (ValueError, ImportError, AttributeError) as err:
-        raise RecorderConfigError(f"message type {msgtype!r} is not importable: {err}") from err
+        return convert.message_class(msgtype)
+    except convert.MessageTypeError as err:
+        raise RecorderConfigError(str(err)) from err
 
 
 def resolve_topics(names: Sequence[str]) -> list[TopicSpec]:

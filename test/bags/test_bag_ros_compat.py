@@ -81,3 +81,45 @@ def test_cdr_matches_rclpy() -> None:
     back = deserialize_message(M.serialize(ours), A.Posture)
     assert back.snapped and np.allclose(back.segment_angles_rad, [0.1, 0.2])
     assert back.header.stamp.nanosec == 123_456_789
+
+
+def test_one_builder_family_two_bindings() -> None:
+    """Each builder gives the same message through rosbags and through rclpy.
+
+    (The nodes publish what nodes/convert.py builds with the rclpy factory; the offline
+    tools write what bags/types.py builds with the rosbags factory; both are the builders
+    of bags/builders.py.)
+    """
+    pytest.importorskip("amscr_msgs.msg")
+    from rclpy.serialization import serialize_message
+
+    from amscr_ros.bags import builders as B
+    from amscr_ros.nodes import convert
+
+    t = 1_700_000_000_123_456_789
+    shape = np.column_stack([np.zeros(4), np.linspace(0.0, 0.025, 4)])
+    cases = [
+        lambda new: B.field_request(new, t, 3e4, -1.25, frame_id="rig"),
+        lambda new: B.field_state(new, t, 3e4, 0.5, field_a_per_m=[1.0, 2.0, 3.0]),
+        lambda new: B.coil_currents(new, t, measured=[1.0, -2.0, 3.0], saturated=True, fault="x"),
+        lambda new: B.posture(new, t, [0.1, 0.2], shape_x=shape[:, 0], shape_y=shape[:, 1]),
+        lambda new: B.tip_measurement(new, t, float("nan"), valid=False, reason="glare"),
+        lambda new: B.experiment_event(new, t, 1, "sweep", "up", step_index=3, detail="d"),
+        lambda new: B.image_mono8(new, t, np.arange(48 * 64, dtype=np.uint8).reshape(48, 64)),
+        lambda new: B.camera_info(
+            new, t, width=64, height=48, k=B.pinhole_k(10.0, 11.0, 32.0, 24.0), d=[0.1] * 5
+        ),
+        lambda new: B.line_strip_marker(new, t, shape, ns="p", rgba=(1.0, 0.0, 0.0, 0.5)),
+        lambda new: B.diagnostic_array(
+            new, t, [{"name": "a", "level": 2, "message": "m", "values": {"k": "v"}}]
+        ),
+    ]
+    for case in cases:
+        ours = case(M.rosbags_message)
+        ros = case(convert.rclpy_message)
+        name = M.msgtype_of(ours)
+        assert M.serialize(M.deserialize(serialize_message(ros), name)) == M.serialize(ours), name
+    assert (
+        B.MARKER_LINE_STRIP == M.get_typestore().types["visualization_msgs/msg/Marker"].LINE_STRIP
+    )
+    assert B.MARKER_ADD == M.get_typestore().types["visualization_msgs/msg/Marker"].ADD

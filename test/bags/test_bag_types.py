@@ -77,10 +77,15 @@ def test_trailing_bytes_tolerated() -> None:
 
 
 def test_builders_validate_input() -> None:
-    with pytest.raises(ValueError, match="magnitude must be finite and >= 0"):
-        M.make_field_request(0, -1.0, 0.0)
-    with pytest.raises(ValueError, match="direction must be finite"):
-        M.make_field_request(0, 1.0, float("nan"))
+    # the structure is checked, not the physics (a negative magnitude is a request the
+    # coil driver refuses; the builders make it, for the tests of that refusal)
+    assert M.make_field_request(0, -1.0, 0.0).magnitude_a_per_m == -1.0
+    with pytest.raises(ValueError, match="t_ns must be in"):
+        M.make_field_request(-1, 1.0, 0.0)
+    with pytest.raises(ValueError, match="does not fit builtin_interfaces/Time"):
+        M.make_header(2**31 * 10**9)
+    with pytest.raises(ValueError, match="shape_x and shape_y must have the same length"):
+        M.make_posture(0, [0.1], shape_x=[0.0, 1.0], shape_y=[0.0])
     with pytest.raises(ValueError, match="has no field"):
         M.make_message("std_msgs/msg/Header", stamp_ns=3)
     with pytest.raises(ValueError, match="expected 3 values"):
@@ -128,5 +133,5 @@ def test_public_surface() -> None:
     assert issubclass(bags.BagInputError, ValueError)
     with pytest.raises(AttributeError, match="no attribute 'nope'"):
         bags.nope  # noqa: B018
-    with pytest.raises(bags.BagError, match="magnitude must be finite"):
-        M.make_field_request(0, -1.0, 0.0)
+    with pytest.raises(bags.BagError, match="t_ns must be"):
+        M.make_field_request(-5, 1.0, 0.0)
