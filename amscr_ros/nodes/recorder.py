@@ -1,12 +1,16 @@
 """Node ``recorder``: the graph's topics, serialized as they arrive, into a rosbag2 MCAP bag.
 
 Every topic of ``topics`` is subscribed with ``raw=True`` and its QoS from
-:mod:`amscr_ros.bags.topics` (sensor data, best effort, for the camera; reliable for the
+:mod:`amscr_ros.nodes.common` (the sensor-data profile for the camera; reliable for the
 rest); each message's CDR bytes go straight into
-:meth:`amscr_ros.bags.writer.BagWriter.write_serialized` with the receive time on the
-node clock. Nothing is ever deserialized. The bag is the rosbag2 layout Jazzy writes (a
-folder with ``metadata.yaml`` and ``<name>.mcap``, schemas embedded, the offered QoS of
-each topic), so ``ros2 bag info``, Foxglove, rosbags and the mcap tools read it.
+:meth:`amscr_ros.bags.BagWriter.write_serialized` with two times, as rosbag2 Jazzy
+records them: the log time is the receive time on the node clock, the publish time the
+middleware's source timestamp of the message (rclpy hands it to a callback that takes
+the message info; the log time when the middleware gives none). Nothing is ever
+deserialized. The topics are recorded under their resolved names (with the node's
+namespace). The bag is the rosbag2 layout Jazzy writes (a folder with ``metadata.yaml``
+and ``<name>.mcap``, schemas embedded, the offered QoS and type hash of each topic, CRCs),
+so ``ros2 bag info``, Foxglove, rosbags and the mcap tools read it.
 
 Recording
 ---------
@@ -19,10 +23,20 @@ are dropped.
 The bag is ``output_dir/bag_name``; an empty ``bag_name`` (default) is
 ``amscr_<YYYYmmdd_HHMMSS>`` at the start time; a name already taken gets ``_2``, ``_3``...
 (a bag is never overwritten). ``flush_period_s`` bounds what a killed recorder loses:
-the open chunk is written to disk that often, and a bag that was never finished is read
-back with ``open_bag(path, allow_partial=True)``. The bag is finished on ``~/stop``, on
-:meth:`RecorderNode.close` (called by :func:`amscr_ros.nodes.common.run_node` at
-shutdown) and so on Ctrl-C and on SIGTERM (``main`` turns SIGTERM into the same path).
+the open chunk is written to disk and fsynced that often, and a bag that was never
+finished is read back with ``open_bag(path, allow_partial=True)`` or made whole with
+``amscr salvage``. The bag is finished on ``~/stop``, on :meth:`RecorderNode.close`
+(called by :func:`amscr_ros.nodes.common.run_node` at shutdown) and so on Ctrl-C and on
+SIGTERM (``main`` turns SIGTERM into the same path).
+
+Write failures
+--------------
+A write that fails (a full disk, an I/O error) stops the recording at once: the error is
+logged, the bag is finished with what reached the disk (the writer cuts the file back to
+its last complete chunk and writes the summary of it; see
+:class:`amscr_ros.bags.BagWriter`), the diagnostics go to ERROR with the reason and stay
+there, and the messages that arrive afterwards are counted as dropped. ``~/start`` opens
+a new bag when the cause is fixed.
 
 Services (std_srvs/Trigger)
 ---------------------------
@@ -31,8 +45,12 @@ when not recording). ``message`` names the bag (and the counts, for stop).
 
 Topics
 ------
-Subscribes the ``topics``; publishes ``/diagnostics`` (diagnostic_msgs/DiagnosticArray)
-at 1 Hz: recording or idle, the bag, messages per topic.
+Subscribes the ``topics``; publishes ``diagnostics`` (diagnostic_msgs/DiagnosticArray)
+at 1 Hz through :class:`amscr_ros.nodes.common.Diagnostics`: level OK while recording or
+idle, ERROR after a write failure (its reason in the message); values: the bag, the
+messages written (and per topic), the write rate, the bytes written, the messages lost
+in the failure, the write errors, and the messages dropped because nothing was recording
+or the recording had failed.
 
 Parameters
 ----------
@@ -48,13 +66,12 @@ from __future__ import annotations
 import signal
 import threading
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
@@ -67,8 +84,9 @@ from amscr_ros.params import ParamSpec
 
 NODE_NAME = "recorder"
 COMPRESSIONS = ("none", "zstd")
-DIAGNOSTICS_PERIOD_S = 1.0
 BAG_PREFIX = "amscr_"
+DROPPED_IDLE = "messages while not recording"
+DROPPED_FAILED = "messages after the write failure"
 
 
 class RecorderConfigError(InputError):
@@ -178,24 +196,34 @@ class RecorderNode(Node):
         self._started_ns = 0
         self._last_bag: Path | None = None
         self._last_counts: dict[str, int] = {}
+        self._last_bytes = 0
+        self._failure = ""  # why the last recording stopped by itself ("" if it did not)
+        self._lost = 0
+        self._write_errors = 0
+        self._diag = common.Diagnostics(self, name="recording")
+        self._written = self._diag.rate("messages written", 0.0, expected=False)
+        self._diag.value("bag", lambda: str(self.bag_path or ""))
+        self._diag.value("messages", lambda: sum(self.counts().values()))
+        self._diag.value("bytes written", self.bytes_written)
+        self._diag.value("messages lost in the failure", lambda: self._lost)
+        self._diag.value("write errors", lambda: self._write_errors)
+        self._diag.check(self._verdict)
         clock = self.get_clock()
-        for spec in (
-            self.specs
-        ):  # (the node keeps its entities; rclpy's Node owns _subscriptions, _services)
-            self.create_subscription(
+        self.recorded_topics: dict[str, str] = {}  # configured name -> name in the bag
+        for spec in self.specs:
+            sub = self.create_subscription(
                 message_class(spec.msgtype),
                 spec.name,
                 self._writer_callback(spec.name, clock),
                 common.qos_for(spec.name),
                 raw=True,
             )
+            self.recorded_topics[spec.name] = sub.topic_name
+        for name in self.recorded_topics.values():
+            self._diag.value(name, self._count_of(name))
         self.create_service(Trigger, "~/start", self._on_start)
         self.create_service(Trigger, "~/stop", self._on_stop)
-        self._pub_diag = self.create_publisher(
-            DiagnosticArray, topic_table.DIAGNOSTICS, common.qos_for(topic_table.DIAGNOSTICS)
-        )
         self._flush_timer = self.create_timer(flush, self._on_flush)
-        self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._on_diagnostics)
         self.get_logger().info(
             f"recorder on {len(self.specs)} topics: {', '.join(s.name for s in self.specs)}"
         )
@@ -217,9 +245,22 @@ class RecorderNode(Node):
         return writer.path if writer is not None else self._last_bag
 
     def counts(self) -> dict[str, int]:
-        """Messages written per topic to the open bag, else to the last one."""
+        """Messages written per topic (names as in the bag) to the open bag, else the last."""
         writer = self._writer
         return writer.stats() if writer is not None else dict(self._last_counts)
+
+    def _count_of(self, name: str) -> Callable[[], int]:
+        return lambda: self.counts().get(name, 0)
+
+    def bytes_written(self) -> int:
+        """Size of the open bag's file so far (else of the last bag), bytes."""
+        writer = self._writer
+        return writer.bytes_written if writer is not None else self._last_bytes
+
+    @property
+    def failure(self) -> str:
+        """Why the last recording stopped by itself (a write failure); empty if it did not."""
+        return self._failure
 
     def start(self) -> Path:
         """Open a new bag; return its folder.
@@ -239,14 +280,16 @@ class RecorderNode(Node):
             except OSError as err:
                 raise BagWriteError(f"cannot create the bag folder: {err}") from err
             compression = self.get_parameter("compression").value
+            topics = [(self.recorded_topics[s.name], s.msgtype, s.qos) for s in self.specs]
             with INTERRUPTS.held():  # a signal now would lose the writer before it is stored
                 self._writer = BagWriter(
                     path,
-                    topics=self.specs,
+                    topics=topics,
                     compression=None if compression == "none" else compression,
                     custom_data={"recorded_by": f"amscr_ros {self.get_fully_qualified_name()}"},
                 )
             self._started_ns = self.get_clock().now().nanoseconds
+            self._failure, self._lost, self._write_errors = "", 0, 0
         self.get_logger().info(f"recording {len(self.specs)} topics to {path}")
         return path
 
@@ -261,19 +304,48 @@ class RecorderNode(Node):
         with self._lock:
             writer = self._writer
             if writer is None:
-                raise BagError("not recording")
-            self._writer = None
+                stopped = f" (it stopped: {self._failure})" if self._failure else ""
+                raise BagError(f"not recording{stopped}")
             duration_s = (self.get_clock().now().nanoseconds - self._started_ns) * 1e-9
-            counts = writer.stats()
-            self._last_bag, self._last_counts = writer.path, counts
-            with INTERRUPTS.held():  # a half-written summary would make the bag unreadable
-                writer.finish()
+            counts = self._finish_locked(writer)
         per_topic = ", ".join(f"{name}: {n}" for name, n in counts.items())
         self.get_logger().info(
             f"bag {writer.path} finished: {sum(counts.values())} messages "
             f"in {duration_s:.1f} s ({per_topic})"
         )
         return writer.path, counts
+
+    def _finish_locked(self, writer: BagWriter) -> dict[str, int]:
+        """Finish ``writer`` (the lock held); its counts. Raises BagError like finish().
+
+        ``recording`` turns False only once the bag is finished and its numbers are kept.
+        """
+        counts = writer.stats()
+        try:
+            with INTERRUPTS.held():  # a half-written summary would make the bag unreadable
+                writer.finish()
+        finally:
+            self._last_bag, self._last_counts = writer.path, counts
+            self._last_bytes = writer.bytes_written
+            self._lost = writer.lost_messages
+            self._writer = None
+        return counts
+
+    def _stop_after_failure(self, writer: BagWriter, err: BagError) -> None:
+        """A write failed (the lock held): stop recording, keep what was written, report it."""
+        self._failure = str(writer.failure or err)
+        self.get_logger().error(f"recording stopped: {self._failure}")
+        try:
+            self._finish_locked(writer)
+        except BagError as finish_err:
+            self._failure += f"; {finish_err}"
+            self.get_logger().error(f"{finish_err}")
+        else:
+            self.get_logger().error(
+                f"bag {writer.path} finished with the {sum(self._last_counts.values())} messages "
+                f"written before the failure ({writer.lost_messages} accepted messages lost); "
+                "call ~/start to record a new bag"
+            )
 
     def _new_bag_path(self) -> Path:
         folder = Path(self.get_parameter("output_dir").value).expanduser()
@@ -289,16 +361,28 @@ class RecorderNode(Node):
 
     def _writer_callback(self, topic: str, clock: Any) -> Any:
         lock = self._lock
+        diag, written = self._diag, self._written
 
-        def write(data: bytes) -> None:
+        def write(data: bytes, info: Any) -> None:
+            # two parameters: rclpy passes the message info (middleware timestamps)
             t_ns = clock.now().nanoseconds
+            sent = info.get("source_timestamp") if isinstance(info, dict) else None
             with lock:
                 writer = self._writer
-                if writer is not None:
-                    try:
-                        writer.write_serialized(topic, t_ns, data)
-                    except BagError as err:
+                if writer is None:
+                    diag.dropped(DROPPED_FAILED if self._failure else DROPPED_IDLE)
+                    return
+                name = self.recorded_topics[topic]
+                try:
+                    writer.write_serialized(name, t_ns, data, publish_ns=sent or None)
+                except BagError as err:
+                    if writer.failure is not None:
+                        self._stop_after_failure(writer, err)
+                    else:  # this message only (not CDR, say): count it, keep recording
+                        self._write_errors += 1
                         self.get_logger().error(f"{err}", throttle_duration_sec=1.0)
+                    return
+                written.tick()
 
         return write
 
@@ -343,23 +427,18 @@ class RecorderNode(Node):
             try:
                 writer.flush()
             except BagError as err:
-                self.get_logger().error(f"{err}", throttle_duration_sec=5.0)
+                if writer.failure is not None:
+                    self._stop_after_failure(writer, err)
+                else:
+                    self.get_logger().error(f"{err}", throttle_duration_sec=5.0)
 
-    def _on_diagnostics(self) -> None:
-        if self._closed or not self.context.ok():
-            return
-        st = DiagnosticStatus(name=f"{self.get_name()}: recording", hardware_id="")
-        path, counts = self.bag_path, self.counts()
-        st.level = DiagnosticStatus.OK
-        st.message = f"recording to {path}" if self.recording else "idle"
-        st.values = [
-            KeyValue(key="bag", value=str(path or "")),
-            KeyValue(key="messages", value=str(sum(counts.values()))),
-        ]
-        st.values += [KeyValue(key=name, value=str(n)) for name, n in counts.items()]
-        msg = DiagnosticArray(status=[st])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        common.publish(self, self._pub_diag, msg)
+    def _verdict(self) -> tuple[int, str]:
+        """Level and message of the diagnostics (see the module docstring)."""
+        if self._failure:
+            return common.Diagnostics.ERROR, f"recording stopped: {self._failure}"
+        if self.recording:
+            return common.Diagnostics.OK, f"recording to {self.bag_path}"
+        return common.Diagnostics.OK, "idle"
 
     def _on_parameters_set(self, params: Sequence[Any]) -> None:
         for p in params:

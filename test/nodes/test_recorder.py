@@ -125,8 +125,15 @@ class Publishers:
 
 
 def trigger(graph, name: str) -> Trigger.Response:
-    client = graph.probe.node.create_client(Trigger, f"/recorder/{name}")
-    return graph.call(client, Trigger.Request())
+    """Call ``/recorder/<name>`` through one client per service and graph.
+
+    (With a new client per call, several clients of one service accumulate on the probe
+    node; under load a call was once answered as if its request had been handled twice.)
+    """
+    clients = graph.__dict__.setdefault("_trigger_clients", {})
+    if name not in clients:
+        clients[name] = graph.probe.node.create_client(Trigger, f"/recorder/{name}")
+    return graph.call(clients[name], Trigger.Request())
 
 
 def test_start_record_stop_and_read_back_with_three_readers(graph, tmp_path: Path) -> None:
@@ -286,3 +293,135 @@ def test_config_file_declares_only_known_parameters(graph) -> None:
         node.describe_parameter("topics").read_only
         and node.describe_parameter("autostart").read_only
     )
+
+
+def diagnostics_of(node: RecorderNode) -> dict[str, str]:
+    status = node._diag.status()
+    return {"level": str(status.level[0]), "message": status.message} | {
+        kv.key: kv.value for kv in status.values
+    }
+
+
+def test_publish_times_are_the_source_timestamps(graph, tmp_path: Path) -> None:
+    """Log time = received (node clock); publish time = the middleware's source timestamp."""
+    node = recorder(graph, tmp_path, topics=[topics.FIELD_REQUEST])
+    pubs = Publishers(graph, names=(topics.FIELD_REQUEST,))
+    graph.start()
+    pubs.wait_matched()
+    assert trigger(graph, "start").success
+    pubs.publish_all(node, {topics.FIELD_REQUEST: 10})
+    diag = diagnostics_of(node)
+    assert diag["level"] == "0" and "recording to" in diag["message"]
+    assert diag["messages"] == "10" and diag[topics.FIELD_REQUEST] == "10"
+    assert int(diag["bytes written"]) > 0 and diag["write errors"] == "0"
+    assert trigger(graph, "stop").success
+    records = list(open_bag(tmp_path / "run").records())
+    assert len(records) == 10
+    # sent before received (same system clock), and a real stamp, not the log time copied
+    assert all(0 < r.publish_ns <= r.t_ns for r in records)
+    assert any(r.publish_ns != r.t_ns for r in records)
+
+
+class FullDisk:
+    """An unbuffered file that fails with ENOSPC past ``capacity`` bytes (a short write first)."""
+
+    def __init__(self, path: Path, capacity: int) -> None:
+        self.file = open(path, "xb", buffering=0)  # noqa: SIM115
+        self.capacity = capacity
+
+    def write(self, data) -> int:
+        import errno
+
+        room = self.capacity - self.file.tell()
+        if room <= 0:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return self.file.write(bytes(data)[:room])
+
+    def __getattr__(self, name: str):
+        return getattr(self.file, name)
+
+
+def test_a_full_disk_stops_the_recording_cleanly(graph, tmp_path: Path, monkeypatch) -> None:
+    """Disk full: ERROR in the diagnostics, the bag finished with what was written, no crash."""
+    from amscr_ros.bags import writer as bag_writer
+
+    monkeypatch.setattr(bag_writer, "_open_exclusive", lambda path: FullDisk(path, 60_000))
+    node = recorder(graph, tmp_path, topics=[topics.CAMERA_IMAGE], flush_period_s=0.05)
+    pubs = Publishers(graph, names=(topics.CAMERA_IMAGE,))
+    graph.start()
+    pubs.wait_matched()
+    assert trigger(graph, "start").success
+    sent = 0
+    while node.recording:
+        before = node.counts()[topics.CAMERA_IMAGE] + node._diag.dropped_count(
+            "messages after the write failure"
+        )
+        pubs.publish(topics.CAMERA_IMAGE, sent)  # 3 kB frames
+        sent += 1
+        assert sent < 200, "the full disk was never noticed"
+        graph.wait_for(
+            lambda before=before: (
+                node.counts()[topics.CAMERA_IMAGE] > before or not node.recording
+            ),
+            what=f"frame {sent} handled",
+        )
+    diag = diagnostics_of(node)
+    assert diag["level"] == "2", diag
+    assert "recording stopped" in diag["message"] and "disk is full" in diag["message"]
+    assert "recording stopped" in node.failure
+    pubs.publish(topics.CAMERA_IMAGE, sent)
+    graph.wait_for(
+        lambda: node._diag.dropped_count("messages after the write failure") >= 1,
+        what="a frame after the failure counted as dropped",
+    )
+    kept = node.counts()[topics.CAMERA_IMAGE]
+    bag = open_bag(tmp_path / "run", allow_partial=True)  # finished, or cut back and readable
+    lost = int(diag["messages lost in the failure"])
+    assert bag.count(topics.CAMERA_IMAGE) + lost == kept and bag.count(topics.CAMERA_IMAGE) > 5
+    assert not trigger(graph, "stop").success  # nothing to stop: it stopped by itself
+    monkeypatch.undo()
+    assert trigger(graph, "start").success  # a new bag once the disk has room
+    assert node.bag_path == tmp_path / "run_2" and diagnostics_of(node)["level"] == "0"
+    assert trigger(graph, "stop").success
+
+
+def test_sigkill_leaves_a_readable_bag(graph, start_node, tmp_path: Path) -> None:
+    """A recorder killed without warning: everything up to its last flush is read back."""
+    from amscr_ros.bags import salvage_bag
+
+    bag = tmp_path / "killed"
+    proc = start_node(
+        NodeSpec(
+            "recorder",
+            overrides={
+                "output_dir": str(tmp_path),
+                "bag_name": "killed",
+                "topics": [topics.FIELD_REQUEST],
+                "flush_period_s": 0.05,
+            },
+        )
+    )
+    pubs = Publishers(graph, names=(topics.FIELD_REQUEST,))
+    graph.start()
+    proc.wait_for(lambda: (bag / "killed.mcap").exists(), timeout_s=60.0, what="the bag")
+    proc.wait_for(
+        lambda: pubs.pubs[topics.FIELD_REQUEST].get_subscription_count() > 0,
+        timeout_s=60.0,
+        what="the recorder subscribed",
+    )
+    for k in range(20):  # each one on disk before the next (a reliable keep-last-10 queue)
+        pubs.publish(topics.FIELD_REQUEST, k)
+        proc.wait_for(
+            lambda k=k: open_bag(bag, allow_partial=True).count(topics.FIELD_REQUEST) > k,
+            timeout_s=60.0,
+            what=f"request {k} flushed to disk",
+        )
+    proc.signal(signal.SIGKILL)
+    proc.wait_exit(timeout_s=30.0)
+    assert not (bag / "metadata.yaml").exists()
+    partial = open_bag(bag, allow_partial=True)
+    assert partial.partial and partial.count(topics.FIELD_REQUEST) == 20 and not partial.damage
+    directions = [m.msg.direction_rad for m in partial.messages()]
+    assert directions == pytest.approx([0.01 * k for k in range(20)], abs=1e-15)
+    result = salvage_bag(bag, tmp_path / "saved")
+    assert result.messages == 20 and open_bag(tmp_path / "saved").count(topics.FIELD_REQUEST) == 20
