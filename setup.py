@@ -90,6 +90,7 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [f"amscr = {PACKAGE}.cli:main"]
-        + [f"{node} = {PACKAGE}.nodes.{node}:main" for node in NODES],
+        # the nodes start in nodes/entry.py: signals handled before rclpy is imported
+        + [f"{node} = {PACKAGE}.nodes.entry:{node}" for node in NODES],
     },
 )

@@ -54,6 +54,7 @@ __all__ = [
     "KINDS",
     "ParamSpec",
     "ParameterError",
+    "markdown_table",
     "nearest_name",
     "replace_spec",
     "spec_field",
@@ -370,3 +371,24 @@ def validate_fields(obj: Any, *, error: type[Exception] = ParameterError) -> Non
             getattr(obj, spec.name), label=f"{cls_name}.{spec.name}", error=error
         )
         object.__setattr__(obj, spec.name, value)
+
+
+def markdown_table(specs: Sequence[ParamSpec]) -> list[str]:
+    """The specs as a Markdown table (parameter, default, allowed, run time, meaning)."""
+    rows = [
+        "| parameter | default | allowed | at run time | meaning |",
+        "|---|---|---|---|---|",
+    ]
+    for spec in specs:
+        default = "(see meaning)" if spec.default is None else _show(spec.default)
+        if isinstance(spec.default, float):
+            default = repr(spec.default)  # 20.0: a double, as a params file must write it
+        elif isinstance(spec.default, list):
+            default = f"{len(spec.default)} names" if spec.default else "[]"
+        elif isinstance(spec.default, str):
+            default = f'"{spec.default}"'
+        allowed = spec.allowed().replace("|", "\\|")
+        mode = "read-only" if spec.read_only else "yes"
+        meaning = spec.description.replace("|", "\\|")
+        rows.append(f"| `{spec.name}` | {default} | {allowed} | {mode} | {meaning} |")
+    return rows

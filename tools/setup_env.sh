@@ -183,7 +183,10 @@ stage "installing amscr_ros (editable) and the venv's environment defaults"
 # Defaults every venv Python gets at start-up (AMENT_PREFIX_PATH += .venv,
 # ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless set); see tools/venv_env.py.
 cp "$REPO/tools/venv_env.py" "$SITE/_amscr_venv_env.py"
-echo "import _amscr_venv_env" > "$SITE/amscr_venv_env.pth"
+# "00_": site.py reads .pth files in name order, and this one must come first (before the
+# editable finder's and the bootstrapper's): it holds back Ctrl-C until a node handles it
+rm -f "$SITE/amscr_venv_env.pth"
+echo "import _amscr_venv_env" > "$SITE/00_amscr_venv_env.pth"
 # Editable: the console scripts (amscr, coil_driver, rig_sim, tracker, predictor,
 # recorder, sweep) import from the working tree, so modules added later just work.
 pip_run install --quiet --no-build-isolation --no-deps -e "$REPO"

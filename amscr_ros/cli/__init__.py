@@ -2,7 +2,8 @@
 
 Every subcommand takes ``--json`` and then prints exactly one JSON object on stdout;
 without it, a short human summary. Long runs show progress on stderr. Errors are one
-line on stderr and exit status 2, never a traceback.
+line on stderr, never a traceback; exit status 0 success, 2 bad input, 1 a runtime
+failure (:func:`main`).
 
 The subcommands live in command-group modules listed in :data:`COMMAND_MODULES`, each
 with a ``register(add)`` function (see :mod:`amscr_ros.cli.common`).
@@ -23,12 +24,10 @@ from typing import Any
 import numpy as np
 
 from amscr_ros.cli.common import CliError, Handler, Parser, add_robot_options
-from amscr_ros.errors import AmscrError
+from amscr_ros.errors import EXIT_FAILURE, EXIT_INPUT, EXIT_OK, AmscrError, exit_status
 from amscr_ros.validation import validate_scalar
 
-EXIT_OK = 0
-EXIT_ERROR = 2
-EXIT_INTERNAL = 3
+EXIT_ERROR = EXIT_INPUT  # the name earlier versions exported
 
 COMMAND_MODULES: tuple[str, ...] = ("engine", "rig", "coils", "bags", "bench")
 """The command groups, in the order ``amscr --help`` lists them (modules of this package)."""
@@ -53,49 +52,71 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict[str, Handler]]:
     return parser, handlers
 
 
-def _finite_args(args: argparse.Namespace) -> None:
+def _option_names(parser: argparse.ArgumentParser, command: str) -> dict[str, str]:
+    """``dest -> --option`` of a subcommand (``lam -> --lambda``), for messages."""
+    names: dict[str, str] = {}
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction) and command in action.choices:
+            for sub_action in action.choices[command]._actions:
+                if sub_action.option_strings:
+                    names[sub_action.dest] = sub_action.option_strings[-1]
+    return names
+
+
+def _finite_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     """Every float option finite (the shared :func:`~amscr_ros.validation.validate_scalar`)."""
+    names = _option_names(parser, getattr(args, "command", ""))
     for key, value in vars(args).items():
         vals = value if isinstance(value, (list, tuple)) else [value]
         for v in vals:
             if isinstance(v, float):
-                validate_scalar(f"--{key.replace('_', '-')}", v, error=CliError)
+                name = names.get(key, f"--{key.replace('_', '-')}")
+                validate_scalar(name, v, error=CliError)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``amscr`` console script."""
+    """Entry point of the ``amscr`` console script; the exit status.
+
+    0 success; 2 bad input (an option, a file it names, a damaged bag to replay): one
+    line on stderr, ``amscr: error: ...``; 1 a runtime failure (a node died, a write
+    failed, an unexpected error): one line too, the traceback only with ``AMSCR_DEBUG=1``;
+    130 interrupted (Ctrl-C).
+    """
+    from amscr_ros.bags.errors import BagReadError
+
     parser, handlers = build_parser()
     try:
         args = parser.parse_args(argv)
-        _finite_args(args)
+        _finite_args(parser, args)
         out = handlers[args.command](args)
         if args.json:
             json.dump(_finite_json(out), sys.stdout, allow_nan=False, default=_json_default)
             sys.stdout.write("\n")
         return EXIT_OK
-    except AmscrError as err:
-        print(f"amscr: error: {err}", file=sys.stderr)
-        return EXIT_ERROR
     except KeyboardInterrupt:
         print("amscr: interrupted", file=sys.stderr)
         return 130
-    except OSError as err:
-        print(
-            f"amscr: error: {err.strerror or err}: {getattr(err, 'filename', '') or ''}".rstrip(
-                ": "
-            ),
-            file=sys.stderr,
-        )
-        return EXIT_ERROR
     except Exception as err:  # noqa: BLE001 - the promise: one line, never a traceback
-        if os.environ.get("AMSCR_DEBUG"):
+        status = exit_status(err, input_errors=(BagReadError,))
+        if status == EXIT_FAILURE and os.environ.get("AMSCR_DEBUG"):
             raise
-        print(
-            f"amscr: internal error: {type(err).__name__}: {err} "
-            "(set AMSCR_DEBUG=1 for the traceback; please report it)",
-            file=sys.stderr,
+        print(f"amscr: error: {_describe(err)}", file=sys.stderr)
+        return status
+
+
+def _describe(err: BaseException) -> str:
+    """One line: our own messages as they are, OS errors as "reason: file", others typed."""
+    if isinstance(err, OSError) and not isinstance(err, AmscrError):
+        filename = getattr(err, "filename", None)
+        text = f"{err.strerror or err}: {filename}" if filename else str(err.strerror or err)
+    elif isinstance(err, AmscrError):
+        text = str(err)
+    else:
+        text = (
+            f"internal error: {type(err).__name__}: {err} "
+            "(set AMSCR_DEBUG=1 for the traceback; please report it)"
         )
-        return EXIT_INTERNAL
+    return " ".join(text.split())
 
 
 def _finite_json(obj: Any) -> Any:
@@ -123,7 +144,15 @@ def _json_default(obj: Any) -> Any:
     raise TypeError(f"not JSON serializable: {type(obj).__name__}")
 
 
-__all__ = ["CliError", "EXIT_ERROR", "EXIT_INTERNAL", "EXIT_OK", "build_parser", "main"]
+__all__ = [
+    "CliError",
+    "EXIT_ERROR",
+    "EXIT_FAILURE",
+    "EXIT_INPUT",
+    "EXIT_OK",
+    "build_parser",
+    "main",
+]
 
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())

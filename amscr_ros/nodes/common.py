@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import sys
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -100,38 +101,104 @@ def make_executor() -> Any:
     return SingleThreadedExecutor()
 
 
+def _node_label(factory: Callable[..., Any]) -> str:
+    module = sys.modules.get(getattr(factory, "__module__", ""), None)
+    return str(getattr(module, "NODE_NAME", None) or getattr(factory, "__name__", "node"))
+
+
+def _one_line(err: BaseException) -> str:
+    return " ".join(str(err).split()) or type(err).__name__
+
+
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
-    """``main()`` the Jazzy way (ros2/demos).
+    """``main()`` the Jazzy way (ros2/demos), with the exit codes and signals of every node.
 
-    Spin inside ``try``; catch Ctrl-C and external shutdown; then ``destroy_node()`` and
-    ``rclpy.try_shutdown()``.
+    1. SIGINT / SIGTERM are handled by :data:`amscr_ros.nodes.entry.STOP` (rclpy's own
+       handlers are not installed): during start-up a signal ends the process at once,
+       while spinning it ends the spin within :data:`~amscr_ros.nodes.entry.SPIN_POLL_S`;
+    2. the command line is checked (:func:`~amscr_ros.nodes.entry.check_arguments`:
+       no unknown arguments, readable params files), then ``rclpy.init``, then the node
+       (``factory()``: its parameters are validated from their specs);
+    3. spin until a stop request or an external shutdown (``ExternalShutdownException``);
+    4. always: the node leaves the executor, then its ``close()`` hook, if it has one,
+       runs with the context still valid (so a coil driver can publish its zero state,
+       a sweep can spin itself to wait for the recorder's answer), ``destroy_node()``,
+       ``rclpy.try_shutdown()``.
 
-    Discovery stays on the loopback interface unless the caller chose otherwise.
-    A node whose configuration is invalid prints one line and exits with status 2.
+    Returns the exit status: 0 finished or stopped by a signal; 2 bad input (an
+    :class:`~amscr_ros.errors.InputError` or an rclpy parameter error: one line on
+    stderr, ``<node>: error: ...``); 1 any other failure (one line, no traceback unless
+    ``AMSCR_DEBUG`` is set). Discovery stays on the loopback interface unless the caller
+    chose otherwise.
     """
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    from amscr_ros.errors import AmscrError
+    from rclpy.exceptions import ParameterException
+    from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=None if args is None else list(args))
-    node = None
-    status = 0
+    from amscr_ros.errors import AmscrError, exit_status
+    from amscr_ros.nodes import entry
+
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    stop = entry.STOP
+    label = _node_label(factory)
+    node: Node | None = None
+    context = None
+    executor = None
+    status = entry.EXIT_OK
+
+    def fail(code: int, err: BaseException) -> int:
+        if code == entry.EXIT_FAILURE and os.environ.get("AMSCR_DEBUG"):
+            import traceback
+
+            traceback.print_exception(err)
+        kind = "" if isinstance(err, AmscrError) else f"{type(err).__name__}: "
+        print(f"{label}: error: {kind}{_one_line(err)}", file=sys.stderr, flush=True)
+        return code
+
     try:
+        stop.install()  # a signal held back until now (see entry.py) arrives here
+        argv = entry.check_arguments(args)
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+        context = rclpy.get_default_context()
         node = factory()
         executor = make_executor()
         executor.add_node(node)
-        executor.spin()
+        stop.finish()  # from here on a signal is only recorded: callbacks and close() run whole
+        while stop.requested is None and context.ok():
+            executor.spin_once(timeout_sec=entry.SPIN_POLL_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except AmscrError as err:
-        print(f"{getattr(factory, '__name__', 'node')}: error: {err}", flush=True)
-        status = 2
+    except Exception as err:  # noqa: BLE001 - the promise: one line, never a traceback
+        status = fail(exit_status(err, input_errors=(ParameterException,)), err)
     finally:
+        stop.finish()  # (again, if the start failed) no late signal cuts close() short
+        status = _finish(node, executor, context, status, fail)
+    return status
+
+
+def _finish(
+    node: Node | None, executor: Any, context: Any, status: int, fail: Callable[..., int]
+) -> int:
+    """Close, destroy, shut down; the status, or 1 if ``close()`` failed.
+
+    The node leaves the executor first, so that ``close()`` may spin it itself (e.g. to
+    wait for a service answer).
+    """
+    from amscr_ros.nodes import entry
+
+    if executor is not None:
         if node is not None:
-            close = getattr(node, "close", None)
+            executor.remove_node(node)
+        executor.shutdown(timeout_sec=0.0)
+    if node is not None:
+        close = getattr(node, "close", None)
+        try:
             if callable(close):
                 close()
-            node.destroy_node()
-        rclpy.try_shutdown()
+        except Exception as err:  # noqa: BLE001 - still destroy the node, one line
+            status = fail(entry.EXIT_FAILURE, err)
+        node.destroy_node()
+    if context is not None:
+        rclpy.try_shutdown(context=context)
     return status
 
 

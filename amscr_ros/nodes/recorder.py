@@ -27,7 +27,7 @@ the open chunk is written to disk and fsynced that often, and a bag that was nev
 finished is read back with ``open_bag(path, allow_partial=True)`` or made whole with
 ``amscr salvage``. The bag is finished on ``~/stop``, on :meth:`RecorderNode.close`
 (called by :func:`amscr_ros.nodes.common.run_node` at shutdown) and so on Ctrl-C and on
-SIGTERM (``main`` turns SIGTERM into the same path).
+SIGTERM (both end the spin the same way).
 
 Write failures
 --------------
@@ -63,13 +63,10 @@ at once).
 
 from __future__ import annotations
 
-import signal
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 from rclpy.node import Node
@@ -281,13 +278,12 @@ class RecorderNode(Node):
                 raise BagWriteError(f"cannot create the bag folder: {err}") from err
             compression = self.get_parameter("compression").value
             topics = [(self.recorded_topics[s.name], s.msgtype, s.qos) for s in self.specs]
-            with INTERRUPTS.held():  # a signal now would lose the writer before it is stored
-                self._writer = BagWriter(
-                    path,
-                    topics=topics,
-                    compression=None if compression == "none" else compression,
-                    custom_data={"recorded_by": f"amscr_ros {self.get_fully_qualified_name()}"},
-                )
+            self._writer = BagWriter(
+                path,
+                topics=topics,
+                compression=None if compression == "none" else compression,
+                custom_data={"recorded_by": f"amscr_ros {self.get_fully_qualified_name()}"},
+            )
             self._started_ns = self.get_clock().now().nanoseconds
             self._failure, self._lost, self._write_errors = "", 0, 0
         self.get_logger().info(f"recording {len(self.specs)} topics to {path}")
@@ -322,8 +318,7 @@ class RecorderNode(Node):
         """
         counts = writer.stats()
         try:
-            with INTERRUPTS.held():  # a half-written summary would make the bag unreadable
-                writer.finish()
+            writer.finish()
         finally:
             self._last_bag, self._last_counts = writer.path, counts
             self._last_bytes = writer.bytes_written
@@ -459,56 +454,18 @@ class RecorderNode(Node):
         self._closed = True
 
 
-class DeferredInterrupt:
-    """SIGINT / SIGTERM -> KeyboardInterrupt, held back while a bag is being opened or finished.
-
-    ``main`` installs :meth:`handler` for both signals before rclpy does (rclpy's own
-    handler shuts the context down and then chains to it). The interrupt then ends
-    ``spin`` and :func:`amscr_ros.nodes.common.run_node` calls :meth:`RecorderNode.close`,
-    which finishes the bag; inside :meth:`held` it is raised at the end of the block.
-    Outside ``main`` (tests, composition) no handler is installed and :meth:`held` costs
-    a counter.
-    """
-
-    def __init__(self) -> None:
-        self._depth = 0
-        self._pending = False
-
-    def handler(self, signum: int, frame: FrameType | None) -> None:
-        if self._depth:
-            self._pending = True
-            return
-        raise KeyboardInterrupt
-
-    @contextmanager
-    def held(self) -> Iterator[None]:
-        self._depth += 1
-        try:
-            yield
-        finally:
-            self._depth -= 1
-            if not self._depth and self._pending:
-                self._pending = False
-                raise KeyboardInterrupt
-
-
-INTERRUPTS = DeferredInterrupt()
-
-
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``ros2 run amscr_ros recorder``.
 
-    SIGTERM (what ``ros2 launch`` and process managers send) ends the node like Ctrl-C,
-    and neither interrupts the opening or finishing of a bag (:class:`DeferredInterrupt`).
+    SIGTERM (what ``ros2 launch`` and process managers send) ends the node like Ctrl-C;
+    neither interrupts a callback, so the opening or finishing of a bag is never cut
+    short (:func:`amscr_ros.nodes.common.run_node` only records the signal while the
+    node spins, and then calls :meth:`RecorderNode.close`).
     """
-    signal.signal(signal.SIGINT, INTERRUPTS.handler)
-    signal.signal(signal.SIGTERM, INTERRUPTS.handler)
     return common.run_node(RecorderNode, args)
 
 
 __all__ = [
-    "DeferredInterrupt",
-    "INTERRUPTS",
     "RecorderConfigError",
     "RecorderNode",
     "SPECS",

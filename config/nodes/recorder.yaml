@@ -1,12 +1,13 @@
 # Parameters of the recorder node (ros2 run amscr_ros recorder --ros-args --params-file <this>).
-# Floats are written with a decimal point: ROS parameters are typed.
+# Floats are written with a decimal point: ROS parameters are typed. Ranges as the node
+# declares them (docs/parameters.md).
 recorder:
   ros__parameters:
     # may change at run time; apply to the next bag (flush_period_s at once)
     output_dir: bags/                  # folder of the bags, relative to the working directory
     bag_name: ""                       # "" = amscr_<YYYYmmdd_HHMMSS>; a name in use gets _2, _3, ...
-    compression: zstd                  # none or zstd (MCAP chunk compression; frames shrink ~50x)
-    flush_period_s: 1.0                # the open chunk goes to disk this often: what a crash can lose, s
+    compression: zstd                  # one of none, zstd (MCAP chunk compression; frames shrink ~50x)
+    flush_period_s: 1.0                # the open chunk goes to disk this often (what a crash can lose), in [0.01, 3600] s
     # read-only (set at start only)
     autostart: true                    # open a bag at start; false: ~/start and ~/stop (the sweep calls them)
     topics:                            # names from amscr_ros.bags.topics (QoS from there too)

@@ -1,23 +1,24 @@
 # Parameters of the rig_sim node (ros2 run amscr_ros rig_sim --ros-args --params-file <this>).
-# The camera geometry must match the tracker's (config/nodes/tracker.yaml).
+# The camera geometry must match the tracker's (config/nodes/tracker.yaml). Ranges as the
+# node declares them (docs/parameters.md; the camera's are amscr_ros.rig.camera.CameraSpec's).
 rig_sim:
   ros__parameters:
-    fps: 30.0                 # camera frame rate, 1/s
-    plant_rate_hz: 100.0      # robot updates and /rig/true_posture, Hz
+    fps: 30.0                 # camera frame rate, in [0.1, 1000] 1/s
+    plant_rate_hz: 100.0      # robot updates and /rig/true_posture, in [1, 2000] Hz
     # read-only (set at start only)
     robot: conventional       # a name in config/robots or a YAML path
     scene: ideal              # a name in config/scenes or a YAML path
     rig_config: ""            # model K for the true field when the scene has no calibration_mismatch; "" = config/rig.yaml
-    width_px: 640
-    height_px: 480
-    px_per_mm: 10.0
-    base_u_px: 320.0          # clamp exit, px
-    base_v_px: 300.0
-    focal_px: 800.0
-    robot_width_mm: 1.0       # the conventional robot's in-plane thickness (default: from the robot file)
-    clamp_length_mm: 5.0
-    clamp_block_width_mm: 6.0
-    clamp_block_length_mm: 8.0
-    background_grey: 220
-    robot_grey: 30
-    clamp_grey: 110
+    width_px: 640             # in [16, 10000] px
+    height_px: 480            # in [16, 10000] px
+    px_per_mm: 10.0           # in [0.001, 1000] px/mm
+    base_u_px: 320.0          # clamp exit, in [0, 10000] px (and inside the image)
+    base_v_px: 300.0          # in [0, 10000] px (and inside the image)
+    focal_px: 800.0           # in [0.001, 1e+06] px
+    robot_width_mm: 1.0       # the conventional robot's in-plane thickness (default: from the robot file), in [0.001, 10] mm
+    clamp_length_mm: 5.0      # in [0, 100] mm (and within the block)
+    clamp_block_width_mm: 6.0 # in [0.001, 100] mm (and wider than the robot)
+    clamp_block_length_mm: 8.0 # in [0.001, 100] mm
+    background_grey: 220      # in [0, 255]
+    robot_grey: 30            # in [0, 255], at least 32 levels from the background
+    clamp_grey: 110           # in [0, 255]

@@ -9,6 +9,9 @@ declared parameters with values their specs accept.
 from __future__ import annotations
 
 import importlib
+import importlib.util
+import re
+from pathlib import Path
 
 import pytest
 import yaml
@@ -127,3 +130,34 @@ def test_shipped_params_files_name_declared_parameters_with_valid_values(name: s
     assert not unknown, f"{path}: not parameters of {name}: {unknown}"
     for key, value in values.items():
         specs[key].validate(value)  # raises naming the parameter and its range
+
+
+KEY_LINE = re.compile(r"^    (?P<key>\w+):[^#]*(#(?P<comment>.*))?$")
+
+
+@pytest.mark.parametrize("name", NODES)
+def test_shipped_params_files_state_the_ranges_of_the_specs(name: str) -> None:
+    """The comment beside a number or a choice says what the spec allows, in its words."""
+    path = config_dir() / "nodes" / f"{name}.yaml"
+    specs = {s.name: s for s in importlib.import_module(f"amscr_ros.nodes.{name}").SPECS}
+    wrong = []
+    for line in path.read_text().splitlines():
+        m = KEY_LINE.match(line)
+        if m is None or m["key"] not in specs:
+            continue
+        spec = specs[m["key"]]
+        if spec.is_number or spec.choices:
+            if spec.allowed() not in (m["comment"] or ""):
+                wrong.append(f"{m['key']}: comment should state {spec.allowed()!r}")
+    assert not wrong, f"{path}: " + "; ".join(wrong)
+
+
+def test_the_parameter_tables_in_the_docs_are_current() -> None:
+    path = Path(__file__).resolve().parents[2] / "tools" / "parameter_docs.py"
+    spec = importlib.util.spec_from_file_location("parameter_docs", path)
+    assert spec is not None and spec.loader is not None
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    have = tool.current_blocks(tool.PAGE.read_text(encoding="utf-8"))
+    stale = [node for node in tool.NODES if have.get(node) != tool.render(node)]
+    assert not stale, f"docs/parameters.md: stale tables {stale}; run .venv/bin/python {path}"

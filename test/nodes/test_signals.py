@@ -1,0 +1,181 @@
+"""Ctrl-C and SIGTERM at any moment of a node's life: it stops, cleanly and quietly.
+
+Each case starts a node process, sends SIGINT or SIGTERM early (during start-up: imports,
+``rclpy.init``, the node's constructor) or late (while it spins), and asserts that the
+process ends within a generous bound (the bound is a hang detector, not a timing target:
+the 2 s goal is measured by ``amscr bench --only signals``), with status 0, without a
+traceback and without rclpy's "Failed to publish log message to rosout".
+
+Nodes are started with SIGINT/SIGTERM blocked, as the bring-up starts them: the node
+unblocks them once its handler is installed (amscr_ros/nodes/entry.py), so an early
+signal is held, never lost, whatever the start-up phase it falls into. The unit part
+checks the argument checks and the handler's two phases in-process.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("rclpy")
+
+from amscr_ros.nodes import entry  # noqa: E402
+
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(600)]
+
+STOP_BOUND_S = 10.0  # generous: a hang detector on a loaded 2-core machine
+READY_TIMEOUT_S = 120.0
+PARALLEL = 3
+NOISE = ("Traceback", "Failed to publish log message to rosout", "KeyboardInterrupt")
+READY = {
+    "coil_driver": "coil driver on backend",
+    "predictor": "predicting",
+    "tracker": "tracker:",
+    "sweep": "starting in",
+}
+_SPAWN_LOCK = threading.Lock()
+
+
+def node_command(node: str) -> list[str]:
+    script = Path(sys.executable).with_name(node)
+    return [str(script)] if script.is_file() else [sys.executable, "-m", "amscr_ros.nodes", node]
+
+
+def spawn_blocked(cmd: list[str], cwd: Path) -> subprocess.Popen[str]:
+    """Start ``cmd`` with SIGINT/SIGTERM blocked (the child inherits the thread's mask)."""
+    with _SPAWN_LOCK:
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, entry.STOP_SIGNALS)
+        try:
+            return subprocess.Popen(
+                cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=cwd
+            )
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+@dataclass(frozen=True)
+class Case:
+    node: str
+    sig: int
+    when: str  # "start": right after spawning; "spin": once the node logged it is up
+
+    @property
+    def id(self) -> str:
+        return f"{self.node}-{signal.Signals(self.sig).name}-{self.when}"
+
+    def args(self) -> list[str]:
+        if self.node == "sweep":  # a long delay: the sweep is still waiting when stopped
+            return ["--ros-args", "-p", "experiment:=short_sweep", "-p", "start_delay_s:=600.0"]
+        return []
+
+
+@dataclass
+class Outcome:
+    returncode: int | None
+    stop_s: float
+    output: str
+    ready: bool
+
+
+def run_case(case: Case, folder: Path) -> Outcome:
+    proc = spawn_blocked([*node_command(case.node), *case.args()], folder)
+    assert proc.stdout is not None
+    lines: list[str] = []
+    ready = False
+    try:
+        if case.when == "spin":
+            deadline = time.monotonic() + READY_TIMEOUT_S
+            for line in proc.stdout:
+                lines.append(line)
+                if READY[case.node] in line:
+                    ready = True
+                    break
+                if time.monotonic() > deadline:
+                    break
+        t0 = time.monotonic()
+        proc.send_signal(case.sig)
+        try:
+            rest, _ = proc.communicate(timeout=STOP_BOUND_S)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            rest, _ = proc.communicate()
+        stop_s = time.monotonic() - t0
+        lines.append(rest)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    return Outcome(proc.returncode, stop_s, "".join(lines), ready)
+
+
+CASES = [
+    Case(node, sig, when)
+    for node in ("coil_driver", "predictor")
+    for sig in (signal.SIGINT, signal.SIGTERM)
+    for when in ("start", "spin")
+] + [Case("tracker", signal.SIGINT, "spin"), Case("sweep", signal.SIGTERM, "spin")]
+
+
+@pytest.fixture(scope="module")
+def outcomes(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Outcome]:
+    root = tmp_path_factory.mktemp("signals")
+    with ThreadPoolExecutor(max_workers=PARALLEL) as pool:
+        futures = {c.id: pool.submit(run_case, c, root) for c in CASES}
+        return {name: fut.result() for name, fut in futures.items()}
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
+def test_a_signal_stops_the_node_cleanly(case: Case, outcomes: dict[str, Outcome]) -> None:
+    got = outcomes[case.id]
+    what = f"status {got.returncode} {got.stop_s:.1f} s after the signal; output:\n{got.output}"
+    if case.when == "spin":
+        assert got.ready, what
+    assert got.stop_s < STOP_BOUND_S, what
+    assert got.returncode == 0, what
+    for noise in NOISE:
+        assert noise not in got.output, what
+
+
+# -- in-process units ------------------------------------------------------------------
+def test_check_arguments_refuses_what_is_not_ros() -> None:
+    assert entry.check_arguments(["coil_driver", "--ros-args", "-p", "rate_hz:=5.0"])
+    assert entry.check_arguments(["-c", "--ros-args", "-r", "__ns:=/rig1"])  # python -c
+    with pytest.raises(entry.ArgumentError, match="unknown argument '--bogus'"):
+        entry.check_arguments(["coil_driver", "--bogus"])
+    with pytest.raises(entry.ArgumentError, match="unknown ROS argument '--nope'"):
+        entry.check_arguments(["coil_driver", "--ros-args", "--nope"])
+    with pytest.raises(entry.ArgumentError, match="invalid ROS arguments: .*-p rate_hz") as info:
+        entry.check_arguments(["coil_driver", "--ros-args", "-p", "rate_hz"])
+    assert "/project/src" not in str(info.value) and "\n" not in str(info.value)
+
+
+def test_params_files_are_checked_before_rcl(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("coil_driver:\n  ros__parameters:\n    rate_hz: [1,\n")
+    with pytest.raises(entry.ArgumentError, match=r"bad.yaml: YAML syntax error at line 4"):
+        entry.check_arguments(["x", "--ros-args", "--params-file", str(bad)])
+    flat = tmp_path / "flat.yaml"
+    flat.write_text("rate_hz: 5.0\n")
+    with pytest.raises(entry.ArgumentError, match="section 'rate_hz' must have a ros__parameters"):
+        entry.check_arguments(["x", "--ros-args", "--params-file", str(flat)])
+    assert entry.params_files(["x", "--params-file", "a", "--ros-args", "--params-file", "b"]) == [
+        Path("b")
+    ]
+
+
+def test_stop_signals_raise_while_starting_and_are_recorded_after() -> None:
+    stop = entry.StopSignals()
+    with pytest.raises(KeyboardInterrupt):
+        stop._handler(signal.SIGTERM, None)
+    assert stop.requested == signal.SIGTERM
+    stop.finish()
+    stop._handler(signal.SIGINT, None)  # recorded, not raised
+    assert stop.requested == signal.SIGINT
