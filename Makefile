@@ -21,10 +21,15 @@ PY := $(VENV)/bin/python
 # The stamp's name carries a hash of what decides the installed set, so changing a pin
 # gives a new stamp and a new set-up; other inputs only need to be newer than it.
 REQUIREMENTS := $(sort $(wildcard requirements/*.txt))
-SETUP_HASH := $(shell cat $(REQUIREMENTS) tools/setup_env.sh tools/venv_env.py | sha256sum | cut -c1-16)
+# The ROS 2 CLI/launch bundle (tools/ros2_tools_dir.sh: ../shared/ros2-tools or
+# $AMSCR_ROS2_TOOLS); a new bundle means a new set-up.
+ROS2_TOOLS := $(shell bash tools/ros2_tools_dir.sh 2>/dev/null)
+ROS2_TOOLS_INPUTS := $(if $(ROS2_TOOLS),$(wildcard $(ROS2_TOOLS)/install.sh $(ROS2_TOOLS)/*.tar.gz))
+SETUP_HASH := $(shell (cat $(REQUIREMENTS) tools/setup_env.sh tools/venv_env.py \
+	tools/ros2_tools_dir.sh; echo "$(ROS2_TOOLS)") | sha256sum | cut -c1-16)
 STAMP := $(VENV)/.amscr-setup-$(SETUP_HASH)
-SETUP_INPUTS := $(REQUIREMENTS) tools/setup_env.sh tools/venv_env.py setup.py setup.cfg \
-	$(wildcard amscr_ros/model/*.c) \
+SETUP_INPUTS := $(REQUIREMENTS) tools/setup_env.sh tools/venv_env.py tools/ros2_tools_dir.sh \
+	$(ROS2_TOOLS_INPUTS) setup.py setup.cfg $(wildcard amscr_ros/model/*.c) \
 	package.xml $(wildcard msg_defs/amscr_msgs/*.txt msg_defs/amscr_msgs/*.xml \
 	msg_defs/amscr_msgs/msg/*.msg)
 
@@ -51,7 +56,17 @@ PYTEST_ARGS ?=
 help:
 	@sed -n '3,13s/^# \{0,1\}//p' $(firstword $(MAKEFILE_LIST))
 
-setup: $(STAMP)
+# ros2 launch finds launch files with os.walk, which does not enter a linked folder, so
+# .venv/share/amscr_ros/launch is a folder of links to launch/*.py, redone when one changes.
+LAUNCH_LINKS := $(VENV)/share/amscr_ros/launch/.amscr-links
+
+setup: $(STAMP) $(LAUNCH_LINKS)
+
+$(LAUNCH_LINKS): $(STAMP) $(wildcard launch/*.py)
+	rm -rf $(VENV)/share/amscr_ros/launch
+	mkdir -p $(VENV)/share/amscr_ros/launch
+	for f in launch/*.py; do ln -sfn "$(CURDIR)/$$f" "$(VENV)/share/amscr_ros/launch/"; done
+	touch $@
 
 $(STAMP): $(SETUP_INPUTS)
 	bash tools/setup_env.sh $@

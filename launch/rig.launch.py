@@ -1,27 +1,36 @@
-r"""The whole simulated rig and one scripted experiment, recorded (ROS 2 Jazzy).
+"""The whole simulated rig and one scripted experiment, recorded (ROS 2 Jazzy).
 
     ros2 launch amscr_ros rig.launch.py
-    ros2 launch amscr_ros rig.launch.py experiment:=short_sweep scene:=noisy_coils \
-        bag_dir:=/data/bags
-    ros2 launch amscr_ros rig.launch.py record:=false
+    ros2 launch amscr_ros rig.launch.py experiment:=short_sweep scene:=noisy_coils bag_dir:=/data
+    ros2 launch amscr_ros rig.launch.py record:=false namespace:=/rig2 log_level:=warn
 
 Starts coil_driver, rig_sim, tracker, predictor, recorder (only with ``record:=true``)
 and sweep, each with its parameters file from the package's share directory
 (``share/amscr_ros/config/nodes/<node>.yaml``) and the launch arguments on top. The sweep
 starts and stops the recording itself (the recorder is started with ``autostart:
-false``); when the sweep exits, the launch shuts everything down (the recorder finishes
-its bag on the SIGINT that launch sends).
+false``). When the sweep exits, the launch shuts everything down (the recorder finishes
+its bag on the SIGINT that launch sends); when the sweep failed (a bad experiment, no
+coil driver, the driver lost), or another node died before that, the launch still shuts
+down and exits with status 1, the reason on its last line.
 
 Arguments: robot (conventional), scene (ideal), experiment (reference_sweep), record
-(true), bag_dir (bags/, relative to the working directory).
+(true), bag_dir (bags/, relative to the working directory), namespace ("" = the root:
+every topic and service name is relative, so ``namespace:=/rig2`` moves the whole rig),
+use_sim_time (false), log_level (info).
 """
 
 from __future__ import annotations
 
 import os
+from typing import Any
 
 from ament_index_python.packages import get_package_share_directory
-from launch.actions import DeclareLaunchArgument, EmitEvent, LogInfo, RegisterEventHandler
+from launch.actions import (
+    DeclareLaunchArgument,
+    EmitEvent,
+    LogInfo,
+    RegisterEventHandler,
+)
 from launch.conditions import IfCondition
 from launch.event_handlers import OnProcessExit
 from launch.events import Shutdown
@@ -32,6 +41,7 @@ from launch_ros.parameter_descriptions import ParameterValue
 from launch import LaunchDescription
 
 PACKAGE = "amscr_ros"
+NODES = ("coil_driver", "rig_sim", "tracker", "predictor", "recorder", "sweep")
 
 ARGUMENTS = (
     (
@@ -43,7 +53,14 @@ ARGUMENTS = (
     ("experiment", "reference_sweep", "experiment: a name in config/experiments or a YAML path"),
     ("record", "true", "record every topic with the recorder; the sweep starts and stops it"),
     ("bag_dir", "bags/", "folder of the recorded bags"),
+    ("namespace", "", "ROS namespace of the whole rig, e.g. /rig2 (default: the root)"),
+    ("use_sim_time", "false", "every node on the simulated rig's /clock"),
+    ("log_level", "info", "log level of every node: debug, info, warn, error or fatal"),
 )
+
+
+class RigFailed(RuntimeError):
+    """The experiment failed: launch shuts down and exits with status 1."""
 
 
 def params_file(node: str) -> str:
@@ -56,54 +73,91 @@ def text(name: str) -> ParameterValue:
     return ParameterValue(LaunchConfiguration(name), value_type=str)
 
 
-def rig_node(executable: str, overrides: dict | None = None, **kwargs) -> Node:
-    parameters: list = [params_file(executable)]
+def flag(name: str) -> ParameterValue:
+    """A launch argument passed to a boolean parameter."""
+    return ParameterValue(LaunchConfiguration(name), value_type=bool)
+
+
+def rig_node(executable: str, overrides: dict | None = None, **kwargs: Any) -> Node:
+    """One node of the rig: its params file, the overrides, namespace, sim time, log level."""
+    parameters: list = [params_file(executable), {"use_sim_time": flag("use_sim_time")}]
     if overrides:
         parameters.append(overrides)
     return Node(
         package=PACKAGE,
         executable=executable,
         name=executable,
+        namespace=LaunchConfiguration("namespace"),
         output="screen",
         parameters=parameters,
+        ros_arguments=["--log-level", LaunchConfiguration("log_level")],
         **kwargs,
     )
 
 
-def generate_launch_description() -> LaunchDescription:
-    record = LaunchConfiguration("record")
-    sweep = rig_node(
-        "sweep",
-        {
-            "experiment": text("experiment"),
-            "record": ParameterValue(record, value_type=bool),
-            # the coil driver is not a managed node yet (coils helper): nothing to ask
-            "require_active_driver": False,
-        },
+def sweep_exited(event: Any, context: Any) -> list:
+    """The sweep ended: shut down; a failed sweep makes the launch fail (exit status 1)."""
+    if event.returncode != 0:
+        raise RigFailed(
+            f"the sweep failed (exit status {event.returncode}); its error is above; "
+            "shutting the rig down"
+        )
+    return [
+        LogInfo(msg="sweep finished: shutting the rig down"),
+        EmitEvent(event=Shutdown(reason="sweep finished")),
+    ]
+
+
+def node_exited(event: Any, context: Any) -> list:
+    """A node other than the sweep ended: a failure unless launch is shutting down."""
+    if context.is_shutdown or event.returncode == 0:
+        return []
+    raise RigFailed(
+        f"{event.action.name} stopped during the experiment (exit status {event.returncode}); "
+        "shutting the rig down"
     )
+
+
+def generate_launch_description() -> LaunchDescription:
+    """The rig (module docstring)."""
+    record = LaunchConfiguration("record")
+    nodes = {
+        "coil_driver": rig_node("coil_driver", {"scene": text("scene")}),
+        "rig_sim": rig_node("rig_sim", {"robot": text("robot"), "scene": text("scene")}),
+        "tracker": rig_node("tracker"),
+        "predictor": rig_node("predictor", {"robot": text("robot")}),
+        "recorder": rig_node(
+            "recorder",
+            {"output_dir": text("bag_dir"), "autostart": False},
+            condition=IfCondition(record),
+        ),
+        "sweep": rig_node(
+            "sweep",
+            {
+                "experiment": text("experiment"),
+                "record": flag("record"),
+                # the coil driver is not a managed node yet (coils helper): nothing to ask
+                "require_active_driver": False,
+            },
+        ),
+    }
+    watchers = [
+        RegisterEventHandler(OnProcessExit(target_action=node, on_exit=node_exited))
+        for name, node in nodes.items()
+        if name != "sweep"
+    ]
     return LaunchDescription(
         [
             *(
                 DeclareLaunchArgument(name, default_value=default, description=description)
                 for name, default, description in ARGUMENTS
             ),
-            rig_node("coil_driver", {"scene": text("scene")}),
-            rig_node("rig_sim", {"robot": text("robot"), "scene": text("scene")}),
-            rig_node("tracker"),
-            rig_node("predictor", {"robot": text("robot")}),
-            rig_node(
-                "recorder",
-                {"output_dir": text("bag_dir"), "autostart": False},
-                condition=IfCondition(record),
-            ),
-            sweep,
+            *nodes.values(),
+            *watchers,
             RegisterEventHandler(
                 OnProcessExit(
-                    target_action=sweep,
-                    on_exit=[
-                        LogInfo(msg="sweep finished: shutting the rig down"),
-                        EmitEvent(event=Shutdown(reason="sweep finished")),
-                    ],
+                    target_action=nodes["sweep"],
+                    on_exit=sweep_exited,
                 )
             ),
         ]

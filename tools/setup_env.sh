@@ -191,8 +191,17 @@ pip_run install --quiet --no-build-isolation --no-deps -e "$REPO"
 # ament_index_python finds share/amscr_ros (config, launch) in the venv as in a ROS install.
 mkdir -p "$VENV/share/amscr_ros" "$VENV/share/ament_index/resource_index/packages"
 : > "$VENV/share/ament_index/resource_index/packages/amscr_ros"
-for item in package.xml config launch; do
+for item in package.xml config; do
     ln -sfn "$REPO/$item" "$VENV/share/amscr_ros/$item"
+done
+# share/amscr_ros/launch: a real folder of links to launch/*.py (ros2 launch finds the
+# files with os.walk, which does not enter a linked folder); the Makefile keeps it.
+# `ros2 run amscr_ros <node>` looks for executables in <prefix>/lib/amscr_ros (setup.cfg's
+# script_dir in a colcon install); the editable install put the console scripts in
+# .venv/bin, so link them there.
+mkdir -p "$VENV/lib/amscr_ros"
+for node in coil_driver rig_sim tracker predictor recorder sweep; do
+    ln -sfn "../../bin/$node" "$VENV/lib/amscr_ros/$node"
 done
 if [ "$MODE" = distro ] && ! grep -q 'amscr_ros: ROS environment' "$VENV/bin/activate"; then
     cat >> "$VENV/bin/activate" <<EOF
@@ -203,6 +212,25 @@ source "$ROS_DISTRO_SETUP"
 source "$VENV/local_setup.bash"
 [ -n "\$_amscr_nounset" ] && set -u; unset _amscr_nounset
 EOF
+fi
+
+# ---------------------------------------------------------------------------------------
+stage "the ROS 2 command-line and launch tools (ros2 run, ros2 launch, ros2 lifecycle ...)"
+# Not on PyPI: a bundle next to the repository installs them into the venv
+# (tools/ros2_tools_dir.sh says where it looks; AMSCR_ROS2_TOOLS=DIR chooses one,
+# AMSCR_ROS2_TOOLS=none skips them). With /opt/ros/jazzy they come from there.
+if [ "$MODE" = distro ]; then
+    echo "distro mode: ros2 and launch come from $ROS_DISTRO_SETUP"
+else
+    ROS2_TOOLS=$(bash "$REPO/tools/ros2_tools_dir.sh") || die "see the message above"
+    if [ -n "$ROS2_TOOLS" ]; then
+        echo "installing from $ROS2_TOOLS"
+        bash "$ROS2_TOOLS/install.sh" "$VENV" || die "$ROS2_TOOLS/install.sh failed"
+    else
+        echo "notice: no ros2-tools bundle found (../shared/ros2-tools, or AMSCR_ROS2_TOOLS=DIR):"
+        echo "        skipping ros2/launch; amscr, the nodes and the tests that need no ros2 CLI"
+        echo "        work without them (those that do are skipped, with the reason)"
+    fi
 fi
 
 # ---------------------------------------------------------------------------------------
@@ -225,6 +253,14 @@ for script in amscr coil_driver rig_sim tracker predictor recorder sweep; do
     [ -x "$VENV/bin/$script" ] || die ".venv/bin/$script was not installed (see setup.py)"
 done
 echo "console scripts ok: .venv/bin/{amscr,coil_driver,rig_sim,tracker,predictor,recorder,sweep}"
+if [ -x "$VENV/bin/ros2" ]; then
+    check "$VENV/bin/ros2" pkg executables amscr_ros > "$VENV/ros2-executables.txt" \
+        || die "'ros2 pkg executables amscr_ros' failed"
+    [ "$(wc -l < "$VENV/ros2-executables.txt")" -eq 6 ] || die "ros2 does not find the six \
+nodes of amscr_ros: $(tr '\n' ' ' < "$VENV/ros2-executables.txt")"
+    rm -f "$VENV/ros2-executables.txt"
+    echo "ros2 finds amscr_ros: ros2 run amscr_ros <node>, ros2 launch amscr_ros rig.launch.py"
+fi
 
 rm -rf "$VENV/tmp"
 rm -f "$VENV"/.amscr-setup-*

@@ -51,7 +51,8 @@ TERM_GRACE_S = 3.0
 OUTPUT_LINES = 20_000
 """Lines of output a :class:`NodeProcess` keeps in memory (the log file has them all)."""
 
-Launcher = Literal["module", "script"]
+Launcher = Literal["module", "script", "ros2"]
+LAUNCHERS = ("module", "script", "ros2")
 
 
 def param_text(value: Any) -> str:
@@ -108,13 +109,17 @@ class NodeSpec:
         ``--log-level`` (debug, info, warn, error, fatal).
     use_sim_time : bool or None
         ``-p use_sim_time:=...`` when not None.
-    launcher : {"module", "script"}
+    launcher : {"module", "script", "ros2"}
         ``module``: ``python -c 'from amscr_ros.nodes.<node> import main; main()'`` with
         this interpreter; ``script``: the console script ``<node>`` next to it (what
-        ``ros2 run`` starts).
+        ``ros2 run`` starts); ``ros2``: ``ros2 run amscr_ros <node>`` (the ROS CLI next
+        to this interpreter or on PATH).
     code : str or None
         Python source to run instead of a node (a stand-in of a test or benchmark); it
         gets the ROS arguments in ``sys.argv``.
+    argv : sequence of str or None
+        A whole command line instead of a node (``ros2 launch ...``); no ROS arguments
+        are added.
     label : str
         Name in messages and of the log file (default: ``name`` or ``node``).
     """
@@ -129,16 +134,19 @@ class NodeSpec:
     use_sim_time: bool | None = None
     launcher: Launcher = "module"
     code: str | None = None
+    argv: tuple[str, ...] | None = None
     label: str = ""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "overrides", MappingProxyType(dict(self.overrides)))
         object.__setattr__(self, "remaps", MappingProxyType(dict(self.remaps)))
-        if self.code is None and self.node not in NODES:
+        if self.argv is not None:
+            object.__setattr__(self, "argv", tuple(str(a) for a in self.argv))
+        if self.code is None and self.argv is None and self.node not in NODES:
             raise BringupInputError(f"unknown node {self.node!r}; the nodes: {', '.join(NODES)}")
-        if self.launcher not in ("module", "script"):
+        if self.launcher not in LAUNCHERS:
             raise BringupInputError(
-                f"launcher must be 'module' or 'script', got {self.launcher!r}"
+                f"launcher must be one of {', '.join(LAUNCHERS)}, got {self.launcher!r}"
             )
         if self.namespace and not re.fullmatch(r"(/[A-Za-z][A-Za-z0-9_]*)+", self.namespace):
             raise BringupInputError(
@@ -176,20 +184,26 @@ class NodeSpec:
         return args
 
 
+def _tool(name: str, python: str) -> str:
+    """The executable ``name`` next to ``python`` (the venv's), else on PATH."""
+    beside = Path(python).parent / name
+    found = str(beside) if beside.is_file() else shutil.which(name)
+    if found is None:
+        raise BringupError(f"{name} not found next to {python} or on PATH (run make setup)")
+    return found
+
+
 def node_command(spec: NodeSpec, *, python: str | None = None) -> list[str]:
     """The command line of ``spec`` (see :class:`NodeSpec`)."""
     python = python or sys.executable
+    if spec.argv is not None:
+        return list(spec.argv)
     if spec.code is not None:
         head = [python, "-c", spec.code]
     elif spec.launcher == "script":
-        script = Path(python).parent / spec.node
-        found = str(script) if script.is_file() else shutil.which(spec.node)
-        if found is None:
-            raise BringupError(
-                f"console script {spec.node} not found next to {python} or on PATH "
-                "(run make setup)"
-            )
-        head = [found]
+        head = [_tool(spec.node, python)]
+    elif spec.launcher == "ros2":
+        head = [_tool("ros2", python), "run", "amscr_ros", spec.node]
     else:
         code = f"import sys; from amscr_ros.nodes.{spec.node} import main; sys.exit(main())"
         head = [python, "-c", code]
@@ -540,6 +554,7 @@ class NodeGroup:
 
 
 __all__ = [
+    "LAUNCHERS",
     "LOG_LEVELS",
     "NODES",
     "NodeGroup",

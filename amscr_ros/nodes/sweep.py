@@ -5,13 +5,16 @@ The node runs it once on the node clock (wall time, or the simulated rig's ``/cl
 with ``use_sim_time``) and then ends its process:
 
 1. waits ``start_delay_s`` from its first tick with a valid clock;
-2. **connect**: waits up to ``service_timeout_s`` for a subscriber of ``field/request``
-   (the coil driver); none is a failure: requests into the void are no experiment;
+2. **connect**: waits up to ``service_timeout_s`` for the graph: a subscriber of
+   ``field/request`` (the coil driver), the driver's first ``coils/currents`` (when
+   ``driver_timeout_s`` > 0) and, when ``record``, the recorder's ``recorder/start``;
+   whatever is still missing then is a failure, named: requests into the void, or an
+   experiment nobody records, are no experiment;
 3. **driver** (if ``require_active_driver``): asks ``coil_driver/get_state`` (the
    managed coil driver's lifecycle service) and refuses to start unless the driver is
    *active*; an absent service or another state is a failure;
-4. **prepare** (if ``record``): calls ``recorder/start``; a missing or refusing recorder
-   is a warning, and the sweep goes on;
+4. **prepare** (if ``record``): calls ``recorder/start``; a recorder that does not answer
+   or refuses is a failure;
 5. **run**: publishes ``experiment/events`` KIND_START, then ``field/request`` at
    ``rate_hz`` with :meth:`Experiment.field_at` of the time since the start, and
    KIND_PHASE when each segment (a step of a repeat) begins, with its name, step and
@@ -43,7 +46,7 @@ Parameters (all read-only: a sweep is configured once)
 Declared from :data:`SPECS` (see docs/parameters.md).
 experiment (required): a name in config/experiments or a YAML path. rate_hz (100),
 record (true), start_delay_s (1.0), require_active_driver (true), driver_timeout_s
-(0.5; 0 = do not watch), service_timeout_s (5.0), stop_delay_s (0.5).
+(0.5; 0 = do not watch), service_timeout_s (30.0), stop_delay_s (0.5).
 """
 
 from __future__ import annotations
@@ -130,8 +133,8 @@ SPECS: tuple[ParamSpec, ...] = (
     ),
     ParamSpec(
         "service_timeout_s",
-        5.0,
-        "how long to wait for each service and for a request subscriber",
+        30.0,
+        "how long to wait for the graph (driver, recorder) and each service",
         unit="s",
         low=0.0,
         high=600.0,
@@ -370,7 +373,7 @@ class SweepNode(Node):
                     self._prepare(now)
             if self._state == "prepare":
                 self._calls = [c for c in self._calls if not c.poll(now, self.get_logger())]
-                if not self._calls:
+                if not self._calls and self._abort_reason is None:
                     self._begin(now)
             if self._state == "run":
                 self._run(now)
@@ -408,16 +411,8 @@ class SweepNode(Node):
     def _watch_driver(self, now: int) -> None:
         if self._state not in WATCHED_STATES or self._abort_reason is not None:
             return
-        if self._driver_timeout_s <= 0.0:
-            return
-        if self._state in ("connect", "driver") and self._driver_last_ns is None:
-            return  # its first message may still be on the way (the connect time-out rules)
-        if self._driver_last_ns is None:
-            if now - self._t_phase_ns > self._driver_timeout_s * 1e9 + self._timeout_ns():
-                self._fail(
-                    f"no {topics.COIL_CURRENTS} from the coil driver: is it running? aborting"
-                )
-            return
+        if self._driver_timeout_s <= 0.0 or self._driver_last_ns is None:
+            return  # not watched, or still connecting (the connect time-out rules)
         silent_s = (now - self._driver_last_ns) * 1e-9
         if silent_s > self._driver_timeout_s:
             self._fail(
@@ -428,8 +423,20 @@ class SweepNode(Node):
             label = DRIVER_STATES.get(self._driver_state or 0, str(self._driver_state))
             self._fail(f"coil driver is {label} during the sweep; aborting")
 
+    def _missing(self) -> list[str]:
+        """What the sweep still waits for before it may start (connect state)."""
+        missing = []
+        if self._pub_request.get_subscription_count() < 1:
+            missing.append(f"no subscriber of {self._pub_request.topic_name}")
+        if self._driver_timeout_s > 0.0 and self._driver_last_ns is None:
+            missing.append(f"no {topics.COIL_CURRENTS} from the coil driver")
+        if self._record and not self._recorder_start.service_is_ready():
+            missing.append(f"no recorder ({self._recorder_start.srv_name})")
+        return missing
+
     def _connect(self, now: int) -> None:
-        if self._pub_request.get_subscription_count() >= 1:
+        missing = self._missing()
+        if not missing:
             if self._require_active:
                 self._enter("driver", now)
                 self._calls = [
@@ -445,8 +452,9 @@ class SweepNode(Node):
                 self._prepare(now)
         elif now - self._t_phase_ns >= self._timeout_ns():
             self._fail(
-                f"nobody subscribes to {self._pub_request.topic_name} after "
-                f"{self._service_timeout_s:g} s: is the coil driver running?"
+                f"the graph is not there after {self._service_timeout_s:g} s: "
+                f"{'; '.join(missing)} (are the coil driver"
+                f"{' and the recorder' if self._record else ''} running in this namespace?)"
             )
 
     def _on_driver_state(self, response: Any) -> None:
@@ -487,13 +495,18 @@ class SweepNode(Node):
     def _on_recorder_started(self, response: Any) -> None:
         if response is None:
             self._recording_note = "no recorder"
+            self._fail(
+                f"the recorder did not answer {self._recorder_start.srv_name} within "
+                f"{self._service_timeout_s:g} s: refusing to run an experiment that is not "
+                "recorded (record:=false runs without)"
+            )
         elif response.success:
             self._recording = True
             self._recording_note = response.message
             self.get_logger().info(f"recorder: {response.message}")
         else:
             self._recording_note = f"recorder refused to start: {response.message}"
-            self.get_logger().warning(self._recording_note)
+            self._fail(f"{self._recording_note}: refusing to run unrecorded")
 
     def _on_recorder_stopped(self, response: Any) -> None:
         self._recording = False

@@ -8,5 +8,5 @@ sweep:
     require_active_driver: true        # refuse to start unless coil_driver/get_state says active
     driver_timeout_s: 0.5              # abort when coils/currents are silent this long, s (0 = do not watch; 0 .. 60)
     start_delay_s: 1.0                 # wait before connecting, s (0 .. 600)
-    service_timeout_s: 5.0             # wait this long for a request subscriber and each service, s (0 .. 600)
+    service_timeout_s: 30.0            # wait this long for the graph (driver, recorder) and each service, s (0 .. 600)
     stop_delay_s: 0.5                  # hold after the end so the last messages reach the recorder, s (0 .. 60)

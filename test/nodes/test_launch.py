@@ -28,12 +28,16 @@ ARGUMENTS = {
     "experiment": "reference_sweep",
     "record": "true",
     "bag_dir": "bags/",
+    "namespace": "",
+    "use_sim_time": "false",
+    "log_level": "info",
 }
 
 
 def load(path: Path) -> types.ModuleType:
     spec = importlib.util.spec_from_file_location("rig_launch_under_test", path)
     module = importlib.util.module_from_spec(spec)
+    sys.modules["rig_launch_under_test"] = module
     spec.loader.exec_module(module)
     return module
 
@@ -103,43 +107,75 @@ def test_launch_description_structure(monkeypatch: pytest.MonkeyPatch) -> None:
     assert tuple(nodes) == NODES
     for exe, node in nodes.items():
         assert node.kwargs["package"] == "amscr_ros" and node.kwargs["name"] == exe
+        # the whole rig moves with namespace:=, and every node gets the log level
+        assert node.kwargs["namespace"].args[0] == "namespace"
+        level = node.kwargs["ros_arguments"]
+        assert level[0] == "--log-level" and level[1].args[0] == "log_level"
         params = node.kwargs["parameters"]
         assert (
             Path(params[0]) == REPO / "config" / "nodes" / f"{exe}.yaml"
             and Path(params[0]).is_file()
         )
-        for value in params[1].values() if len(params) > 1 else ():
+        sim_time = params[1]["use_sim_time"]
+        assert sim_time.args[0].args[0] == "use_sim_time" and sim_time.kwargs["value_type"] is bool
+        for value in params[2].values() if len(params) > 2 else ():
             if type(value).__name__ == "ParameterValue":
                 assert (
                     value.args[0].args[0] in ARGUMENTS
                 )  # a LaunchConfiguration of a declared argument
 
     def config(node: Any, key: str) -> str:
-        value = node.kwargs["parameters"][1][key]
+        value = node.kwargs["parameters"][2][key]
         return value.args[0].args[0]
 
     assert (
         config(nodes["sweep"], "experiment") == "experiment"
         and config(nodes["sweep"], "record") == "record"
     )
-    assert nodes["sweep"].kwargs["parameters"][1]["record"].kwargs["value_type"] is bool
+    assert nodes["sweep"].kwargs["parameters"][2]["record"].kwargs["value_type"] is bool
     assert config(nodes["rig_sim"], "robot") == config(nodes["predictor"], "robot") == "robot"
     assert config(nodes["coil_driver"], "scene") == config(nodes["rig_sim"], "scene") == "scene"
     assert config(nodes["recorder"], "output_dir") == "bag_dir"
     assert (
-        nodes["recorder"].kwargs["parameters"][1]["autostart"] is False
+        nodes["recorder"].kwargs["parameters"][2]["autostart"] is False
     )  # the sweep starts the recording
     condition = nodes["recorder"].kwargs["condition"]
     assert type(condition).__name__ == "IfCondition" and condition.args[0].args[0] == "record"
 
-    (handler,) = [e for e in entities if type(e).__name__ == "RegisterEventHandler"]
-    on_exit = handler.args[0]
-    assert (
-        type(on_exit).__name__ == "OnProcessExit"
-        and on_exit.kwargs["target_action"] is nodes["sweep"]
-    )
-    emits = [a for a in on_exit.kwargs["on_exit"] if type(a).__name__ == "EmitEvent"]
-    assert len(emits) == 1 and type(emits[0].kwargs["event"]).__name__ == "Shutdown"
+    handlers = [e.args[0] for e in entities if type(e).__name__ == "RegisterEventHandler"]
+    assert all(type(h).__name__ == "OnProcessExit" for h in handlers)
+    watched = {h.kwargs["target_action"].kwargs["executable"]: h for h in handlers}
+    assert set(watched) == set(NODES)  # every node's exit is handled
+    module = sys.modules["rig_launch_under_test"]
+    assert watched["sweep"].kwargs["on_exit"] is module.sweep_exited
+    assert all(watched[n].kwargs["on_exit"] is module.node_exited for n in NODES if n != "sweep")
+
+
+class Exited:
+    """A stand-in of launch's ProcessExited event."""
+
+    def __init__(self, returncode: int, name: str = "sweep-6") -> None:
+        self.returncode = returncode
+        self.action = types.SimpleNamespace(name=name)
+
+
+def test_the_exit_handlers_fail_the_launch_on_a_failure(monkeypatch: pytest.MonkeyPatch) -> None:
+    for name, module in stand_ins(REPO).items():
+        monkeypatch.setitem(sys.modules, name, module)
+    rig = load(LAUNCH_FILE)
+    running = types.SimpleNamespace(is_shutdown=False)
+    # the sweep finished: shut down cleanly (launch exits 0)
+    actions = rig.sweep_exited(Exited(0), running)
+    assert [type(a).__name__ for a in actions] == ["LogInfo", "EmitEvent"]
+    assert type(actions[1].kwargs["event"]).__name__ == "Shutdown"
+    # the sweep failed: an exception, which launch turns into a shutdown and exit status 1
+    with pytest.raises(rig.RigFailed, match=r"the sweep failed \(exit status 2\)"):
+        rig.sweep_exited(Exited(2), running)
+    # another node died during the run; the same node stopped by the shutdown is fine
+    with pytest.raises(rig.RigFailed, match=r"coil_driver-1 stopped during the experiment"):
+        rig.node_exited(Exited(-9, "coil_driver-1"), running)
+    assert rig.node_exited(Exited(-2, "rig_sim-2"), types.SimpleNamespace(is_shutdown=True)) == []
+    assert rig.node_exited(Exited(0, "tracker-3"), running) == []
 
 
 def test_launch_description_with_the_real_launch_api() -> None:

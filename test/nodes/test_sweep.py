@@ -56,6 +56,7 @@ def sweep_node(graph, experiment: Path, **overrides: object) -> SweepNode:
         "experiment": str(experiment),
         "start_delay_s": 0.3,
         "service_timeout_s": 2.0,
+        "record": False,
         "require_active_driver": False,
         "driver_timeout_s": 0.0,
         **overrides,
@@ -136,7 +137,7 @@ def test_requests_follow_the_plan_events_in_order_and_the_recording(
     graph, tiny: Path, tmp_path: Path
 ) -> None:
     rec = recorder(graph, tmp_path / "bags", "sweep")
-    node = sweep_node(graph, tiny)
+    node = sweep_node(graph, tiny, record=True)
     listen(graph)
     graph.start()
     graph.wait_for(node.finished.is_set, timeout=8.0, what="the end of the sweep")
@@ -203,18 +204,28 @@ def test_requests_follow_the_plan_events_in_order_and_the_recording(
     assert kinds[0] == ExperimentEvent.KIND_START and kinds[-1] == ExperimentEvent.KIND_END
 
 
-def test_absent_services_are_warnings_and_close_aborts(graph, tiny: Path) -> None:
+def test_a_missing_recorder_is_a_failure(graph, tiny: Path) -> None:
+    """Record true and no recorder: the experiment would not be recorded, so it never starts."""
     node = sweep_node(graph, tiny, record=True, service_timeout_s=0.2, start_delay_s=0.0)
     listen(graph)
     graph.start()
+    graph.wait_for(node.finished.is_set, timeout=30.0, what="the sweep to give up")
+    assert node.failure.startswith("the graph is not there after 0.2 s: no recorder"), node.failure
+    assert ExperimentEvent.KIND_START not in events_of(graph)
+
+
+def test_close_aborts_a_running_sweep(graph, long_plan: Path) -> None:
+    node = sweep_node(graph, long_plan, start_delay_s=0.0)
+    listen(graph)
+    graph.start()
     graph.wait_for(
-        lambda: len(graph.probe.got(topics.EXPERIMENT_EVENTS)) >= 3, what="START and two phases"
+        lambda: len(graph.probe.got(topics.EXPERIMENT_EVENTS)) >= 2, what="START and a phase"
     )
     assert node.state == "run"
     node.close()
     node.close()
-    assert node.summary is not None and not node.summary.completed
-    assert node.summary.recording == "no recorder"
+    assert node.summary is not None and not node.summary.completed and not node.failure
+    assert node.summary.recording == "not requested"
     abort = graph.wait_for(
         lambda: (
             (ev := graph.probe.last(topics.EXPERIMENT_EVENTS)) is not None
@@ -281,7 +292,7 @@ def test_nobody_listening_is_a_failure_with_one_line(start_node, tiny: Path) -> 
     proc = start_node(sweep_spec(tiny, service_timeout_s=0.5))
     assert proc.wait_exit(timeout_s=60.0) == 1, proc.output()
     errors = [line for line in proc.output().splitlines() if line.startswith("sweep: error:")]
-    assert len(errors) == 1 and "nobody subscribes to /field/request" in errors[0], errors
+    assert len(errors) == 1 and "no subscriber of /field/request" in errors[0], errors
     assert "Traceback" not in proc.output()
 
 
@@ -355,6 +366,19 @@ def test_refuses_to_start_without_a_driver(graph, tiny: Path) -> None:
     graph.start()
     graph.wait_for(node.finished.is_set, timeout=30.0, what="the sweep to give up")
     assert "coil driver not found" in node.failure, node.failure
+    assert ExperimentEvent.KIND_START not in events_of(graph)
+
+
+def test_a_driver_that_never_publishes_is_named(graph, tiny: Path) -> None:
+    driver = FakeDriver(graph, active=True)
+    driver.publishing.clear()  # there, subscribed, active, but no currents
+    node = sweep_node(
+        graph, tiny, require_active_driver=True, driver_timeout_s=0.5, service_timeout_s=0.5
+    )
+    listen(graph)
+    graph.start()
+    graph.wait_for(node.finished.is_set, timeout=30.0, what="the sweep to give up")
+    assert "no /coils/currents from the coil driver" in node.failure, node.failure
     assert ExperimentEvent.KIND_START not in events_of(graph)
 
 
