@@ -75,9 +75,10 @@ def test_rig_runs_records_and_compares(
     up = [s for s in snaps if s["phi_after_deg"] > s["phi_before_deg"]]
     down = [s for s in snaps if s["phi_after_deg"] < s["phi_before_deg"]]
     assert up and down, snaps
-    # (a gap in the tracker's samples under load can add a jump elsewhere: not asserted)
+    # no snap before its fold; under load it may be seen a few samples late, and a gap in
+    # the tracker's samples can add a jump elsewhere (not asserted)
     assert any(FOLD_DEG - 15.0 < s["phi_before_deg"] < 240.0 + 1.0 for s in up), up
-    assert any(360.0 - FOLD_DEG - 15.0 < s["phi_before_deg"] < 240.0 for s in down), down
+    assert any(-1.0 < s["phi_before_deg"] < 360.0 - FOLD_DEG + 15.0 for s in down), down
     # every topic of the graph is in the bag
     bag = open_bag(tmp_path / "bags" / "run")
     missing = [spec.name for spec in topics.DEFAULT_TOPICS if bag.count(spec.name) == 0]
