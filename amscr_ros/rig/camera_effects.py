@@ -51,10 +51,17 @@ from amscr_ros.rig.scene import check_number, check_parameter, register_effect
 from amscr_ros.vision.cv_compat import undistort_pixels
 
 __all__ = [
+    "BACKGROUND_KINDS",
     "CAMERA_EFFECT_ORDER",
+    "RENDER_EFFECTS",
+    "Background",
+    "CameraPose",
+    "Lighting",
+    "Rod",
     "DefocusBlur",
     "DroppedFrames",
     "Glare",
+    "Jpeg",
     "LensDistortion",
     "MotionBlur",
     "Occluder",
@@ -72,6 +79,7 @@ CAMERA_EFFECT_ORDER: tuple[str, ...] = (
     "uneven_lighting",
     "glare",
     "sensor_noise",
+    "jpeg",
     "dropped_frames",
 )
 """The order in which :func:`apply_camera_effects` runs the camera effects (physical order)."""
@@ -87,6 +95,11 @@ def _camera(camera: CameraSpec | None) -> CameraSpec:
 
 def _to_uint8(img: NDArray[np.floating]) -> NDArray[np.uint8]:
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+def _per_pixel(values: NDArray[np.float32], image: NDArray[np.uint8]) -> NDArray[np.float32]:
+    """A (H, W) map shaped to broadcast over ``image`` (mono (H, W) or colour (H, W, 3))."""
+    return values[:, :, None] if image.ndim == 3 else values
 
 
 # ------------------------------------------------------------------------- sensor
@@ -119,6 +132,47 @@ class SensorNoise:
         if self.sigma == 0.0:
             return image.copy()
         return _to_uint8(image.astype(np.float32) + np.float32(self.sigma) * noise)
+
+
+@register_effect("camera", "jpeg")
+@dataclass(frozen=True)
+class Jpeg:
+    """JPEG compression of the frame (a camera or a recorder that stores JPEG).
+
+    Parameters
+    ----------
+    quality : int
+        JPEG quality, 1..100 (OpenCV's ``IMWRITE_JPEG_QUALITY``; 95 is OpenCV's default,
+        webcams often stream at 50..80).
+    """
+
+    quality: int = 75
+
+    def __post_init__(self) -> None:
+        check_parameter(
+            self,
+            "quality",
+            isinstance(self.quality, (int, np.integer))
+            and not isinstance(self.quality, bool)
+            and 1 <= self.quality <= 100,
+            "a whole number in [1, 100]",
+        )
+
+    def apply(
+        self,
+        image: NDArray[np.uint8],
+        rng: np.random.Generator,
+        t: float,
+        *,
+        camera: CameraSpec | None = None,
+    ) -> NDArray[np.uint8]:
+        """The frame encoded as JPEG and decoded again (mono or colour)."""
+        ok, buf = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, int(self.quality)])
+        if not ok:  # pragma: no cover - OpenCV encodes any uint8 frame
+            raise CameraError(f"JPEG encoding failed for a frame of shape {image.shape}")
+        flag = cv2.IMREAD_COLOR if image.ndim == 3 else cv2.IMREAD_GRAYSCALE
+        out = cv2.imdecode(buf, flag)
+        return np.asarray(out, dtype=np.uint8)
 
 
 @register_effect("camera", "dropped_frames")
@@ -419,7 +473,7 @@ class UnevenLighting:
     ) -> NDArray[np.uint8]:
         """The frame times the gain, clipped to 0..255."""
         gain = _lighting_gain(self, image.shape[:2])
-        return _to_uint8(image.astype(np.float32) * gain)
+        return _to_uint8(image.astype(np.float32) * _per_pixel(gain, image))
 
 
 @functools.lru_cache(maxsize=8)
@@ -468,7 +522,7 @@ class Glare:
     ) -> NDArray[np.uint8]:
         """The frame plus the spot, clipped to 255."""
         spot = _glare_spot(self, _camera(camera), image.shape[:2])
-        return _to_uint8(image.astype(np.float32) + spot)
+        return _to_uint8(image.astype(np.float32) + _per_pixel(spot, image))
 
 
 # -------------------------------------------------------------------------- scene
@@ -537,9 +591,235 @@ class Occluder:
         camera: CameraSpec | None = None,
     ) -> NDArray[np.uint8]:
         """The frame with the object drawn over it (anti-aliased edges)."""
-        cover = _occluder_cover(self, _camera(camera), image.shape[:2])
+        cover = _per_pixel(_occluder_cover(self, _camera(camera), image.shape[:2]), image)
         img = image.astype(np.float32)
         return _to_uint8(img + (np.float32(self.grey) - img) * cover)
+
+
+# ------------------------------------------------------------------ render stage
+RENDER_EFFECTS: tuple[str, ...] = ("camera_pose", "rod", "background", "lighting")
+"""Camera effects that change how the scene is drawn, not the drawn frame.
+
+:func:`amscr_ros.rig.camera_scene.render_frame` draws the scene with them (pixel by
+pixel, through the camera pose and the lens), then runs the other effects in
+:data:`CAMERA_EFFECT_ORDER`; :func:`apply_camera_effects` refuses them.
+"""
+
+
+def _check_colour(effect: object, param: str, *, optional: bool = False) -> None:
+    value = getattr(effect, param)
+    if optional and value is None:
+        return
+    ok = isinstance(value, (tuple, list)) and len(value) == 3
+    ok = ok and all(
+        isinstance(c, (int, float, np.integer, np.floating))
+        and not isinstance(c, bool)
+        and 0.0 <= float(c) <= 1.0
+        for c in value
+    )
+    check_parameter(effect, param, ok, "three reflectances [b, g, r], each in [0, 1]")
+    object.__setattr__(effect, param, tuple(float(c) for c in value))
+
+
+@register_effect("camera", "camera_pose")
+@dataclass(frozen=True)
+class CameraPose:
+    """The camera turned away from the ideal top view (render stage).
+
+    The ideal camera of :class:`~amscr_ros.rig.camera.CameraSpec` looks straight down;
+    this one is rotated about its optical centre: first tilted by ``tilt_deg`` about the
+    image axis at ``tilt_axis_deg`` (0: the image's horizontal axis, so the top of the
+    image moves away), then rolled by ``roll_deg`` about its optical axis (positive: the
+    camera turns counter-clockwise seen from above, so the scene turns clockwise in the
+    image and the straight robot points to the right of up). The jig plane then maps to
+    the image by a homography (:func:`amscr_ros.rig.camera_scene.plane_to_image`).
+
+    Parameters
+    ----------
+    roll_deg : float
+        Rotation about the optical axis, deg, in [-45, 45].
+    tilt_deg : float
+        Tilt of the optical axis away from the vertical, deg, in [0, 30].
+    tilt_axis_deg : float
+        Direction of the tilt axis in the image, deg from the horizontal, any value.
+    """
+
+    roll_deg: float = 0.0
+    tilt_deg: float = 0.0
+    tilt_axis_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        check_number(self, "roll_deg", low=-45.0, high=45.0, unit="deg")
+        check_number(self, "tilt_deg", low=0.0, high=30.0, unit="deg")
+        check_number(self, "tilt_axis_deg", unit="deg")
+
+
+@register_effect("camera", "rod")
+@dataclass(frozen=True)
+class Rod:
+    """How the rod looks (render stage): its free end, its colour and its cross-section.
+
+    Parameters
+    ----------
+    end : {"round", "flat", "oblique"}
+        The free end: a half-disc beyond the end of the centreline (``round``), cut
+        square at the end of the centreline (``flat``), or cut at ``cut_deg`` from square
+        (``oblique``, a cut by hand).
+    cut_deg : float
+        Angle of an oblique cut from the square one, deg, in [-60, 60]; positive: the
+        rod's left side (its counter-clockwise normal) is the longer one.
+    colour : tuple of 3 floats
+        Reflectance [b, g, r] of the rod under front light, each in [0, 1] (the NdFeB
+        silicone rod is near black: 0.08).
+    transmittance : float
+        Fraction of a backlight that passes the rod, in [0, 1).
+    edge_radius : float
+        Radius of the rounded long edges of the rod's top face, as a fraction of its
+        half width, in [0, 1] (they shade and catch highlights under front light).
+    height_mm : float
+        Out-of-plane thickness of the rod, mm, in (0, 20] (the length of its shadow).
+    """
+
+    end: Literal["round", "flat", "oblique"] = "round"
+    cut_deg: float = 20.0
+    colour: tuple[float, float, float] = (0.08, 0.08, 0.08)
+    transmittance: float = 0.05
+    edge_radius: float = 0.3
+    height_mm: float = 3.0
+
+    def __post_init__(self) -> None:
+        check_parameter(
+            self, "end", self.end in ("round", "flat", "oblique"), "'round', 'flat' or 'oblique'"
+        )
+        check_number(self, "cut_deg", low=-60.0, high=60.0, unit="deg")
+        _check_colour(self, "colour")
+        check_number(self, "transmittance", low=0.0, high=1.0, high_open=True)
+        check_number(self, "edge_radius", low=0.0, high=1.0)
+        check_number(self, "height_mm", low=0.0, high=20.0, low_open=True, unit="mm")
+
+
+BACKGROUND_KINDS: tuple[str, ...] = ("plain", "paper", "graph_paper", "cutting_mat", "cloth")
+"""The backgrounds :class:`Background` draws."""
+
+
+@register_effect("camera", "background")
+@dataclass(frozen=True)
+class Background:
+    """What lies under the robot (render stage): a sheet in the jig plane.
+
+    ``plain``: a uniform sheet (``colour``); ``paper``: white paper with its fibre
+    texture; ``graph_paper``: paper with thin lines every ``pitch_mm`` and thicker ones
+    every 10 pitches; ``cutting_mat``: a green self-healing mat with light lines every
+    10 mm, thin ones every 5 mm and its grain; ``cloth``: a dark fabric with a coarse
+    weave. Under a backlight the sheet is a diffuser: its lines block light.
+
+    Parameters
+    ----------
+    kind : str
+        One of :data:`BACKGROUND_KINDS`.
+    colour : tuple of 3 floats or None
+        Reflectance [b, g, r] of the sheet, each in [0, 1]; None: the kind's own
+        (white paper 0.9, green mat, near-black cloth).
+    texture : float
+        Relative amplitude of the sheet's grain, in [0, 0.5].
+    pitch_mm : float
+        Line spacing of graph paper, mm, in [0.5, 50].
+    line_width_mm : float
+        Width of graph paper's thin lines, mm, in [0.01, 2] (major lines: 2.5 times).
+    line_strength : float
+        How much a line darkens the sheet (0: invisible, 1: black), in [0, 1].
+    angle_deg : float
+        Orientation of the sheet's lines, deg (model angles), any value.
+    offset_x_mm, offset_y_mm : float
+        Position of the sheet (its line grid), mm, in [-1000, 1000].
+    seed : int
+        Seed of the grain, 0..2**32-1.
+    """
+
+    kind: str = "paper"
+    colour: tuple[float, float, float] | None = None
+    texture: float = 0.04
+    pitch_mm: float = 1.0
+    line_width_mm: float = 0.1
+    line_strength: float = 0.35
+    angle_deg: float = 0.0
+    offset_x_mm: float = 0.0
+    offset_y_mm: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        check_parameter(
+            self, "kind", self.kind in BACKGROUND_KINDS, "one of " + ", ".join(BACKGROUND_KINDS)
+        )
+        _check_colour(self, "colour", optional=True)
+        check_number(self, "texture", low=0.0, high=0.5)
+        check_number(self, "pitch_mm", low=0.5, high=50.0, unit="mm")
+        check_number(self, "line_width_mm", low=0.01, high=2.0, unit="mm")
+        check_number(self, "line_strength", low=0.0, high=1.0)
+        check_number(self, "angle_deg", unit="deg")
+        check_number(self, "offset_x_mm", low=-1000.0, high=1000.0, unit="mm")
+        check_number(self, "offset_y_mm", low=-1000.0, high=1000.0, unit="mm")
+        check_parameter(
+            self,
+            "seed",
+            isinstance(self.seed, (int, np.integer))
+            and not isinstance(self.seed, bool)
+            and 0 <= self.seed < 2**32,
+            "a whole number in [0, 2**32)",
+        )
+
+
+@register_effect("camera", "lighting")
+@dataclass(frozen=True)
+class Lighting:
+    """Where the light comes from (render stage).
+
+    ``back``: a light panel under a diffusing sheet; the rod and the clamp are dark
+    silhouettes (their transmittance). ``front``: a lamp above the jig at
+    ``elevation_deg`` and ``azimuth_deg``; every surface reflects ``level`` times its
+    reflectance times (``ambient`` + the direct light's cosine), the rod's rounded edges
+    shade, its top catches a Blinn-Phong highlight (``specular``, ``shininess``), and
+    the rod casts a soft shadow (its height, ``shadow_softness_mm``) on the sheet.
+
+    Parameters
+    ----------
+    mode : {"back", "front"}
+        Backlit silhouettes or front light.
+    level : float
+        Grey level of a white surface in full light (or of the bare backlight), in
+        (0, 255].
+    elevation_deg : float
+        Elevation of the lamp above the jig plane, deg, in [5, 90].
+    azimuth_deg : float
+        Direction of the lamp seen from the robot, deg from +y, counter-clockwise.
+    ambient : float
+        Fraction of the light that is diffuse (reaches shadows), in [0, 1].
+    specular : float
+        Peak grey levels added by the rod's highlight, in [0, 255].
+    shininess : float
+        Blinn-Phong exponent of the highlight, in [1, 1000] (larger: a narrower line).
+    shadow_softness_mm : float
+        Blur of the shadow's edge (the lamp's size), mm, in [0, 20].
+    """
+
+    mode: Literal["back", "front"] = "back"
+    level: float = 220.0
+    elevation_deg: float = 60.0
+    azimuth_deg: float = 30.0
+    ambient: float = 0.4
+    specular: float = 0.0
+    shininess: float = 40.0
+    shadow_softness_mm: float = 0.3
+
+    def __post_init__(self) -> None:
+        check_parameter(self, "mode", self.mode in ("back", "front"), "'back' or 'front'")
+        check_number(self, "level", low=0.0, high=255.0, low_open=True, unit="grey levels")
+        check_number(self, "elevation_deg", low=5.0, high=90.0, unit="deg")
+        check_number(self, "azimuth_deg", unit="deg")
+        check_number(self, "ambient", low=0.0, high=1.0)
+        check_number(self, "specular", low=0.0, high=255.0, unit="grey levels")
+        check_number(self, "shininess", low=1.0, high=1000.0)
+        check_number(self, "shadow_softness_mm", low=0.0, high=20.0, unit="mm")
 
 
 # ----------------------------------------------------------------------- pipeline
@@ -591,15 +871,26 @@ def apply_camera_effects(
     CameraError
         An image that is not a 2-D uint8 array, or an object that is not a camera effect.
     """
-    if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.ndim != 2:
+    if (
+        not isinstance(image, np.ndarray)
+        or image.dtype != np.uint8
+        or not (image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 3))
+    ):
         got = (
             f"{image.dtype} array of shape {image.shape}"
             if isinstance(image, np.ndarray)
             else type(image).__name__
         )
-        raise CameraError(f"image must be a 2-D uint8 array (mono8), got {got}")
+        raise CameraError(
+            f"image must be a uint8 array (H, W) (mono8) or (H, W, 3) (bgr8), got {got}"
+        )
     chain = _effect_list(effects)
     for effect in chain:
+        if getattr(effect, "effect_name", None) in RENDER_EFFECTS:
+            raise CameraError(
+                f"camera effect {effect.effect_name} changes how the scene is drawn: render "
+                "the frame with amscr_ros.rig.camera_scene.render_frame, which applies it"
+            )
         if (
             getattr(effect, "effect_group", None) != "camera"
             or getattr(effect, "effect_name", None) not in CAMERA_EFFECT_ORDER

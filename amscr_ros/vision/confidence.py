@@ -59,7 +59,7 @@ def assess(
     else:
         length_q = 1.0
     width_q = float(np.mean(np.abs(march.widths / frame.robot_width_px - 1.0) < 0.3))
-    contrast_q = min(1.0, march.ref / 0.5)
+    contrast_q = min(1.0, frame.contrast / 0.25)
     fit_q = math.exp(-max(0.0, rms - 0.6) / 0.2) if tangent.fit_ok else 0.3
     confidence = contrast_q * width_q * fit_q * length_q * (0.5 if march.tie_broken else 1.0)
     return float(min(max(confidence, 0.0), 1.0))

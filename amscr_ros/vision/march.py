@@ -28,8 +28,24 @@ from numpy.typing import NDArray
 from amscr_ros.vision.frame import Frame, sample
 from amscr_ros.vision.options import TrackerOptions
 from amscr_ros.vision.result import Invalid
+from amscr_ros.vision.section import SAMPLE_PX, derivative, template
 
 __all__ = ["March", "march_centreline", "wrap"]
+
+MIN_START_LEVEL = 0.5
+"""Least foreground across the robot at the first step (the exit is ~1 by construction)."""
+
+FADE_LEVEL = 0.3
+"""The robot ends where the foreground across it falls below this fraction of its level."""
+
+FADE_NOISE = 4.0
+"""... or below this many noise deviations."""
+
+MIN_STRENGTH = 0.4
+"""Least edge strength (width template) of a section, relative to the robot's."""
+
+TOUCH_LEVEL = 0.5
+"""Foreground beside both edges above this fraction of the robot's: something touches it."""
 
 
 @dataclass(frozen=True)
@@ -45,7 +61,7 @@ class March:
     peaks : ndarray, shape (k - 1,)
         Peak darkness across the robot at each step.
     theta : float
-        Angle of the last chord, rad (image directions, unwrapped from 0 at the clamp).
+        Image angle of the last chord, rad (unwrapped from the clamp's direction).
     kappa : float
         Curvature estimate at the last step, rad/px.
     step_px : float
@@ -81,14 +97,13 @@ class _Geometry:
     max_turn: float
     max_len_px: float
     border: float
-    clamp_u_lo: float
-    clamp_u_hi: float
+    clamp_half: float
 
     @classmethod
     def of(cls, frame: Frame, options: TrackerOptions) -> _Geometry:
         s, w_px = frame.px_per_mm, frame.robot_width_px
-        half_win = options.max_width_ratio * w_px + 2.0
-        offs = np.arange(-half_win, half_win + 1e-9, 0.5)
+        half_win = max(options.max_width_ratio, 1.5) * w_px + 4.0
+        offs = np.arange(-half_win, half_win + 1e-9, SAMPLE_PX)
         clamp_half = 0.5 * frame.clamp_block_width_mm * s + frame.radius_px
         return cls(
             step=options.step_mm * s,
@@ -103,8 +118,7 @@ class _Geometry:
                 else 2.0 * (frame.width + frame.height)
             ),
             border=frame.radius_px + 1.0,
-            clamp_u_lo=frame.start_u - clamp_half,
-            clamp_u_hi=frame.start_u + clamp_half,
+            clamp_half=clamp_half,
         )
 
 
@@ -118,8 +132,8 @@ def march_centreline(
     frame : Frame
         The prepared frame.
     options : TrackerOptions
-        ``step_mm``, ``min_contrast``, ``max_width_ratio``, ``max_turn_deg`` and
-        ``expected_length_mm`` (the march gives up at 1.5 times it).
+        ``step_mm``, ``max_width_ratio``, ``max_turn_deg`` and ``expected_length_mm``
+        (the march gives up at 1.5 times it).
     previous_tip_angle_rad : float, optional
         Tie-breaker between two equally plausible branches, rad.
 
@@ -134,10 +148,12 @@ def march_centreline(
     pts_v = [frame.start_v]
     widths: list[float] = []
     peaks: list[float] = []
-    theta = 0.0  # angle of the last chord (rad), starts along the clamp
+    strengths: list[float] = []
+    theta = frame.start_angle  # image angle of the last chord (rad), starts along the clamp
     kappa = 0.0  # curvature estimate, rad/px
     s_px = 0.0
-    ref = math.nan  # robot darkness (median of cross-section peaks)
+    ref = math.nan  # the robot's foreground level (median of the sections' plateaus)
+    s_ref = math.nan  # the edges' strength (median of the sections' templates)
     tie_broken = False
 
     def failed(reason: str) -> Invalid:
@@ -153,23 +169,23 @@ def march_centreline(
             return Invalid("no robot at the clamp exit (the base pixel is at the image border)")
         if where == "leaves":
             return failed(f"robot leaves the frame at s = {s_px / s:.1f} mm")
-        if s_px > 2.0 * w_px and g.clamp_u_lo <= cu <= g.clamp_u_hi and cv >= frame.start_v - 0.5:
-            return failed(f"robot runs into the clamp region at s = {s_px / s:.1f} mm")
-        profile = _cross_section(frame.dark, g, cu, cv, du, dv, nu, nv)
-        plist = profile.tolist()
-        peak = max(plist)
+        if s_px > 2.0 * w_px:
+            x_loc, y_loc = frame.local(cu, cv)
+            if abs(x_loc) <= g.clamp_half and y_loc <= 0.5:
+                return failed(f"robot runs into the clamp region at s = {s_px / s:.1f} mm")
+        profile = _cross_section(frame.fg, g, cu, cv, du, dv, nu, nv)
+        sec = _Section(profile, w_px)
         if not peaks:
-            if peak < options.min_contrast:
+            first = sec.strongest_near(g.centre_idx, 0.5 * w_px / SAMPLE_PX)
+            if first is None or sec.plateau(first) < MIN_START_LEVEL:
+                level = 0.0 if first is None else sec.plateau(first)
                 return Invalid(
-                    "no robot at the clamp exit "
-                    f"(darkness {peak:.2f} < min_contrast {options.min_contrast:g})"
+                    f"no robot at the clamp exit (foreground {level:.2f} < {MIN_START_LEVEL:g})"
                 )
-            ref = peak
-        if peak < max(0.5 * options.min_contrast, 0.3 * ref):
-            break  # the robot has faded out: its end
-        pick = _pick_run(plist, peak, g, w_px, previous_tip_angle_rad)
+            ref, s_ref = sec.plateau(first), sec.s[first]
+        pick = _pick(sec, g, w_px, ref, s_ref, previous_tip_angle_rad)
         if pick is None:
-            break  # nothing dark on the predicted path: the robot ends here
+            break  # nothing like the robot on the predicted path: it ends here
         if isinstance(pick, str):
             return failed(f"centreline ambiguous at s = {s_px / s:.1f} mm: {pick}")
         candidates, fork = pick
@@ -180,15 +196,19 @@ def march_centreline(
             tie_broken = True
         else:
             chosen = candidates[0]
-        _, a, b, touches = chosen
-        width_px = (b - a) * 0.5
-        if touches or width_px > options.max_width_ratio * w_px:
+        left, right, strength = sec.edges(chosen)
+        plateau = sec.plateau(chosen)
+        if plateau < max(FADE_LEVEL * ref, FADE_NOISE * frame.noise):
+            break  # the robot has faded out: its end
+        width_px = (right - left) * SAMPLE_PX
+        beside = sec.beside(left, right, w_px)
+        if min(beside) > TOUCH_LEVEL * plateau:
             return failed(
                 f"centreline ambiguous at s = {s_px / s:.1f} mm: "
-                f"cross-section {width_px / s:.2f} mm wide "
-                "(robot touches itself or a dark object)"
+                f"the foreground continues on both sides of the robot "
+                "(robot touches itself or another object)"
             )
-        off = _centroid(profile, a, b, frame.radius_px) * 0.5 - g.half_win
+        off = 0.5 * (left + right) * SAMPLE_PX - g.half_win
         qu, qv = cu + off * nu, cv + off * nv
         ddu, ddv = qu - pts_u[-1], qv - pts_v[-1]
         step = math.hypot(ddu, ddv)
@@ -198,15 +218,21 @@ def march_centreline(
                 f"centreline ambiguous at s = {s_px / s:.1f} mm: "
                 f"turns {math.degrees(th_new - theta):.0f} deg in one step"
             )
+        if s_px > 3.0 * w_px and _meets_itself(pts_u, pts_v, qu, qv, w_px, h):
+            return failed(
+                f"centreline ambiguous at s = {s_px / s:.1f} mm: the robot touches itself"
+            )
         kappa = (th_new - theta) / step if len(pts_u) > 1 else 0.0
         theta = th_new
         pts_u.append(qu)
         pts_v.append(qv)
         s_px += step
         widths.append(width_px)
-        peaks.append(peak)
+        peaks.append(plateau)
+        strengths.append(strength)
         if len(peaks) <= 4 or len(peaks) % 8 == 0:
             ref = float(np.median(peaks))
+            s_ref = float(np.median(strengths))
         if s_px > g.max_len_px:
             return failed(f"centreline does not end within {g.max_len_px / s:.0f} mm")
 
@@ -241,7 +267,7 @@ def _outside(
         return "border"
     # is there still robot at the predicted point? then it runs out of the frame
     probe = sample(
-        frame.dark,
+        frame.fg,
         np.array([[min(max(cu, 0.0), width - 1.0)]]),
         np.array([[min(max(cv, 0.0), height - 1.0)]]),
     )
@@ -249,7 +275,7 @@ def _outside(
 
 
 def _cross_section(
-    dark: NDArray[np.float32],
+    fg: NDArray[np.float32],
     g: _Geometry,
     cu: float,
     cv: float,
@@ -260,7 +286,7 @@ def _cross_section(
 ) -> NDArray[np.float32]:
     """Darkness across the robot at (cu, cv): three rows along (du, dv) averaged, 0.5 px steps."""
     prof3 = cv2.remap(
-        dark,
+        fg,
         g.rows32 * du + g.offs32 * nu + cu,
         g.rows32 * dv + g.offs32 * nv + cv,
         cv2.INTER_LINEAR,
@@ -270,41 +296,124 @@ def _cross_section(
     return prof3.sum(axis=0) * np.float32(1.0 / 3.0)
 
 
-_Run = tuple[float, float, float, bool]  # (distance from the prediction px, left, right, touches)
+_Run = int  # a candidate: the sample index of a template peak in the section
 
 
-def _pick_run(
-    plist: list[float],
-    peak: float,
+class _Section:
+    """One cross-section: foreground, its derivative and the width template.
+
+    Held as Python lists: a section has ~70 samples, where a scan in Python is cheaper
+    than a dozen numpy calls (the march makes one section per step).
+    """
+
+    __slots__ = ("d", "hw", "p", "reach", "s", "w_px")
+
+    def __init__(self, profile: NDArray[np.float32], w_px: float) -> None:
+        d = derivative(profile[None, :], w_px)
+        self.p: list[float] = profile.tolist()
+        self.d: list[float] = d[0].tolist()
+        self.s: list[float] = template(d, w_px)[0].tolist()
+        self.w_px = w_px
+        self.hw = 0.5 * w_px / SAMPLE_PX
+        self.reach = max(2, int(math.ceil(w_px / 3.0 / SAMPLE_PX)))
+
+    def strongest_near(self, centre: float, reach: float) -> int | None:
+        lo, hi = max(0, int(centre - reach)), min(len(self.s), int(centre + reach) + 1)
+        if lo >= hi:
+            return None
+        i = max(range(lo, hi), key=self.s.__getitem__)
+        return i if self.s[i] > 0.0 else None
+
+    def peaks(self, level: float) -> list[int]:
+        s = self.s
+        return [
+            i
+            for i in range(1, len(s) - 1)
+            if s[i] > level and s[i] >= s[i - 1] and s[i] > s[i + 1]
+        ]
+
+    def plateau(self, i: int) -> float:
+        """Mean foreground over the middle third of the robot centred at sample ``i``."""
+        half = max(1, int(self.w_px / 6.0 / SAMPLE_PX))
+        seg = self.p[max(0, i - half) : i + half + 1]
+        return sum(seg) / len(seg)
+
+    def edges(self, i: int) -> tuple[float, float, float]:
+        """Left and right edges (samples) near ``i -+ w/2`` and their summed slopes."""
+        d, m = self.d, len(self.d)
+
+        def extreme(target: float, sign: float) -> tuple[float, float]:
+            c = int(round(target))
+            lo, hi = max(1, c - self.reach), min(m - 2, c + self.reach)
+            if lo > hi:
+                return target, 0.0
+            j = max(range(lo, hi + 1), key=lambda k: sign * d[k])
+            y0, y1, y2 = sign * d[j - 1], sign * d[j], sign * d[j + 1]
+            den = y0 - 2.0 * y1 + y2
+            off = 0.5 * (y0 - y2) / den if abs(den) > 1e-12 else 0.0
+            return j + min(0.5, max(-0.5, off)), y1
+
+        left, dl = extreme(i - self.hw, 1.0)
+        right, dr = extreme(i + self.hw, -1.0)
+        return left, right, dl + dr
+
+    def beside(self, left: float, right: float, w_px: float) -> tuple[float, float]:
+        """Foreground just outside both edges (a third of a width, at least 2 px, out)."""
+        gap = max(2.0, w_px / 3.0) / SAMPLE_PX
+        m = len(self.p) - 1
+        lo, hi = int(round(left - gap)), int(round(right + gap))
+        return (self.p[lo] if lo >= 0 else 0.0, self.p[hi] if hi <= m else 0.0)
+
+
+def _pick(
+    sec: _Section,
     g: _Geometry,
     w_px: float,
+    ref: float,
+    s_ref: float,
     previous_tip_angle_rad: float | None,
 ) -> tuple[list[_Run], bool] | str | None:
-    """The dark runs that may continue the robot, nearest first, and whether they fork.
+    """The template peaks that may continue the robot, nearest first, and whether they fork.
 
-    Returns None where nothing dark lies on the predicted path (the robot ends), a reason
-    (str) for an unresolvable fork, or (candidates, fork).
+    A candidate is a peak of the width template above :data:`MIN_STRENGTH` of the
+    robot's edge strength with a plateau above :data:`FADE_LEVEL` of its level. Returns
+    None where none lies near the predicted path (the robot ends), a reason (str) for an
+    unresolvable fork, or (candidates, fork).
     """
-    # half of the local peak: the robot may be fainter here (glare, uneven light)
-    runs = _runs(plist, 0.5 * peak)
-    # candidates: runs wide enough to be the robot, nearest to the predicted centre first
+    peaks = sec.peaks(MIN_STRENGTH * s_ref)
     cands = sorted(
         (
-            (abs(0.5 * (a + b) - g.centre_idx) * 0.5, a, b, t)
-            for a, b, t in runs
-            if (b - a) * 0.5 >= 0.5 * w_px
+            (abs(i - g.centre_idx) * SAMPLE_PX, int(i))
+            for i in peaks
+            if sec.plateau(int(i)) >= FADE_LEVEL * ref
         ),
         key=lambda c: c[0],
     )
     near = [c for c in cands if c[0] <= 1.5 * w_px]
-    if len(near) > 1 and near[1][0] - near[0][0] < 0.5 * w_px:
-        # two separate dark runs equally close to the predicted path: a fork
+    if (
+        len(near) > 1
+        and near[1][0] - near[0][0] < 0.5 * w_px
+        and abs(near[1][1] - near[0][1]) * SAMPLE_PX >= w_px
+    ):
+        # two separate robots equally close to the predicted path: a fork
         if previous_tip_angle_rad is None or not math.isfinite(previous_tip_angle_rad):
             return "two branches"
-        return near[:2], True
+        return [c[1] for c in near[:2]], True
     if near and near[0][0] <= 0.8 * w_px:
-        return near[:1], False
+        return [near[0][1]], False
     return None
+
+
+def _meets_itself(
+    pts_u: list[float], pts_v: list[float], qu: float, qv: float, w_px: float, step: float
+) -> bool:
+    """Whether (qu, qv) comes within a robot width of the centreline more than 3 widths back."""
+    back = int(math.ceil(3.0 * w_px / max(step, 1e-9))) + 1
+    if len(pts_u) <= back:
+        return False
+    du = np.asarray(pts_u[:-back]) - qu
+    dv = np.asarray(pts_v[:-back]) - qv
+    return bool(np.min(du * du + dv * dv) < w_px * w_px)
 
 
 def _break_tie(
@@ -323,7 +432,7 @@ def _break_tie(
     assert previous_tip_angle_rad is not None
     best: tuple[float, _Run] | None = None
     for cand in candidates:
-        off = (0.5 * (cand[1] + cand[2]) - g.centre_idx) * 0.5
+        off = (cand - g.centre_idx) * SAMPLE_PX
         qu, qv = cu + off * nu, cv + off * nv
         th2 = theta + wrap(math.atan2(-(qu - last_u), -(qv - last_v)) - theta)
         score = abs(th2 - previous_tip_angle_rad)
@@ -331,58 +440,6 @@ def _break_tie(
             best = (score, cand)
     assert best is not None
     return best[1]
-
-
-def _runs(profile: list[float], level: float) -> list[tuple[float, float, bool]]:
-    """Runs of ``profile > level``.
-
-    Each run is (left, right) sub-sample crossings, and whether the run touches an end. A
-    plain scan over a short Python list (a cross-section has ~70 samples), cheaper
-    than a dozen numpy calls.
-    """
-    out = []
-    last = len(profile) - 1
-    start = -1
-    for i, p in enumerate(profile):
-        if p > level:
-            if start < 0:
-                start = i
-        elif start >= 0:
-            out.append((start, i - 1))
-            start = -1
-    if start >= 0:
-        out.append((start, last))
-    runs = []
-    for a, b in out:
-        if a > 0:
-            p0, p1 = profile[a - 1], profile[a]
-            left = a - 1 + (level - p0) / (p1 - p0)
-        else:
-            left = 0.0
-        if b < last:
-            p0, p1 = profile[b], profile[b + 1]
-            right = b + (p0 - level) / (p0 - p1)
-        else:
-            right = float(last)
-        runs.append((left, right, a == 0 or b == last))
-    return runs
-
-
-def _centroid(profile: NDArray[np.float32], left: float, right: float, radius: float) -> float:
-    """Darkness centroid (sample units, 0.5 px per sample) of the run [left, right] plus a margin.
-
-    The window is centred on the run's crossings and reaches 2 px beyond the nominal
-    edges, so the centroid uses the whole anti-aliased or blurred edge on both sides.
-    """
-    mid = 0.5 * (left + right)
-    half = 2.0 * (radius + 2.0)  # samples
-    lo = max(0, int(math.floor(mid - half)))
-    hi = min(profile.size, int(math.ceil(mid + half)) + 1)
-    wgt = profile[lo:hi]
-    total = float(wgt.sum())
-    if total <= 0.5:
-        return mid
-    return float((wgt * np.arange(lo, hi)).sum() / total)
 
 
 def wrap(a: float) -> float:

@@ -56,14 +56,23 @@ class TrackerOptions:
     length_tolerance_mm : float
         Allowed length difference, mm, in (0, 1000].
     min_contrast : float
-        Least darkness ``1 - robot/background`` of a usable robot, in (0, 1).
+        Least contrast ``|robot - sheet| / max(robot, sheet)`` of a usable robot at the
+        clamp exit, in (0, 1) (it must also stand 5 noise deviations clear).
+    polarity : {"auto", "dark", "light"}
+        Whether the robot is darker or lighter than the sheet; ``auto`` finds it at the
+        clamp exit, in every frame.
+    line_filter : float
+        Width, in robot widths, below which bright structures of the foreground map are
+        removed (grey opening: the lines of graph paper or a cutting mat), in [0, 1);
+        0: off.
     max_width_ratio : float
         Widest cross-section accepted, in robot widths, in (1, 5]; wider is ambiguous.
     max_turn_deg : float
         Largest turn of the centreline within one step, deg, in (0, 90].
-    tip_cap : {"round", "flat"}
+    tip_cap : {"auto", "round", "flat", "cut"}
         Shape of the free end: round (the end of the centreline is half a width inside
-        the outline) or flat (cut square).
+        the outline), flat (cut square), cut (flat or at an angle, by hand), or auto
+        (the one the end's outline fits best; see :mod:`amscr_ros.vision.end`).
     distortion : tuple of float or None
         plumb_bob coefficients (k1, k2, p1, p2[, k3]) of the lens (CameraInfo ``d``);
         the centreline is undistorted before it is converted to mm. None: ideal lens.
@@ -75,10 +84,12 @@ class TrackerOptions:
     chord_mm: float = 1.0
     expected_length_mm: float | None = 25.0
     length_tolerance_mm: float = 1.0
-    min_contrast: float = 0.25
+    min_contrast: float = 0.05
+    polarity: Literal["auto", "dark", "light"] = "auto"
+    line_filter: float = 0.0
     max_width_ratio: float = 1.6
     max_turn_deg: float = 40.0
-    tip_cap: Literal["round", "flat"] = "round"
+    tip_cap: Literal["auto", "round", "flat", "cut"] = "auto"
     distortion: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
@@ -94,8 +105,11 @@ class TrackerOptions:
         _check_number("min_contrast", self.min_contrast, 0.0, 0.999, low_open=True)
         _check_number("max_width_ratio", self.max_width_ratio, 1.0, 5.0, low_open=True)
         _check_number("max_turn_deg", self.max_turn_deg, 0.0, 90.0, low_open=True)
-        if self.tip_cap not in ("round", "flat"):
-            raise _option_error("tip_cap", self.tip_cap, "'round' or 'flat'")
+        if self.polarity not in ("auto", "dark", "light"):
+            raise _option_error("polarity", self.polarity, "'auto', 'dark' or 'light'")
+        _check_number("line_filter", self.line_filter, 0.0, 0.999)
+        if self.tip_cap not in ("auto", "round", "flat", "cut"):
+            raise _option_error("tip_cap", self.tip_cap, "'auto', 'round', 'flat' or 'cut'")
         if self.distortion is not None:
             try:
                 d = tuple(float(x) for x in self.distortion)

@@ -13,9 +13,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from amscr_ros.vision.end import End
-from amscr_ros.vision.frame import Frame, sample
+from amscr_ros.vision.frame import Frame
 from amscr_ros.vision.march import March
 from amscr_ros.vision.options import TrackerOptions
+from amscr_ros.vision.section import sample_sections, section_centres, section_half_width
 
 __all__ = ["Centreline", "refine_centreline"]
 
@@ -30,10 +31,14 @@ class Centreline:
         (u, v) px as seen in the image: clamp exit, refined samples, tip.
     s_nom : ndarray, shape (k,)
         Nominal arc length of each point along the coarse centreline, px.
+    end_exclusion_px : float
+        Length before the tip whose sections the end's shape makes lopsided (an oblique
+        cut), px; the tip fit leaves them out.
     """
 
     points: NDArray[np.float64]
     s_nom: NDArray[np.float64]
+    end_exclusion_px: float = 0.0
 
 
 def refine_centreline(frame: Frame, march: March, end: End, options: TrackerOptions) -> Centreline:
@@ -55,18 +60,19 @@ def refine_centreline(frame: Frame, march: March, end: End, options: TrackerOpti
     Centreline
     """
     points, s_nom = _refine(
-        frame.dark,
+        frame.fg,
         end.coarse,
         frame.radius_px,
         march.ref,
         options.refine_spacing_mm * frame.px_per_mm,
     )
-    return Centreline(points=points, s_nom=s_nom)
+    exclusion = abs(end.slope) * frame.radius_px + 1.0 if end.shape == "cut" else 0.0
+    return Centreline(points=points, s_nom=s_nom, end_exclusion_px=exclusion)
 
 
 # ---------------------------------------------------------------------- kernels
 def _refine(
-    dark: NDArray[np.float32],
+    fg: NDArray[np.float32],
     coarse: NDArray[np.float64],
     radius: float,
     ref: float,
@@ -75,10 +81,10 @@ def _refine(
     """Dense sub-pixel centreline from the coarse one, in one vectorized pass.
 
     The coarse polyline (px, clamp exit first, tip last) is resampled every ``spacing``
-    px; at each sample the darkness across the robot (three rows, 0.5 px steps, out to
-    2 px beyond the edges) gives the centroid, and the point moves along the normal onto
-    it. Returns the points (clamp exit, refined samples, tip), shape (k, 2) px, and
-    their nominal arc lengths (px) along the coarse polyline.
+    px; at each sample a section across the robot (three rows, 0.5 px steps) gives the
+    pair of edges (:mod:`amscr_ros.vision.section`), and the point moves along the
+    normal onto their middle. Returns the points (clamp exit, refined samples, tip),
+    shape (k, 2) px, and their nominal arc lengths (px) along the coarse polyline.
     """
     seg = np.hypot(*np.diff(coarse, axis=0).T)
     keep = np.concatenate([[True], seg > 1e-9])
@@ -94,25 +100,10 @@ def _refine(
     cu = np.interp(s_d, cum, coarse[:, 0])
     cv = np.interp(s_d, cum, coarse[:, 1])
     th = np.interp(s_d, mid, chord)
-    du, dv = -np.sin(th), -np.cos(th)
     nu, nv = np.cos(th), -np.sin(th)
-    half = radius + 2.0
-    offs = np.arange(-half, half + 1e-9, 0.5)
-    rows = np.array([-1.0, 0.0, 1.0])
-    uu = (
-        cu[:, None, None]
-        + rows[None, :, None] * du[:, None, None]
-        + offs[None, None, :] * nu[:, None, None]
-    )
-    vv = (
-        cv[:, None, None]
-        + rows[None, :, None] * dv[:, None, None]
-        + offs[None, None, :] * nv[:, None, None]
-    )
-    n, m = s_d.size, offs.size
-    prof = sample(dark, uu.reshape(n * 3, m), vv.reshape(n * 3, m)).reshape(n, 3, m).mean(axis=1)
-    total = prof.sum(axis=1)  # raw darkness: a linear, phase-unbiased centroid
-    off = np.where(total > 0.5, (prof * offs).sum(axis=1) / np.maximum(total, 1e-12), 0.0)
+    prof, offs = sample_sections(fg, cu, cv, th, section_half_width(2.0 * radius))
+    off, width, strength = section_centres(prof, offs, 2.0 * radius)
+    off = np.where(np.abs(off) <= radius, off, 0.0)  # no pair of edges found: keep the guess
     pts = np.stack([cu + off * nu, cv + off * nv], axis=-1)
     out = np.vstack([coarse[:1], pts, coarse[-1:]])
     return out, np.concatenate([[0.0], s_d, [cum[-1]]])

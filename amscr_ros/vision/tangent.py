@@ -14,7 +14,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -22,6 +21,7 @@ from amscr_ros.vision.frame import Frame
 from amscr_ros.vision.march import wrap
 from amscr_ros.vision.options import TrackerOptions
 from amscr_ros.vision.refine import Centreline
+from amscr_ros.vision.section import sample_sections, section_centres, section_half_width
 
 __all__ = ["Tangent", "tip_tangent"]
 
@@ -34,23 +34,34 @@ class Tangent:
     ----------
     angle : float
         Tip angle, rad, of the image direction (du, dv) = (-sin a, -cos a), unwrapped
-        from 0 at the clamp.
+        from the clamp's direction.
     correction : float
-        Change of the pixel fit over the chord estimate, rad.
+        Change of the edge fit over the chord estimate, rad.
     rms_px : float
-        Weighted rms spread of the band's pixels about the fit, px (inf if it failed).
+        Weighted rms of the section centres about the fit, px (inf if it failed).
     fit_ok : bool
-        Whether the pixel fit was used (else ``angle`` is the chord estimate).
+        Whether the edge fit was used (else ``angle`` is the chord estimate).
+    tip : ndarray, shape (2,)
+        The tip, (u, v) px: the end's estimate moved across onto the fitted centreline.
+    chord_angle : float
+        The chord estimate of the tip angle, rad (image).
     """
 
     angle: float
     correction: float
     rms_px: float
     fit_ok: bool
+    tip: NDArray[np.float64]
+    chord_angle: float = math.nan
 
 
 def tip_tangent(frame: Frame, centreline: Centreline, options: TrackerOptions) -> Tangent:
-    """The tangent at the tip: chord estimate, then a fit to the pixels of the tip end.
+    """The tangent at the tip: chord estimate, then fits to the robot's edges near the tip.
+
+    The edge fit (:func:`_edge_tangent`) is repeated with its own result as the next
+    reference curve (at most :data:`FIT_PASSES` times) until its correction is below
+    :data:`CONVERGED_RAD`: a tip curving fast leaves the chord estimate several degrees
+    off, and a reference close to the robot keeps its sections square to it.
 
     Parameters
     ----------
@@ -67,18 +78,40 @@ def tip_tangent(frame: Frame, centreline: Centreline, options: TrackerOptions) -
     """
     s = frame.px_per_mm
     refined = centreline.points
-    xy_img = frame.to_mm(refined[:, 0], refined[:, 1])
+    # image axes in mm (x right, y up): an image direction keeps its image angle
+    xy_img = np.stack([refined[:, 0] / s, -refined[:, 1] / s], axis=-1)
     theta_poly = _fit_tip_angle(
         xy_img, centreline.s_nom / s, options.fit_window_mm, options.chord_mm
     )
-    theta_poly_px = theta_poly / np.array([s * s, s, 1.0])  # same polynomial, arc length in px
-    tip_angle, correction, rms_px = _pixel_tangent(
-        frame.dark, refined[-1], theta_poly_px, frame.radius_px, options.fit_window_mm * s
+    chord = float(theta_poly[-1])
+    poly = theta_poly / np.array([s * s, s, 1.0])  # same polynomial, arc length in px
+    tip = refined[-1].copy()
+    window = min(options.fit_window_mm * s, float(centreline.s_nom[-1]))
+    q_lo = max(CAP_EXCLUSION * frame.robot_width_px, centreline.end_exclusion_px)
+    angle, rms, last = chord, math.inf, math.inf
+    for _ in range(FIT_PASSES):
+        fit = _edge_tangent(frame.fg, tip, poly, frame.robot_width_px, window, q_lo)
+        if fit is None:
+            break
+        angle, rms, poly, tip, last = fit.angle, fit.rms_px, fit.poly, fit.tip, fit.step
+        if abs(last) < CONVERGED_RAD:
+            break
+    correction = angle - chord
+    fit_ok = (
+        math.isfinite(rms)
+        and abs(last) < 10.0 * CONVERGED_RAD
+        and abs(correction) <= MAX_PIXEL_CORRECTION
     )
-    fit_ok = math.isfinite(rms_px) and abs(correction) <= MAX_PIXEL_CORRECTION
-    if not fit_ok:  # the pixel fit failed or disagrees with the centreline: keep the chord
-        tip_angle = float(theta_poly[-1])
-    return Tangent(angle=tip_angle, correction=correction, rms_px=rms_px, fit_ok=fit_ok)
+    if not fit_ok:  # the edge fit failed or wandered off: keep the chord estimate
+        angle, tip = chord, refined[-1].copy()
+    return Tangent(
+        angle=angle,
+        correction=correction,
+        rms_px=rms,
+        fit_ok=fit_ok,
+        tip=tip,
+        chord_angle=chord,
+    )
 
 
 # ---------------------------------------------------------------------- kernels
@@ -121,118 +154,102 @@ def _fit_tip_angle(
 
 
 DELTA_DEGREE = 3
-"""Degree of the polynomial offset of the band from the reference curve in the tip fit."""
+"""Degree of the polynomial offset of the centres from the reference curve in the tip fit."""
 
-MAX_PIXEL_CORRECTION = math.radians(5.0)
-"""Largest accepted change of the tip angle by the pixel fit over the centreline estimate, rad."""
+MAX_PIXEL_CORRECTION = math.radians(25.0)
+"""Largest accepted change of the tip angle by the edge fits over the chord estimate, rad."""
 
-BAND_MARGIN_PX = 2.0
-"""Half-width of the band used by the tip fit beyond the robot's radius, px."""
+CAP_EXCLUSION = 0.2
+"""Sections closer to the tip than this many robot widths are left out of the fit (on a
+round cap they have no edges to find); the fit extrapolates to the tip."""
+
+FIT_PASSES = 4
+"""Most passes of the edge fit, each on the previous one's curve."""
+
+CONVERGED_RAD = math.radians(0.05)
+"""The edge fit has converged when a pass changes the tip angle by less than this."""
 
 TAPER_PX = 6.0
-"""Length (px) of the smooth ends of the tip-fit window."""
+"""Length (px) of the smooth ends of the tip-fit window's weights."""
 
 
 def _smooth_step(x: NDArray[np.float64]) -> NDArray[np.float64]:
-    """0 below 0, 1 above 1, sin^2 in between (continuous slope: the pixel sums stay accurate)."""
+    """0 below 0, 1 above 1, sin^2 in between."""
     return np.sin(0.5 * np.pi * np.clip(x, 0.0, 1.0)) ** 2
 
 
-def _pixel_tangent(
-    dark: NDArray[np.float32],
+@dataclass(frozen=True)
+class _EdgeFit:
+    """One pass of the edge fit: the tip angle, the next reference, the moved tip."""
+
+    angle: float
+    step: float  # change of the angle over the reference's, rad
+    rms_px: float
+    poly: NDArray[np.float64]
+    tip: NDArray[np.float64]
+
+
+def _edge_tangent(
+    fg: NDArray[np.float32],
     tip: NDArray[np.float64],
     theta_poly: NDArray[np.float64],
-    radius: float,
+    width_px: float,
     window: float,
-) -> tuple[float, float, float]:
-    """Tip tangent angle (rad, image frame) from all pixels of the last ``window`` px.
+    q_lo: float,
+) -> _EdgeFit | None:
+    """One fit of the robot's edges over the last ``window`` px (None if it fails).
 
-    ``theta_poly`` (quadratic, highest power first, in px of arc length from the tip,
-    negative toward the clamp) is the first estimate of the angle near the tip; it
-    defines a smooth reference curve ending at ``tip``. Every pixel near it gets
-    curvilinear coordinates: q, the distance back along the reference to its foot point,
-    and delta, its signed offset along the reference's normal. The band's offset from
-    the reference is then a small smooth function, fitted as a cubic
-    ``delta(q) = a0 + a1 q + a2 q^2 + a3 q^3`` by weighted least squares over
-    ``0 < q < window``. Weights are the raw darkness (neither thresholded nor clipped:
-    the weighted centre of a box-sampled band is then exact whatever the pixel phase,
-    and zero-mean noise cancels) times soft ends (4 px ramps in q); weights and bounds
-    depend on q alone, so each cut across the band is weighted symmetrically. Two
-    passes, the second on the band around the first fit. The tip tangent follows from
-    ``a1``.
-
-    Returns the angle (unwrapped near the first estimate), the correction (rad) and the
-    weighted rms spread of the pixels about the fit (px; about 0.58 radius for a clean
-    band of uniform darkness). A failed fit returns the first estimate and inf.
+    ``theta_poly`` (highest power first, in px of arc length from the tip, negative
+    toward the clamp) is the current estimate of the angle near the tip; it defines a
+    smooth reference curve ending at ``tip``. Sections across it every half pixel of arc
+    length q (from ``q_lo`` to ``window`` px back from the tip) give the centre of the
+    robot's pair of edges, an offset delta(q) from the reference along its normal; a
+    weighted least-squares cubic ``delta(q) = a0 + a1 q + a2 q^2 + a3 q^3`` (weights: the
+    edges' strength times soft ends; a second pass without the sections more than 3
+    robust deviations off) gives the tip angle (from ``a1``), the tip moved across by
+    ``a0``, and the next reference: the angles ``theta + atan(delta')`` fitted with a
+    cubic in arc length.
     """
     theta0 = float(theta_poly[-1])
-    h, w = dark.shape
-    reach = window + radius + 4.0
-    q_ref = np.arange(0.0, reach + 0.5, 0.5)
-    th_ref = np.polyval(theta_poly, -q_ref)
-    bu, bv = np.sin(th_ref), np.cos(th_ref)  # unit tangent pointing back toward the clamp
-    nu, nv = np.cos(th_ref), -np.sin(th_ref)
-    step_u = 0.5 * (bu[1:] + bu[:-1]) * 0.5
-    step_v = 0.5 * (bv[1:] + bv[:-1]) * 0.5
-    ref_u = tip[0] + np.concatenate([[0.0], np.cumsum(step_u)])
-    ref_v = tip[1] + np.concatenate([[0.0], np.cumsum(step_v)])
-    pad = radius + 4.0
-    u_lo = max(0, int(math.floor(ref_u.min() - pad)))
-    u_hi = min(w, int(math.ceil(ref_u.max() + pad)) + 1)
-    v_lo = max(0, int(math.floor(ref_v.min() - pad)))
-    v_hi = min(h, int(math.ceil(ref_v.max() + pad)) + 1)
-    if u_lo >= u_hi or v_lo >= v_hi:
-        return theta0, 0.0, math.inf
-    # candidate pixels: a fat rasterized band around the reference (geometry only, so the
-    # selection does not depend on the grey levels)
-    mask = np.zeros((v_hi - v_lo, u_hi - u_lo), np.uint8)
-    poly = np.stack([ref_u - u_lo, ref_v - v_lo], axis=-1)
-    cv2.polylines(
-        mask,
-        [np.round(poly * 16.0).astype(np.int32).reshape(-1, 1, 2)],
-        False,
-        1,
-        int(2.0 * (radius + BAND_MARGIN_PX + 2.5)),
-        cv2.LINE_8,
-        4,
-    )
-    iv, iu = np.nonzero(mask)
-    iv += v_lo
-    iu += u_lo
-    pu = iu.astype(np.float64)
-    pv = iv.astype(np.float64)
-    # foot points on the reference: projection on the tip tangent, then two Newton steps
-    q = np.clip((pu - tip[0]) * bu[0] + (pv - tip[1]) * bv[0], 0.0, reach)
-    for _ in range(2):
-        eu = pu - np.interp(q, q_ref, ref_u)
-        ev = pv - np.interp(q, q_ref, ref_v)
-        q = np.clip(q + eu * np.interp(q, q_ref, bu) + ev * np.interp(q, q_ref, bv), 0.0, reach)
-    eu = pu - np.interp(q, q_ref, ref_u)
-    ev = pv - np.interp(q, q_ref, ref_v)
-    delta = eu * np.interp(q, q_ref, nu) + ev * np.interp(q, q_ref, nv)
-    taper = min(TAPER_PX, 0.5 * window)
-    wgt = dark[iv, iu].astype(np.float64)
-    wgt *= _smooth_step(q / taper) * _smooth_step((window - q) / taper)
-    in_window = (q > 0.0) & (q < window)
-    half = radius + BAND_MARGIN_PX
+    if window <= q_lo + 4.0:
+        return None
+    q = np.arange(q_lo, window + 1e-9, 0.5)
+    # the reference curve, integrated back from the tip along theta_poly
+    grid = np.arange(0.0, window + 0.5, 0.5)
+    th_grid = np.polyval(theta_poly, -grid)
+    bu, bv = np.sin(th_grid), np.cos(th_grid)  # unit tangent pointing back toward the clamp
+    ref_u = tip[0] + np.concatenate([[0.0], np.cumsum(0.25 * (bu[1:] + bu[:-1]))])
+    ref_v = tip[1] + np.concatenate([[0.0], np.cumsum(0.25 * (bv[1:] + bv[:-1]))])
+    cu, cv = np.interp(q, grid, ref_u), np.interp(q, grid, ref_v)
+    th = np.polyval(theta_poly, -q)
+    prof, offs = sample_sections(fg, cu, cv, th, section_half_width(width_px))
+    delta, _, strength = section_centres(prof, offs, width_px)
+    taper = min(TAPER_PX, 0.5 * (window - q_lo))
+    wgt = np.clip(strength, 0.0, None)
+    wgt = wgt * _smooth_step((q - q_lo) / taper) * _smooth_step((window - q) / taper)
+    ok = (np.abs(delta) <= 0.5 * width_px) & (wgt > 0.0)
     ncoef = DELTA_DEGREE + 1
     scale = window ** np.arange(DELTA_DEGREE, -1, -1, dtype=np.float64)
     coef = np.zeros(ncoef)
     for _ in range(2):
-        band = in_window & (np.abs(delta - np.polyval(coef, q)) <= half)
-        qs, ds, ws = q[band], delta[band], wgt[band]
-        if qs.size < 12 or ws.sum() <= 0.0:
-            return theta0, 0.0, math.inf
-        a = np.vander(qs / window, ncoef)
+        if ok.sum() < 2 * ncoef:
+            return None
+        a = np.vander(q[ok] / window, ncoef)
+        w = wgt[ok]
         try:
-            sol = np.linalg.solve(a.T @ (ws[:, None] * a), a.T @ (ws * ds))
+            sol = np.linalg.solve(a.T @ (w[:, None] * a), a.T @ (w * delta[ok]))
         except np.linalg.LinAlgError:
-            return theta0, 0.0, math.inf
+            return None
         coef = sol / scale
-    resid = ds - np.polyval(coef, qs)
-    rms = float(np.sqrt(max(0.0, np.sum(ws * resid**2) / np.sum(ws))))
-    a1 = float(coef[-2])
-    # back tangent of the band's centre at the tip: b0 + a1 n0; outward: the opposite
-    tu, tv = -(bu[0] + a1 * nu[0]), -(bv[0] + a1 * nv[0])
-    angle = theta0 + wrap(math.atan2(-tu, -tv) - theta0)
-    return angle, angle - theta0, rms
+        resid = delta - np.polyval(coef, q)
+        spread = 1.4826 * float(np.median(np.abs(resid[ok]))) + 1e-3
+        ok &= np.abs(resid) <= 3.0 * spread
+    resid = delta[ok] - np.polyval(coef, q[ok])
+    rms = float(np.sqrt(np.sum(wgt[ok] * resid**2) / max(float(np.sum(wgt[ok])), 1e-12)))
+    slope = np.polyval(np.polyder(coef), grid)  # d delta / d q along the reference
+    th_new = th_grid + np.arctan(slope)
+    new_poly = np.polyfit(-grid, th_new, 3)
+    a0 = float(coef[-1])
+    new_tip = tip + a0 * np.array([math.cos(th_grid[0]), -math.sin(th_grid[0])])
+    angle = theta0 + wrap(float(th_new[0]) - theta0)
+    return _EdgeFit(angle=angle, step=angle - theta0, rms_px=rms, poly=new_poly, tip=new_tip)

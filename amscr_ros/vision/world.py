@@ -1,9 +1,10 @@
-"""Stage 5 of the tracker: from the image to the world frame (mm, model.md angles).
+"""Stage 5 of the tracker: from the image to the rig frame (mm, model.md angles).
 
-With ``TrackerOptions.distortion`` the refined centreline and the tip direction are
-undistorted (the clamp exit is defined in the ideal image); then the mapping of
-:mod:`amscr_ros.rig.camera` gives mm: ``x = (u - u0) / s``, ``y = (v0 - v) / s``, and an
-image direction (du, dv) the model angle ``atan2(-du, -dv)``.
+The refined centreline and a point one pixel ahead of the tip, along its tangent, go
+through the camera's :class:`~amscr_ros.vision.geometry.RigView` (undistorted, then
+through the plane's homography: roll, scale, tilt); the tip angle is the direction of
+that step in the rig, unwrapped near the image angle minus the clamp's image direction
+(a robot curled past 180 deg keeps its turn count).
 """
 
 from __future__ import annotations
@@ -14,7 +15,6 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from amscr_ros.vision.cv_compat import undistort_pixels
 from amscr_ros.vision.frame import Frame
 from amscr_ros.vision.march import wrap
 from amscr_ros.vision.options import TrackerOptions
@@ -63,15 +63,15 @@ def to_world(
     -------
     World
     """
-    uv = centreline.points
-    tip_angle = tangent.angle
-    if options.distortion is not None:
-        dtip = np.array([-math.sin(tip_angle), -math.cos(tip_angle)])
-        both = undistort_pixels(np.vstack([uv, uv[-1:] + dtip]), frame.k_mat, options.distortion)
-        uv, ahead = both[:-1], both[-1]
-        du_t, dv_t = ahead - uv[-1]
-        tip_angle = tip_angle + wrap(math.atan2(-du_t, -dv_t) - tip_angle)
-        uv[0] = (frame.base_u, frame.base_v)  # the clamp exit is defined in the ideal image
-    xy = frame.to_mm(uv[:, 0], uv[:, 1])
+    uv = centreline.points.copy()
+    uv[-1] = tangent.tip
+    angle = tangent.angle  # image angle of the tip direction (du, dv) = (-sin, -cos)
+    ahead = uv[-1] + np.array([-math.sin(angle), -math.cos(angle)])
+    rig = frame.view.rig_of_image(np.vstack([uv, ahead[None, :]]))
+    xy, ahead_mm = rig[:-1], rig[-1]
+    xy[0] = (0.0, 0.0)  # the clamp exit is the origin by definition
+    dx, dy = ahead_mm - xy[-1]
+    nominal = angle - frame.start_angle  # the image angle relative to the clamp's direction
+    tip_angle = nominal + wrap(math.atan2(-dx, dy) - nominal)
     length_mm = float(np.hypot(*np.diff(xy, axis=0).T).sum())
     return World(centreline_mm=xy, tip_angle_rad=tip_angle, length_mm=length_mm)

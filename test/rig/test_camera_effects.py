@@ -27,6 +27,7 @@ from amscr_ros.rig.camera_effects import (
     DefocusBlur,
     DroppedFrames,
     Glare,
+    Jpeg,
     LensDistortion,
     MotionBlur,
     Occluder,
@@ -45,6 +46,7 @@ EFFECTS = {
     "uneven_lighting": UnevenLighting,
     "glare": Glare,
     "occluder": Occluder,
+    "jpeg": Jpeg,
     "dropped_frames": DroppedFrames,
 }
 REPROJECTION_TOL_PX = 0.05
@@ -82,6 +84,7 @@ def test_all_effects_registered_under_camera():
         ("occluder", {"shape": "star"}, "shape"),
         ("occluder", {"grey": 300.0}, "grey"),
         ("dropped_frames", {"probability": 1.5}, "probability"),
+        ("jpeg", {"quality": 101}, "quality"),
     ],
 )
 def test_invalid_parameters_name_the_culprit(name, params, culprit):
@@ -125,6 +128,7 @@ def test_pipeline_runs_in_physical_order(frame):
         DefocusBlur(2.0),
         MotionBlur(4.0, 30.0),
         Occluder(),
+        Jpeg(60),
     ]
     forward = apply_camera_effects(frame, effects, rng(3), 0.0)
     backward = apply_camera_effects(frame, effects[::-1], rng(3), 0.0)
@@ -148,8 +152,10 @@ def test_noise_comes_after_blur(frame):
 def test_pipeline_rejects_bad_input(frame):
     with pytest.raises(CameraError, match="uint8"):
         apply_camera_effects(frame.astype(np.float32), [SensorNoise()], rng(), 0.0)
-    with pytest.raises(CameraError, match="2-D"):
-        apply_camera_effects(np.dstack([frame] * 3), [SensorNoise()], rng(), 0.0)
+    with pytest.raises(CameraError, match=r"\(H, W, 3\)"):
+        apply_camera_effects(np.dstack([frame] * 2), [SensorNoise()], rng(), 0.0)
+    colour = apply_camera_effects(np.dstack([frame] * 3), [SensorNoise(), Glare()], rng(), 0.0)
+    assert colour is not None and colour.shape == (*frame.shape, 3)
     with pytest.raises(CameraError, match="not a camera effect"):
         apply_camera_effects(frame, [object()], rng(), 0.0)
 

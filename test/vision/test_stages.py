@@ -56,16 +56,17 @@ def run_to(stage: str, image: np.ndarray, options: TrackerOptions = OPTIONS) -> 
     return out
 
 
-def test_frame_darkness_and_clamp(arc):
+def test_frame_foreground_and_clamp(arc):
     _, img = arc
     frame = run_to("frame", img)["frame"]
     assert isinstance(frame, Frame)
-    expected = 1.0 - SPEC.robot_grey / SPEC.background_grey
+    assert frame.polarity == "dark"
+    assert frame.contrast == pytest.approx(1.0 - SPEC.robot_grey / SPEC.background_grey, abs=0.02)
     u, v = world_to_pixel(np.array([0.0, 0.003]), SPEC).round().astype(int)
-    assert frame.dark[v, u] == pytest.approx(expected, abs=0.02)  # on the robot
-    assert abs(frame.dark[50, 50]) < 0.02  # background
+    assert frame.fg[v, u] == pytest.approx(1.0, abs=0.02)  # on the robot
+    assert abs(frame.fg[50, 50]) < 0.02  # background
     block = int(SPEC.base_v_px) + 5, int(SPEC.base_v_px + SPEC.clamp_block_length_mm * 10) - 5
-    assert np.all(frame.dark[block[0] : block[1], int(SPEC.base_u_px)] == 0.0)  # clamp
+    assert np.all(frame.fg[block[0] : block[1], int(SPEC.base_u_px)] == 0.0)  # clamp
     assert (frame.start_u, frame.start_v) == (SPEC.base_u_px, SPEC.base_v_px)
 
 
@@ -92,11 +93,24 @@ def test_march_follows_the_arc(arc):
     assert np.all(np.abs(march.widths / (SPEC.robot_width_mm * SPEC.px_per_mm) - 1.0) < 0.3)
 
 
-def test_march_refuses_a_frame_without_robot():
-    img = np.full(SPEC.shape, SPEC.background_grey, np.uint8)
+def test_march_refuses_a_fork_without_a_previous_angle():
+    from amscr_ros.rig.camera import _draw_rod
+
+    a = math.radians(35.0)
+    fork = np.array([0.0, 0.015])
+    img = render_robot(
+        np.vstack([[0.0, 0.0], fork, fork + 0.010 * np.array([-math.sin(a), math.cos(a)])]), SPEC
+    )
+    other = world_to_pixel(
+        np.vstack([fork, fork + 0.010 * np.array([math.sin(a), math.cos(a)])]), SPEC
+    )
+    _draw_rod(img, other, 0.5 * SPEC.robot_width_mm * SPEC.px_per_mm, SPEC.robot_grey)
     frame = prepare_frame(img, SPEC, OPTIONS)
     out = march_centreline(frame, OPTIONS)
-    assert isinstance(out, Invalid) and "no robot at the clamp exit" in out.reason
+    assert isinstance(out, Invalid) and "two branches" in out.reason
+    assert out.centreline_mm[-1, 1] == pytest.approx(15.0, abs=1.5)  # how far it got
+    chosen = march_centreline(frame, OPTIONS, previous_tip_angle_rad=a)
+    assert isinstance(chosen, March) and chosen.tie_broken
 
 
 @pytest.mark.parametrize("cap", ["round", "flat"])

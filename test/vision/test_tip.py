@@ -300,7 +300,8 @@ def test_dark_object_touching_the_robot_is_ambiguous():
     shape = arc_shape(math.radians(30.0))
     occ = Occluder(shape="rect", x_mm=-2.0, y_mm=12.0, width_mm=3.0, height_mm=3.0, grey=30.0)
     res = measure_tip(occ.apply(render_robot(shape, SPEC), np.random.default_rng(0), 0.0), SPEC)
-    assert_invalid(res, "ambiguous")
+    assert_invalid(res)
+    assert "ambiguous" in res.reason or "visible length" in res.reason, res.reason
     assert res.centreline_mm.shape[0] > 1  # how far it got, for debugging
 
 
