@@ -45,14 +45,23 @@ class TrackerOptions:
     length_tolerance_mm : float
         Allowed length difference, mm, in (0, 1000].
     min_contrast : float
-        Least darkness ``1 - robot/background`` of a usable robot, in (0, 0.999].
+        Least contrast ``|robot - sheet| / max(robot, sheet)`` of a usable robot at the
+        clamp exit, in (0, 1) (it must also stand 5 noise deviations clear).
+    polarity : {"auto", "dark", "light"}
+        Whether the robot is darker or lighter than the sheet; ``auto`` finds it at the
+        clamp exit, in every frame.
+    line_filter : float
+        Width, in robot widths, below which bright structures of the foreground map are
+        removed (grey opening: the lines of graph paper or a cutting mat), in [0, 1);
+        0: off.
     max_width_ratio : float
         Widest cross-section accepted, in robot widths, in (1, 5]; wider is ambiguous.
     max_turn_deg : float
         Largest turn of the centreline within one step, deg, in (0, 90].
-    tip_cap : {"round", "flat"}
+    tip_cap : {"auto", "round", "flat", "cut"}
         Shape of the free end: round (the end of the centreline is half a width inside
-        the outline) or flat (cut square).
+        the outline), flat (cut square), cut (flat or at an angle, by hand), or auto
+        (the one the end's outline fits best; see :mod:`amscr_ros.vision.end`).
     distortion : tuple of float or None
         plumb_bob coefficients (k1, k2, p1, p2[, k3]) of the lens (CameraInfo ``d``);
         the centreline is undistorted before it is converted to mm. None: ideal lens.
@@ -108,10 +117,24 @@ class TrackerOptions:
         read_only=False,
     )
     min_contrast: float = spec_field(
-        0.25,
-        "least darkness 1 - robot/background of a usable robot",
+        0.05,
+        "least contrast |robot - sheet| / max(robot, sheet) of a usable robot at the clamp exit",
         low=0.0,
         low_open=True,
+        high=0.999,
+        read_only=False,
+    )
+    polarity: Literal["auto", "dark", "light"] = spec_field(
+        "auto",
+        "robot darker (dark) or lighter (light) than the sheet; auto finds it in every frame",
+        choices=("auto", "dark", "light"),
+        read_only=False,
+    )
+    line_filter: float = spec_field(
+        0.0,
+        "width, in robot widths, below which bright lines of the foreground map are removed "
+        "(graph paper, cutting mats); 0: off",
+        low=0.0,
         high=0.999,
         read_only=False,
     )
@@ -132,10 +155,10 @@ class TrackerOptions:
         high=90.0,
         read_only=False,
     )
-    tip_cap: Literal["round", "flat"] = spec_field(
-        "round",
-        "shape of the free end: round (a cap) or flat (cut square)",
-        choices=("round", "flat"),
+    tip_cap: Literal["auto", "round", "flat", "cut"] = spec_field(
+        "auto",
+        "shape of the free end: round (a cap), flat or cut (square), auto (found per frame)",
+        choices=("auto", "round", "flat", "cut"),
         read_only=False,
     )
     distortion: tuple[float, ...] | None = None
