@@ -8,27 +8,12 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from amscr_ros.cli.common import AddCommand, CliError, Handler
-
-
-def _predict_callable(robot: Any) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
-    """predict(magnitudes, directions) -> tips: the model's answer to a recorded field history."""
-    from amscr_ros.model.branches import BranchPredictor, load_or_build_table
-
-    def predict(mags: np.ndarray, dirs: np.ndarray) -> np.ndarray:
-        table = load_or_build_table(robot)
-        pred = BranchPredictor(robot, table=table)
-        return np.array(
-            [pred.update(float(d), float(m)).tip_rad for m, d in zip(mags, dirs, strict=True)]
-        )
-
-    return predict
 
 
 def replay_bag(
@@ -39,19 +24,31 @@ def replay_bag(
     recompute: bool,
     echo: bool,
     allow_partial: bool = True,
+    namespace: str | None = None,
 ) -> dict[str, Any]:
-    """Replay a bag against predictions; print the table; write the hysteresis PNG."""
+    """Replay a bag against predictions; print the table; write the hysteresis PNG.
+
+    ``recompute``: the predictions of ``robot_name`` (a name under config/robots or a
+    robot file; default the conventional robot) from the recorded field, instead of the
+    recorded ones.
+    """
     from amscr_ros.bags import replay
     from amscr_ros.rig.robot_config import load_robot
 
-    run = replay.load_run(bag, allow_partial=allow_partial)  # a BagError names the problem
+    run = replay.load_run(bag, allow_partial=allow_partial, namespace=namespace)
     if run.partial and echo:
         print(
             f"amscr: warning: {run.warning or 'the bag is damaged'}; replaying what could be read",
             file=sys.stderr,
         )
-    predict = _predict_callable(load_robot(robot_name or "conventional")) if recompute else None
-    comp = replay.compare(run, predict=predict)
+    if recompute:
+        robot = load_robot(robot_name or "conventional")
+        comp = replay.compare_with_robot(run, robot)
+    else:
+        comp = replay.compare(run)
+    for report in comp.stale.values():
+        if echo and report.samples:
+            print(f"amscr: warning: stale {report.describe()}", file=sys.stderr)
     table = replay.format_table(comp)
     folder = out or Path("out") / "replay" / Path(bag).name
     folder.mkdir(parents=True, exist_ok=True)
@@ -59,20 +56,32 @@ def replay_bag(
         run,
         comp,
         folder / "replay_hysteresis.png",
-        title=f"{Path(bag).name}" + (f" vs {robot_name}" if robot_name else ""),
+        title=f"{Path(bag).name}" + (f" vs {comp.robot or robot_name}" if robot_name else ""),
     )
     if echo:
         print(table)
         print(f"  wrote {png}")
+
+    def snap_dict(s: Any) -> dict[str, float]:
+        return {
+            "phi_before_deg": float(np.degrees(s.phi_before_rad)),
+            "phi_after_deg": float(np.degrees(s.phi_after_rad)),
+            "tip_before_deg": float(np.degrees(s.tip_before_rad)),
+            "tip_after_deg": float(np.degrees(s.tip_after_rad)),
+        }
+
     return {
         "bag": str(bag),
         "partial": bool(run.partial),
         "warning": run.warning,
+        "lost_messages": run.lost_messages,
         "samples": comp.n_samples,
         "prediction_source": comp.prediction_source,
+        "robot": comp.robot,
         "postures": list(comp.postures),
         "posture_phi_deg": np.asarray(comp.posture_phi_deg).tolist(),
         "table_deg": {k: np.asarray(v).tolist() for k, v in comp.table_deg.items()},
+        "table_stale": {k: list(v) for k, v in comp.table_stale.items()},
         "errors_deg": {k: np.asarray(v).tolist() for k, v in comp.errors_deg.items()},
         "sweep": {
             k: {"rms_deg": v.rms_deg, "max_deg": v.max_deg, "n": v.n}
@@ -83,15 +92,9 @@ def replay_bag(
             for k, v in comp.sweep_all.items()
         },
         "transition_samples": comp.transition_samples,
-        "snaps": [
-            {
-                "phi_before_deg": float(np.degrees(s.phi_before_rad)),
-                "phi_after_deg": float(np.degrees(s.phi_after_rad)),
-                "tip_before_deg": float(np.degrees(s.tip_before_rad)),
-                "tip_after_deg": float(np.degrees(s.tip_after_rad)),
-            }
-            for s in comp.snaps
-        ],
+        "stale": {row: report.as_dict() for row, report in comp.stale.items()},
+        "snaps": [snap_dict(s) for s in comp.snaps],
+        "jumps_not_snaps": [snap_dict(s) for s in comp.jumps],
         "notes": list(comp.notes),
         "plot": str(png),
         "table": table,
@@ -106,8 +109,9 @@ def cmd_replay(args: argparse.Namespace) -> dict[str, Any]:
         bag,
         out=Path(args.out) if args.out else None,
         robot_name=args.robot,
-        recompute=args.recompute,
+        recompute=args.recompute or args.robot is not None,
         echo=not args.json,
+        namespace=args.namespace,
     )
 
 
@@ -135,12 +139,18 @@ def register(add: AddCommand) -> dict[str, Handler]:
     p = add("replay", "compare a recorded bag with the model (no ROS needed)", robot=False)
     p.add_argument("bag", help="bag folder (rosbag2 layout) or .mcap file")
     p.add_argument("--out", help="folder of the plot (default: out/replay/BAGNAME)")
-    p.add_argument("--robot", help="robot of the recomputed predictions (with --recompute)")
+    p.add_argument(
+        "--robot",
+        metavar="NAME|FILE",
+        help="compare with this robot's model (config/robots/NAME.yaml or a robot file, e.g. "
+        "one written by amscr fit): predictions recomputed from the recorded field",
+    )
     p.add_argument(
         "--recompute",
         action="store_true",
-        help="recompute predictions from the recorded field instead of using the recorded ones",
+        help="recompute predictions from the recorded field (default robot: conventional)",
     )
+    p.add_argument("--namespace", help="the rig to read when the bag holds several (e.g. /rig1)")
 
     p = add(
         "salvage",

@@ -96,16 +96,17 @@ def write_synthetic_run(path: Path, *, with_truth: bool = True) -> Path:
             phi = np.radians(phi_deg)
             put(T.FIELD_REQUEST, t, M.make_field_request(t, mag, phi))
             put(T.FIELD_APPLIED, t + 1_000_000, M.make_field_state(t + 1_000_000, mag, phi))
+            field = {"field_magnitude": mag, "field_direction": phi}  # what they answer
             if with_truth:
                 put(
                     T.TRUE_POSTURE,
                     t + 2_000_000,
-                    M.make_posture(t + 2_000_000, [np.radians(tip_deg)]),
+                    M.make_posture(t + 2_000_000, [np.radians(tip_deg)], **field),
                 )
             put(
                 T.PREDICTED_POSTURE,
                 t + 3_000_000,
-                M.make_posture(t + 3_000_000, [np.radians(tip_deg + PRED_OFFSET_DEG)]),
+                M.make_posture(t + 3_000_000, [np.radians(tip_deg + PRED_OFFSET_DEG)], **field),
             )
             put(
                 T.TRACKER_TIP,
