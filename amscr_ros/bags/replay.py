@@ -40,11 +40,11 @@ The five postures (model.md leaves 2 and 4 open; our choice)
 Each posture is read at one sample where every series present has a value (the
 reference a fresh one; a cell whose series is stale there says ``stale``), and where the
 series *agree on the field* as well as they can: the predicted and the true
-posture messages carry the field they answer, and of the samples that qualify for a
-posture the one where those fields are closest to the field at the sample is taken (the
-table prints how far apart they still are; a note says when it is more than
-``field_tolerance_deg``). So a prediction of a field that has just turned is not
-compared with a camera frame of the robot before it turned.
+posture messages carry the field they answer; where they differ from the field at the
+sample by more than ``field_tolerance_deg``, a sample nearby (see below) where they are
+closest is taken instead (the table prints how far apart they still are; a note says
+when it is more than ``field_tolerance_deg``). So a prediction of a field that has just
+turned is not compared with a camera frame of the robot before it turned.
 
 - theta_1 / theta_5: the samples where the *reference* tip angle is most negative / most
   positive over the run (or one within :data:`EXTREME_DEG` of it and
@@ -60,8 +60,8 @@ compared with a camera frame of the robot before it turned.
 - theta_2 / theta_4: the first visit of phi = -90 deg / +90 deg after the start, i.e. the
   first sample at or after theta_3 with phi <= -90 deg / phi >= +90 deg (a sweep sampled
   on a grid that skips the exact value takes the first sample beyond it), or one up to
-  :data:`POSTURE_WINDOW_S` later where the series agree better. NaN when the sweep never
-  gets there.
+  :data:`POSTURE_WINDOW_S` and :data:`POSTURE_PHI_DEG` later where the series agree
+  better. NaN when the sweep never gets there.
 
 Errors are row differences in deg, per posture and over the sweep (RMS and maximum of
 the absolute difference over every sample where both series are finite and fresh).
@@ -106,6 +106,8 @@ EXTREME_DEG = 0.5
 """theta_1 / theta_5 may be read at a sample this close to the extreme (and in time), deg."""
 POSTURE_WINDOW_S = 0.25
 """How far in time a posture may move to where the series agree better, s."""
+POSTURE_PHI_DEG = 2.0
+"""How far in field direction theta_2 / theta_4 may move to where they agree better, deg."""
 
 EVENT_KINDS: Mapping[int, str] = MappingProxyType({0: "start", 1: "phase", 2: "end", 3: "abort"})
 
@@ -907,8 +909,12 @@ def _disagreement(
     return spread
 
 
-def _least_spread(candidates: NDArray[np.intp], spread: FloatArray) -> int:
-    """The candidate sample where the series are closest on the field (the first of ties)."""
+def _least_spread(
+    first: int, candidates: NDArray[np.intp], spread: FloatArray, tol_rad: float
+) -> int:
+    """``first`` if the series agree there; else the candidate where they are closest."""
+    if spread[first] <= tol_rad or candidates.size == 0:
+        return first
     return int(candidates[int(np.argmin(spread[candidates]))])
 
 
@@ -918,6 +924,7 @@ def _postures(
     complete: NDArray[np.bool_],
     spread: FloatArray,
     full_field_fraction: float,
+    tol_rad: float,
     notes: list[str],
 ) -> list[int]:
     """Sample index of each posture (see the module docstring); -1 where there is none.
@@ -945,7 +952,7 @@ def _postures(
                 (np.abs(ref[candidates] - ref[at]) <= math.radians(EXTREME_DEG))
                 & (np.abs(t[candidates] - t[at]) <= near_ns)  # the same visit of the extreme
             ]
-            index[column] = _least_spread(close, spread)
+            index[column] = _least_spread(at, close, spread, tol_rad)
     magnitude = np.asarray(run.field_magnitude)
     if np.isfinite(magnitude).any():
         full = np.flatnonzero(magnitude >= full_field_fraction * np.nanmax(magnitude))
@@ -973,9 +980,12 @@ def _postures(
         after = np.flatnonzero(reached & good & (np.arange(n) >= start))
         if after.size:
             first = int(after[0])
-            close = after[t[after] - t[first] <= near_ns]  # holds ``first`` itself
+            close = after[
+                (t[after] - t[first] <= near_ns)
+                & (np.abs(phi[after] - phi[first]) <= math.radians(POSTURE_PHI_DEG))
+            ]
             # the first visit, or a moment later where the series agree better
-            index[column] = _least_spread(close, spread)
+            index[column] = _least_spread(first, close, spread, tol_rad)
     return index
 
 
@@ -1083,7 +1093,8 @@ def compare(
         if np.isfinite(values).any():
             complete &= np.isfinite(values)
     spread = _disagreement(run, present, source, fresh)
-    index = _postures(run, ref, complete, spread, full_field_fraction, notes)
+    tol = math.radians(field_tolerance_deg)
+    index = _postures(run, ref, complete, spread, full_field_fraction, tol, notes)
     idx = np.array(index)
     have = idx >= 0
     spread_post = np.full(5, np.nan)

@@ -6,7 +6,7 @@ recorder:
     output_dir: bags/                  # folder of the bags, relative to the working directory
     bag_name: ""                       # "" = amscr_<YYYYmmdd_HHMMSS>; a name in use gets _2, _3, ...
     compression: zstd                  # none or zstd (MCAP chunk compression; frames shrink ~50x)
-    flush_period_s: 1.0                # the open chunk goes to disk this often: what a crash can lose, s
+    flush_period_s: 1.0                # the open chunk goes to disk (fsynced) this often: what a crash can lose, s
     # read-only (set at start only)
     autostart: true                    # open a bag at start; false: ~/start and ~/stop (the sweep calls them)
     topics:                            # names from amscr_ros.bags.topics (QoS from there too)
