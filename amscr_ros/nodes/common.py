@@ -120,6 +120,8 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
        no unknown arguments, readable params files), then ``rclpy.init``, then the node
        (``factory()``: its parameters are validated from their specs);
     3. spin until a stop request or an external shutdown (``ExternalShutdownException``);
+       a node with ``request_stop(reason)`` is asked first and may finish by itself
+       (:func:`_spin`);
     4. always: the node leaves the executor, then its ``close()`` hook, if it has one,
        runs with the context still valid (so a coil driver can publish its zero state,
        a sweep can spin itself to wait for the recorder's answer), ``destroy_node()``,
@@ -163,8 +165,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         executor = make_executor()
         executor.add_node(node)
         stop.finish()  # from here on a signal is only recorded: callbacks and close() run whole
-        while stop.requested is None and context.ok():
-            executor.spin_once(timeout_sec=entry.SPIN_POLL_S)
+        _spin(node, executor, context, stop)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as err:  # noqa: BLE001 - the promise: one line, never a traceback
@@ -173,6 +174,30 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         stop.finish()  # (again, if the start failed) no late signal cuts close() short
         status = _finish(node, executor, context, status, fail)
     return status
+
+
+def _spin(node: Node, executor: Any, context: Any, stop: Any) -> None:
+    """Spin until a stop request or an external shutdown.
+
+    A node with a ``request_stop(reason)`` method is asked to finish by itself on the
+    first signal (it keeps spinning until it shuts its context down, e.g. the sweep's
+    abort, which waits for the recorder); a second signal ends the spin at once.
+    """
+    import signal as _signal
+
+    from amscr_ros.nodes import entry
+
+    asked = False
+    while context.ok():
+        if stop.requested is not None and not asked:
+            request = getattr(node, "request_stop", None)
+            if not callable(request):
+                return
+            request(f"interrupted by {_signal.Signals(stop.requested).name}")
+            asked = True
+        elif asked and stop.count > 1:
+            return
+        executor.spin_once(timeout_sec=entry.SPIN_POLL_S)
 
 
 def _finish(

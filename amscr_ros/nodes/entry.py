@@ -77,6 +77,7 @@ class StopSignals:
 
     def __init__(self) -> None:
         self.requested: int | None = None
+        self.count = 0
         self._raising = True
         self._installed = False
 
@@ -96,6 +97,7 @@ class StopSignals:
 
     def _handler(self, signum: int, frame: FrameType | None) -> None:
         self.requested = signum
+        self.count += 1
         if self._raising:
             raise KeyboardInterrupt
 

@@ -17,9 +17,6 @@ from amscr_ros.bags.errors import BagReadError, BagWriteError
 from amscr_ros.cli import build_parser, main
 from amscr_ros.errors import EXIT_FAILURE, EXIT_INPUT, AmscrError, InputError, exit_status
 
-REQUIRED: dict[str, list[str]] = {"replay": ["some_bag"]}
-"""Positional arguments a subcommand needs before its options are looked at."""
-
 
 def _subcommands() -> dict[str, argparse.ArgumentParser]:
     parser, _ = build_parser()
@@ -30,14 +27,25 @@ def _subcommands() -> dict[str, argparse.ArgumentParser]:
 def _cases() -> list[tuple[str, list[str], str]]:
     cases: list[tuple[str, list[str], str]] = []
     for name, p in _subcommands().items():
-        required = [a.option_strings[-1] for a in p._actions if a.required and a.option_strings]
+        positionals = [
+            "some_file"
+            for a in p._actions
+            if not a.option_strings and a.nargs not in ("?", "*") and a.dest != "help"
+        ]
+        required = {
+            a.option_strings[-1]: str(sorted(a.choices)[0]) if a.choices else "1"
+            for a in p._actions
+            if a.required and a.option_strings
+        }
 
-        def base(skip: str = "", name: str = name, required: list[str] = required) -> list[str]:
+        def base(
+            skip: str = "", name: str = name, pos: list[str] = positionals, req: dict = required
+        ) -> list[str]:
             """The subcommand with what it requires (valid values), but the option tested."""
-            out = [name, *REQUIRED.get(name, [])]
-            for opt in required:
+            out = [name, *pos]
+            for opt, value in req.items():
                 if opt != skip:
-                    out += [opt, "1"]
+                    out += [opt, value]
             return out
 
         cases.append((f"{name}-unknown-option", [*base(), "--bogus"], "--bogus"))
