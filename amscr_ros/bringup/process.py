@@ -110,10 +110,10 @@ class NodeSpec:
     use_sim_time : bool or None
         ``-p use_sim_time:=...`` when not None.
     launcher : {"module", "script", "ros2"}
-        ``module``: ``python -c 'from amscr_ros.nodes.<node> import main; main()'`` with
-        this interpreter; ``script``: the console script ``<node>`` next to it (what
-        ``ros2 run`` starts); ``ros2``: ``ros2 run amscr_ros <node>`` (the ROS CLI next
-        to this interpreter or on PATH).
+        ``module``: ``python -m amscr_ros.nodes <node>`` with this interpreter (the
+        entry point of amscr_ros/nodes/entry.py, as the console scripts); ``script``:
+        the console script ``<node>`` next to it (what ``ros2 run`` starts); ``ros2``:
+        ``ros2 run amscr_ros <node>`` (the ROS CLI next to this interpreter or on PATH).
     code : str or None
         Python source to run instead of a node (a stand-in of a test or benchmark); it
         gets the ROS arguments in ``sys.argv``.
@@ -204,10 +204,27 @@ def node_command(spec: NodeSpec, *, python: str | None = None) -> list[str]:
         head = [_tool(spec.node, python)]
     elif spec.launcher == "ros2":
         head = [_tool("ros2", python), "run", "amscr_ros", spec.node]
-    else:
-        code = f"import sys; from amscr_ros.nodes.{spec.node} import main; sys.exit(main())"
-        head = [python, "-c", code]
+    else:  # the node's entry point: signals handled before rclpy is imported
+        head = [python, "-m", "amscr_ros.nodes", spec.node]
     return [*head, "--ros-args", *spec.ros_arguments()]
+
+
+_SPAWN_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def _stop_signals_blocked(hold: bool) -> Iterator[None]:
+    """SIGINT and SIGTERM blocked in this thread (a child started now inherits the mask)."""
+    if not hold:
+        yield
+        return
+    stop = {signal.SIGINT, signal.SIGTERM}
+    with _SPAWN_LOCK:
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, stop)
+        try:
+            yield
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def cpu_seconds(pid: int) -> float:
@@ -266,18 +283,22 @@ class NodeProcess:
             self._log.write("$ " + " ".join(self.cmd) + "\n")
             self._log.flush()
         self.t_start = time.monotonic()
-        self.proc = subprocess.Popen(
-            self.cmd,
-            env=self.env,
-            cwd=self.cwd,
-            stdin=subprocess.DEVNULL,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-            errors="replace",
-            bufsize=1,
-            start_new_session=True,
-        )
+        # a node of the package starts with SIGINT/SIGTERM blocked and unblocks them once
+        # its handler exists (nodes/entry.py): a stop sent while it starts is held, not lost
+        hold = self.spec.code is None and self.spec.argv is None
+        with _stop_signals_blocked(hold):
+            self.proc = subprocess.Popen(
+                self.cmd,
+                env=self.env,
+                cwd=self.cwd,
+                stdin=subprocess.DEVNULL,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT,
+                text=True,
+                errors="replace",
+                bufsize=1,
+                start_new_session=True,
+            )
         self._reader = threading.Thread(
             target=self._read, name=f"output of {self.name}", daemon=True
         )

@@ -124,8 +124,8 @@ def test_node_command_has_every_ros_argument(tmp_path: Path) -> None:
         use_sim_time=True,
     )
     cmd = node_command(spec, python="/venv/bin/python")
-    assert cmd[:2] == ["/venv/bin/python", "-c"] and "amscr_ros.nodes.sweep" in cmd[2]
-    assert cmd[3:] == [
+    assert cmd[:4] == ["/venv/bin/python", "-m", "amscr_ros.nodes", "sweep"]
+    assert cmd[4:] == [
         "--ros-args",
         "--params-file",
         str(tmp_path / "sweep.yaml"),

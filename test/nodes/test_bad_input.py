@@ -1,12 +1,12 @@
 """Fault injection: bad parameters and arguments of every node, through real processes.
 
 Each case starts a node the way a user does (its console script, ``--ros-args`` with a
-params file or ``-p``) and asserts exit status 2 and exactly one line of output, which
-names the culprit (and the allowed range where there is one): never an rclpy traceback,
-never a silent default. The cases of issue 8 (15 of 22 gave a 24-line traceback and exit
-1) are all here, plus the ones the specs add (open bounds, choices, typos). A few
-positive cases check that what must be accepted is: an int for a float parameter, an
-infinite watchdog time-out from the rig file.
+params file or ``-p``; started through :mod:`amscr_ros.bringup`) and asserts exit status
+2 and exactly one line of output, which names the culprit (and the allowed range where
+there is one): never an rclpy traceback, never a silent default. The cases of issue 8
+(15 of 22 gave a 24-line traceback and exit 1) are all here, plus the ones the specs add
+(open bounds, choices, typos). A few positive cases check that what must be accepted
+is: an int for a float parameter, an infinite watchdog time-out from the rig file.
 
 The processes run concurrently (a handful at a time) to keep the module's wall time
 down; each asserts only on its own output.
@@ -15,10 +15,6 @@ down; each asserts only on its own output.
 from __future__ import annotations
 
 import os
-import signal
-import subprocess
-import sys
-import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,16 +23,18 @@ import pytest
 
 pytest.importorskip("rclpy")
 
+from amscr_ros.bringup import NodeProcess, NodeSpec, node_command, ros_environment  # noqa: E402
+
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(600)]
 
 PROCESS_TIMEOUT_S = 120.0  # a bad-input process exits long before (generous: loaded CI)
 PARALLEL = 4
+ENV = ros_environment(domain=int(os.environ["ROS_DOMAIN_ID"]))
 
 
-def node_command(node: str) -> list[str]:
-    """The node's console script in this venv, else ``python -m amscr_ros.nodes NAME``."""
-    script = Path(sys.executable).with_name(node)
-    return [str(script)] if script.is_file() else [sys.executable, "-m", "amscr_ros.nodes", node]
+def node_head(node: str) -> list[str]:
+    """The node's console script (what a user and ``ros2 run`` start)."""
+    return node_command(NodeSpec(node, launcher="script"))[:-1]  # without "--ros-args"
 
 
 def params_file(folder: Path, node: str, body: str, name: str) -> str:
@@ -168,16 +166,13 @@ class Outcome:
 def run_case(case: Case, folder: Path) -> Outcome:
     files = {name: params_file(folder, case.node, body, name) for name, body in case.files.items()}
     args = [a.format(**files) if a.startswith("{") else a for a in case.args]
-    proc = subprocess.run(
-        [*node_command(case.node), *args],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        timeout=PROCESS_TIMEOUT_S,
-        env=dict(os.environ),
-        cwd=folder,
-    )
-    return Outcome(proc.returncode, proc.stdout)
+    spec = NodeSpec(case.node, argv=(*node_head(case.node), *args), label=case.id)
+    proc = NodeProcess(spec, env=ENV, log_path=folder / f"{case.id}.log", cwd=folder).start()
+    try:
+        code = proc.wait_exit(timeout_s=PROCESS_TIMEOUT_S)
+    finally:
+        proc.stop()
+    return Outcome(code, proc.output())
 
 
 @pytest.fixture(scope="module")
@@ -205,37 +200,18 @@ def test_bad_input_is_one_line_and_exit_2(case: Case, outcomes: dict[str, Outcom
 
 
 # -- what must be accepted -------------------------------------------------------------
-def start_and_stop(cmd: list[str], ready: str, cwd: Path) -> tuple[int | None, str]:
-    """Start a node, wait for ``ready`` in its output, SIGINT it; status and output."""
-    proc = subprocess.Popen(
-        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=cwd
-    )
-    lines: list[str] = []
-    deadline = time.monotonic() + PROCESS_TIMEOUT_S
-    assert proc.stdout is not None
-    try:
-        for line in proc.stdout:
-            lines.append(line)
-            if ready in line or time.monotonic() > deadline:
-                break
-        proc.send_signal(signal.SIGINT)
-        rest, _ = proc.communicate(timeout=PROCESS_TIMEOUT_S)
-        lines.append(rest)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
-    return proc.returncode, "".join(lines)
-
-
 def test_an_int_for_a_float_and_an_infinite_watchdog_are_accepted(tmp_path: Path) -> None:
     rig = tmp_path / "rig.yaml"
     rig.write_text("current_limit_a: 20.0\ncommand_timeout_s: .inf\n")
-    code, out = start_and_stop(
-        [*node_command("coil_driver"), *p("rate_hz:=250", f"rig_config:={rig}")],
-        "coil driver on backend",
-        tmp_path,
+    spec = NodeSpec(
+        "coil_driver",
+        launcher="script",
+        argv=(*node_head("coil_driver"), *p("rate_hz:=250", f"rig_config:={rig}")),
     )
+    with NodeProcess(spec, env=ENV, log_path=tmp_path / "driver.log", cwd=tmp_path) as proc:
+        proc.wait_for_output("coil driver on backend", timeout_s=PROCESS_TIMEOUT_S)
+        code = proc.stop()
+    out = proc.output()
     assert "250 Hz" in out, out
     assert code == 0, out
     assert "error" not in out.lower() and "Traceback" not in out

@@ -6,18 +6,16 @@ process ends within a generous bound (the bound is a hang detector, not a timing
 the 2 s goal is measured by ``amscr bench --only signals``), with status 0, without a
 traceback and without rclpy's "Failed to publish log message to rosout".
 
-Nodes are started with SIGINT/SIGTERM blocked, as the bring-up starts them: the node
-unblocks them once its handler is installed (amscr_ros/nodes/entry.py), so an early
-signal is held, never lost, whatever the start-up phase it falls into. The unit part
+Nodes are started through :mod:`amscr_ros.bringup`, which starts them with SIGINT/SIGTERM
+blocked: the node unblocks them once its handler is installed (amscr_ros/nodes/entry.py),
+so an early signal is held, never lost, whatever the start-up phase it falls into. The unit part
 checks the argument checks and the handler's two phases in-process.
 """
 
 from __future__ import annotations
 
+import os
 import signal
-import subprocess
-import sys
-import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -27,6 +25,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
+from amscr_ros.bringup import NodeProcess, NodeSpec, WaitTimeout, ros_environment  # noqa: E402
 from amscr_ros.nodes import entry  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(600)]
@@ -41,24 +40,7 @@ READY = {
     "tracker": "tracker:",
     "sweep": "starting in",
 }
-_SPAWN_LOCK = threading.Lock()
-
-
-def node_command(node: str) -> list[str]:
-    script = Path(sys.executable).with_name(node)
-    return [str(script)] if script.is_file() else [sys.executable, "-m", "amscr_ros.nodes", node]
-
-
-def spawn_blocked(cmd: list[str], cwd: Path) -> subprocess.Popen[str]:
-    """Start ``cmd`` with SIGINT/SIGTERM blocked (the child inherits the thread's mask)."""
-    with _SPAWN_LOCK:
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, entry.STOP_SIGNALS)
-        try:
-            return subprocess.Popen(
-                cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=cwd
-            )
-        finally:
-            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+ENV = ros_environment(domain=int(os.environ["ROS_DOMAIN_ID"]))
 
 
 @dataclass(frozen=True)
@@ -71,10 +53,11 @@ class Case:
     def id(self) -> str:
         return f"{self.node}-{signal.Signals(self.sig).name}-{self.when}"
 
-    def args(self) -> list[str]:
+    def spec(self) -> NodeSpec:
+        overrides: dict[str, object] = {}
         if self.node == "sweep":  # a long delay: the sweep is still waiting when stopped
-            return ["--ros-args", "-p", "experiment:=short_sweep", "-p", "start_delay_s:=600.0"]
-        return []
+            overrides = {"experiment": "short_sweep", "start_delay_s": 600.0}
+        return NodeSpec(self.node, launcher="script", overrides=overrides, label=self.id)
 
 
 @dataclass
@@ -86,34 +69,27 @@ class Outcome:
 
 
 def run_case(case: Case, folder: Path) -> Outcome:
-    proc = spawn_blocked([*node_command(case.node), *case.args()], folder)
-    assert proc.stdout is not None
-    lines: list[str] = []
+    # started with SIGINT/SIGTERM blocked (bringup does that for package nodes)
+    proc = NodeProcess(case.spec(), env=ENV, log_path=folder / f"{case.id}.log", cwd=folder)
+    proc.start()
     ready = False
     try:
         if case.when == "spin":
-            deadline = time.monotonic() + READY_TIMEOUT_S
-            for line in proc.stdout:
-                lines.append(line)
-                if READY[case.node] in line:
-                    ready = True
-                    break
-                if time.monotonic() > deadline:
-                    break
+            try:
+                proc.wait_for_output(READY[case.node], timeout_s=READY_TIMEOUT_S)
+                ready = True
+            except WaitTimeout:
+                pass
         t0 = time.monotonic()
-        proc.send_signal(case.sig)
+        proc.signal(case.sig)
         try:
-            rest, _ = proc.communicate(timeout=STOP_BOUND_S)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            rest, _ = proc.communicate()
+            code: int | None = proc.wait_exit(timeout_s=STOP_BOUND_S)
+        except WaitTimeout:
+            code = None
         stop_s = time.monotonic() - t0
-        lines.append(rest)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
-    return Outcome(proc.returncode, stop_s, "".join(lines), ready)
+        proc.stop()
+    return Outcome(code, stop_s, proc.output(), ready)
 
 
 CASES = [
