@@ -155,3 +155,50 @@ def test_stop_signals_raise_while_starting_and_are_recorded_after() -> None:
     stop.finish()
     stop._handler(signal.SIGINT, None)  # recorded, not raised
     assert stop.requested == signal.SIGINT
+
+
+def test_a_node_with_request_stop_is_asked_to_finish_first() -> None:
+    from amscr_ros.nodes import common
+
+    class Node:
+        reason = ""
+        ticks_left: int | None = None
+
+        def request_stop(self, reason: str) -> None:
+            self.reason, self.ticks_left = reason, 3  # finishes 3 spins later by itself
+
+    class Context:
+        def __init__(self, node: Node) -> None:
+            self.node = node
+
+        def ok(self) -> bool:
+            return self.node.ticks_left is None or self.node.ticks_left > 0
+
+    class Executor:
+        def __init__(self, node: Node, stop: entry.StopSignals) -> None:
+            self.node, self.stop, self.spins = node, stop, 0
+
+        def spin_once(self, timeout_sec: float) -> None:
+            self.spins += 1
+            if self.spins == 2:  # a signal arrives while spinning
+                self.stop._handler(signal.SIGTERM, None)
+            if self.node.ticks_left is not None:
+                self.node.ticks_left -= 1
+
+    node, stop = Node(), entry.StopSignals()
+    stop.finish()
+    executor = Executor(node, stop)
+    common._spin(node, executor, Context(node), stop)
+    assert node.reason == "interrupted by SIGTERM" and node.ticks_left == 0
+    assert executor.spins == 5  # kept spinning until the node shut its context down
+    # a second signal ends the spin at once; a node without the hook stops at the first
+    node2, stop2 = Node(), entry.StopSignals()
+    stop2.finish()
+    executor2 = Executor(node2, stop2)
+    node2.request_stop = lambda reason: stop2._handler(signal.SIGINT, None)  # type: ignore[method-assign]
+    common._spin(node2, executor2, Context(node2), stop2)
+    assert stop2.count == 2 and executor2.spins == 3  # the spin after asking, then out
+    plain, stop3 = object(), entry.StopSignals()
+    stop3.finish()
+    stop3._handler(signal.SIGINT, None)
+    common._spin(plain, Executor(Node(), stop3), Context(Node()), stop3)  # returns at once
