@@ -31,10 +31,13 @@ Measured (:func:`bench_nodes`):
    for 10 s (quick 3 s) into a bag under ``<cache>/bench_bags`` (zstd, and uncompressed
    when not quick); the bag's counts against what was published; the bag is deleted.
 
-DDS stays on the loopback interface (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) in a
-private domain (``$AMSCR_BENCH_ROS_DOMAIN_ID`` or ``1 + pid % 101``), so a running rig
-neither disturbs the numbers nor sees the benchmark's traffic. Every wait is bounded;
-a part that fails gives a row saying so (met "no") and the others still run.
+The node processes are started and stopped by :mod:`amscr_ros.bringup`. DDS stays on
+the loopback interface (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) in a private domain
+(:func:`amscr_ros.bringup.domain_id` ``("bench")``: ``$AMSCR_BENCH_ROS_DOMAIN_ID``, else
+``1 + pid % 101`` moved off the shell's), so a running rig neither disturbs the numbers
+nor sees the benchmark's traffic. Every wait is bounded (an exception in a wait
+condition counts as "not yet"); a part that fails gives a row saying so (met "no") and
+the others still run.
 
 Timing depends on the machine and its load; the rows carry the load average, and
 no test asserts a time.
@@ -47,9 +50,6 @@ import math
 import os
 import re
 import shutil
-import signal
-import subprocess
-import sys
 import tempfile
 import threading
 import time
@@ -62,14 +62,20 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
+from amscr_ros.bringup import (
+    NodeProcess,
+    NodeSpec,
+    WaitTimeout,
+    domain_id,
+    ros_environment,
+    wait_until,
+)
+
 __all__ = [
     "ECHO_NODE",
-    "NodeProcess",
     "assign_latencies",
     "bag_root",
-    "bench_domain_id",
     "bench_nodes",
-    "cpu_seconds",
     "decode_direction_index",
     "latency_summary",
     "paced",
@@ -82,7 +88,6 @@ START_TIMEOUT_S = (
 )
 STOP_TIMEOUT_S = 10.0
 SETTLE_S = 0.5  # what may still arrive after a window counts for it
-DOMAIN_ENV = "AMSCR_BENCH_ROS_DOMAIN_ID"
 REFERENCE_SWEEP_DEG = (0.0, 360.0, -360.0, 0.0)
 RECORDED_TOPICS = ("/camera/image_raw", "/field/applied", "/coils/currents")
 
@@ -111,24 +116,6 @@ def latency_summary(samples_ns: Sequence[float]) -> dict[str, float]:
         "p95_ms": float(np.percentile(a, 95)),
         "max_ms": float(a.max()),
     }
-
-
-def bench_domain_id(pid: int | None = None, environ: dict[str, str] | None = None) -> int:
-    """``$AMSCR_BENCH_ROS_DOMAIN_ID``, else ``1 + pid % 101`` moved off ``$ROS_DOMAIN_ID``.
-
-    So a rig running in the shell's domain does not share the benchmark's.
-    """
-    env = os.environ if environ is None else environ
-    chosen = env.get(DOMAIN_ENV)
-    if chosen:
-        value = int(chosen)
-        if not 0 <= value <= 101:
-            raise ValueError(f"{DOMAIN_ENV}={chosen} is outside 0..101")
-        return value
-    dom = 1 + (os.getpid() if pid is None else pid) % 101
-    if env.get("ROS_DOMAIN_ID", "0").strip() == str(dom):
-        dom = 1 + dom % 101
-    return dom
 
 
 def decode_direction_index(
@@ -201,106 +188,6 @@ def _ms(x: float) -> str:
 
 
 # --------------------------------------------------------------------------- processes
-def _param_text(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        return repr(value)
-    if isinstance(value, (list, tuple)):
-        return "[" + ",".join(str(v) for v in value) + "]"
-    return str(value)
-
-
-def cpu_seconds(pid: int) -> float:
-    """User + system CPU time of a process, s (Linux /proc; NaN elsewhere or when gone)."""
-    try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-    except (OSError, IndexError, ValueError):
-        return math.nan
-
-
-class NodeProcess:
-    """A node of the package in its own process: ``main()`` with its params file."""
-
-    def __init__(
-        self,
-        name: str,
-        env: dict[str, str],
-        overrides: dict[str, Any] | None = None,
-        script: str | None = None,
-    ) -> None:
-        from amscr_ros.config_paths import config_path
-
-        self.name = name
-        if script is None:
-            self.cmd = [
-                sys.executable,
-                "-c",
-                f"import sys; from amscr_ros.nodes.{name} import main; sys.exit(main())",
-                "--ros-args",
-                "--params-file",
-                str(config_path("nodes", f"{name}.yaml")),
-            ]
-        else:
-            self.cmd = [sys.executable, "-c", script, "--ros-args"]
-        for key, value in (overrides or {}).items():
-            self.cmd += ["-p", f"{key}:={_param_text(value)}"]
-        self.env = env
-        self.proc: subprocess.Popen[str] | None = None
-        self.lines: list[str] = []
-        self._reader: threading.Thread | None = None
-        self.returncode: int | None = None
-
-    def start(self) -> NodeProcess:
-        self.proc = subprocess.Popen(
-            self.cmd,
-            env=self.env,
-            stdin=subprocess.DEVNULL,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-        )
-        stream = self.proc.stdout
-        self._reader = threading.Thread(target=lambda: self.lines.extend(stream), daemon=True)  # type: ignore[arg-type]
-        self._reader.start()
-        return self
-
-    def alive(self) -> bool:
-        return self.proc is not None and self.proc.poll() is None
-
-    def cpu(self) -> float:
-        return cpu_seconds(self.proc.pid) if self.alive() else math.nan  # type: ignore[union-attr]
-
-    def output(self) -> str:
-        return "".join(self.lines)
-
-    def stop(self) -> int | None:
-        """SIGINT and wait (SIGTERM, then SIGKILL, if it does not end); the exit status."""
-        proc = self.proc
-        if proc is None:
-            return None
-        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
-            if proc.poll() is not None:
-                break
-            proc.send_signal(sig)
-            try:
-                proc.wait(timeout=STOP_TIMEOUT_S if sig == signal.SIGINT else 3.0)
-            except subprocess.TimeoutExpired:
-                continue
-        if self._reader is not None:
-            self._reader.join(timeout=2.0)
-        self.returncode = proc.returncode
-        return self.returncode
-
-    def failure(self, what: str) -> RuntimeError:
-        tail = " | ".join(line.strip() for line in self.lines[-3:])
-        status = (
-            "running" if self.alive() else f"exited {self.proc.returncode if self.proc else '?'}"
-        )
-        return RuntimeError(f"{self.name}: {what} ({status}; {tail or 'no output'})")
-
-
 @contextlib.contextmanager
 def _node_process(
     name: str,
@@ -308,11 +195,23 @@ def _node_process(
     overrides: dict[str, Any] | None = None,
     script: str | None = None,
 ) -> Iterator[NodeProcess]:
-    proc = NodeProcess(name, env, overrides, script).start()
+    """A node of the package with its params file (or a stand-in ``script``), stopped after.
+
+    Started and stopped by :mod:`amscr_ros.bringup` (SIGINT, grace, SIGTERM, SIGKILL).
+    """
+    from amscr_ros.config_paths import config_path
+
+    if script is None:
+        spec = NodeSpec(
+            name, params_file=config_path("nodes", f"{name}.yaml"), overrides=overrides or {}
+        )
+    else:
+        spec = NodeSpec(name, code=script, overrides=overrides or {})
+    proc = NodeProcess(spec, env=env).start()
     try:
         yield proc
     finally:
-        proc.stop()
+        proc.stop(grace_s=STOP_TIMEOUT_S)
 
 
 # --------------------------------------------------------------------------- measuring side
@@ -352,11 +251,15 @@ class _Bench:
 
 
 def _wait(condition: Callable[[], Any], timeout: float, poll: float = 0.005) -> bool:
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(poll)
+    """Poll ``condition`` until truthy (True) or ``timeout`` s (False).
+
+    An exception in the condition counts as "not yet" (a topic not discovered yet, a
+    file not written yet), as :func:`amscr_ros.bringup.wait_until` has it.
+    """
+    try:
+        wait_until(condition, timeout_s=timeout, what="condition", poll_s=poll)
+    except WaitTimeout:
+        return False
     return True
 
 
@@ -367,16 +270,16 @@ def _wait_connected(
     extra: Callable[[], bool] | None = None,
 ) -> None:
     def ready() -> bool:
-        if not proc.alive():
-            raise proc.failure("exited during start")
         return (
             all(p.get_subscription_count() >= 1 for p in pubs)
             and all(s.get_publisher_count() >= 1 for s in subs)
             and (extra is None or extra())
         )
 
-    if not _wait(ready, START_TIMEOUT_S, poll=0.01):
-        raise proc.failure(f"not connected after {START_TIMEOUT_S:g} s")
+    try:
+        proc.wait_for(ready, timeout_s=START_TIMEOUT_S, what="connected", poll_s=0.01)
+    except WaitTimeout as err:
+        raise proc.failure(f"not connected after {START_TIMEOUT_S:g} s") from err
 
 
 class _Stamps:
@@ -941,27 +844,26 @@ def _bench_recorder(b: _Bench, quick: bool, compression: str) -> list[Row]:
 # --------------------------------------------------------------------------- entry point
 @contextlib.contextmanager
 def _ros_environment(domain_id: int) -> Iterator[dict[str, str]]:
-    """Loopback discovery in the benchmark's domain, for this process and the nodes it starts."""
+    """Loopback discovery in the benchmark's domain: this process's and its nodes' environment.
+
+    The node processes get :func:`amscr_ros.bringup.ros_environment`; this process (its
+    rclpy context is made with the domain id) gets loopback discovery for the time.
+    """
     from amscr_ros.config_paths import repo_root
 
-    saved = {
-        k: os.environ.get(k)
-        for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")
-    }
-    os.environ["ROS_DOMAIN_ID"] = str(domain_id)
+    saved = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     root = repo_root()
+    log_dir = None
     if "ROS_LOG_DIR" not in os.environ and root is not None:
-        os.environ["ROS_LOG_DIR"] = str(root / "log" / "ros")
-    env = dict(os.environ, PYTHONUNBUFFERED="1", RCUTILS_COLORIZED_OUTPUT="0")
+        log_dir = root / "log" / "ros"
     try:
-        yield env
+        yield ros_environment(domain=domain_id, log_dir=log_dir)
     finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+        if saved is None:
+            os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
+        else:
+            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = saved
 
 
 def bench_nodes(*, quick: bool = False) -> list[dict[str, str]]:
@@ -970,7 +872,7 @@ def bench_nodes(*, quick: bool = False) -> list[dict[str, str]]:
     About 60 s (quick: about 25 s), most of it the bounded measuring windows; each node
     is started and stopped (SIGINT) around its part.
     """
-    domain = bench_domain_id()
+    domain = domain_id("bench")
     load0 = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
     t0 = time.monotonic()
     rows: list[Row] = []

@@ -6,14 +6,23 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from amscr_ros.cli.common import AddCommand, Handler
+from amscr_ros.cli.common import AddCommand, CliError, Handler
+from amscr_ros.validation import validate_scalar
 
 
 def cmd_bench(args: argparse.Namespace) -> dict[str, Any]:
     from amscr_ros.bench import BenchOptions, run_benchmarks
 
+    extra: dict[str, Any] = {}
+    if args.soak_s is not None:
+        extra["soak_s"] = validate_scalar(
+            "--soak-s", args.soak_s, low=5.0, high=86_400.0, unit="s", error=CliError
+        )
     options = BenchOptions(
-        quick=args.quick, baseline_points=args.baseline_points, docs_dir=Path(args.docs)
+        quick=args.quick,
+        baseline_points=args.baseline_points,
+        docs_dir=Path(args.docs),
+        extra=extra,
     )
     return run_benchmarks(sections=args.only, options=options, echo=not args.json)
 
@@ -36,6 +45,12 @@ def register(add: AddCommand) -> dict[str, Handler]:
         type=int,
         default=400,
         help="map points solved by the general optimizer",
+    )
+    p.add_argument(
+        "--soak-s",
+        type=float,
+        metavar="S",
+        help="length of the soak section (--only soak), s (default 600)",
     )
     p.add_argument(
         "--only",

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import os
 import threading
 
 import numpy as np
@@ -66,14 +65,23 @@ def test_decode_direction_index_inverts_the_drivers_currents() -> None:
     )  # no request yet
 
 
-def test_bench_domain_id_env_pid_and_not_the_shells_domain() -> None:
-    assert bench.bench_domain_id(pid=0, environ={}) == 1
-    assert bench.bench_domain_id(pid=205, environ={}) == 1 + 205 % 101
-    assert bench.bench_domain_id(pid=0, environ={"ROS_DOMAIN_ID": "1"}) == 2
-    assert bench.bench_domain_id(pid=100, environ={"ROS_DOMAIN_ID": "101"}) == 1
-    assert bench.bench_domain_id(pid=0, environ={bench.DOMAIN_ENV: "42"}) == 42
-    with pytest.raises(ValueError, match=bench.DOMAIN_ENV):
-        bench.bench_domain_id(environ={bench.DOMAIN_ENV: "300"})
+def test_the_harness_starts_nodes_through_bringup() -> None:
+    import amscr_ros.bringup as bringup
+
+    assert bench.NodeProcess is bringup.NodeProcess and bench.domain_id is bringup.domain_id
+
+
+def test_wait_treats_an_exception_in_its_condition_as_not_yet() -> None:
+    calls = iter([FileNotFoundError("not written yet"), ValueError("half a file"), 0, 7])
+
+    def condition() -> int:
+        item = next(calls)
+        if isinstance(item, Exception):
+            raise item
+        return item
+
+    assert bench._wait(condition, timeout=30.0, poll=0.0)
+    assert not bench._wait(lambda: 1 / 0, timeout=0.05, poll=0.01)
 
 
 def test_row_met_values() -> None:
@@ -95,15 +103,6 @@ def test_paced_calls_in_order_and_stops() -> None:
     stop = threading.Event()
     stop.set()
     assert bench.paced(1000.0, 5, seen.append, stop) == []
-
-
-def test_param_text_and_cpu_seconds() -> None:
-    assert bench._param_text(1000.0) == "1000.0"  # a double, not an integer parameter
-    assert bench._param_text(True) == "true"
-    assert bench._param_text(["/a", "/b"]) == "[/a,/b]"
-    own = bench.cpu_seconds(os.getpid())
-    assert math.isnan(own) or own > 0.0
-    assert math.isnan(bench.cpu_seconds(2**31 - 1))
 
 
 @pytest.mark.slow
