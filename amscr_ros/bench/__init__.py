@@ -7,8 +7,9 @@ page under ``docs/`` (:func:`~amscr_ros.bench.common.write_block`), so that ``am
 
 Sections: ``targets``, ``baseline``, ``accuracy`` (the engine, :mod:`.engine`), ``rig``
 (the nodes' ROS-free hot paths, :mod:`.rig`), ``nodes`` (the nodes as processes on
-loopback DDS, :mod:`.nodes`; needs rclpy), ``soak`` (the coil driver at 1 kHz for
-minutes, :mod:`.soak`; only with ``--only soak``).
+loopback DDS, :mod:`.nodes`; needs rclpy), ``signals`` (how fast each node stops on
+SIGINT/SIGTERM at any moment, :mod:`.signals`) and ``soak`` (the coil driver at 1 kHz for
+minutes, :mod:`.soak`), both only when named with ``--only``.
 """
 
 from __future__ import annotations
@@ -35,6 +36,14 @@ SECTIONS: tuple[Section, ...] = (
     Section("accuracy", "benchmarks.md", "amscr_ros.bench.engine", "section_accuracy"),
     Section("rig", "benchmarks.md", "amscr_ros.bench.rig", "section_rig"),
     Section("nodes", "benchmarks.md", "amscr_ros.bench.nodes", "section_nodes", needs="rclpy"),
+    Section(
+        "signals",
+        "benchmarks.md",
+        "amscr_ros.bench.signals",
+        "section_signals",
+        default=False,
+        needs="rclpy",
+    ),
     Section(
         "soak", "soak.md", "amscr_ros.bench.soak", "section_soak", default=False, needs="rclpy"
     ),

@@ -144,16 +144,21 @@ def _rss_mb(pid: int) -> float:
 
 
 def _minutes(
-    send_ns: list[int], latencies: list[int | None], t0_ns: int, window_s: float
+    send_ns: list[int],
+    latencies: list[int | None],
+    t0_ns: int,
+    window_s: float,
+    rate_hz: float = RATE_HZ,
 ) -> list[dict[str, float]]:
+    """Latency percentiles per window of ``window_s`` (windows with half their requests)."""
     rows = []
     n_windows = max(1, math.ceil((send_ns[-1] - t0_ns) * 1e-9 / window_s)) if send_ns else 0
     for w in range(n_windows):
         lo, hi = t0_ns + int(w * window_s * 1e9), t0_ns + int((w + 1) * window_s * 1e9)
         values = [lat for t, lat in zip(send_ns, latencies, strict=True) if lo <= t < hi]
         got = [v for v in values if v is not None]
-        if not values:
-            continue
+        if len(values) < 0.5 * rate_hz * window_s:
+            continue  # the last requests of the run: too few for a window of their own
         a = np.asarray(got, dtype=np.float64) * 1e-6
         rows.append(
             {
@@ -253,7 +258,7 @@ def soak(duration_s: float = SOAK_S, *, rate_hz: float = RATE_HZ) -> SoakResult:
         currents=currents,
         unreflected=sum(x is None for x in latencies),
         rss_mb=rss,
-        minutes=_minutes(send_ns, latencies, send_ns[0], window_s),
+        minutes=_minutes(send_ns, latencies, send_ns[0], window_s, rate_hz),
         load=(load0, os.getloadavg()[0]),
         driver_cpu=(cpu1 - cpu0) / (elapsed + SETTLE_S) if elapsed > 0 else math.nan,
         window_s=window_s,

@@ -71,3 +71,12 @@ def test_a_short_soak_gives_a_complete_block(tmp_path) -> None:
     assert out.data["requests_sent"] == pytest.approx(10_000, rel=0.01)
     assert out.data["rss_mb"], "the driver's RSS was sampled"
     assert out.data["currents_received"] > 0
+
+
+def test_windows_leave_out_a_short_tail() -> None:
+    rate = 100.0
+    send = [int(k * 1e7) for k in range(240)]  # 2.4 s at 100 Hz: two full 1 s windows
+    lat = [int(1e6)] * 200 + [None] * 40  # 1 ms, then the tail never reflected
+    rows = soak._minutes(send, lat, 0, 1.0, rate)
+    assert [r["t0_s"] for r in rows] == [0.0, 1.0]
+    assert rows[0]["median_ms"] == pytest.approx(1.0) and rows[1]["unreflected"] == 0

@@ -161,3 +161,17 @@ def test_the_parameter_tables_in_the_docs_are_current() -> None:
     have = tool.current_blocks(tool.PAGE.read_text(encoding="utf-8"))
     stale = [node for node in tool.NODES if have.get(node) != tool.render(node)]
     assert not stale, f"docs/parameters.md: stale tables {stale}; run .venv/bin/python {path}"
+
+
+def test_the_public_surface_of_nodes_is_light_and_complete() -> None:
+    import subprocess
+    import sys
+
+    import amscr_ros.nodes as nodes
+
+    assert sorted(nodes.__all__) == sorted(nodes._EXPORTS)
+    for name in nodes.__all__:
+        assert getattr(nodes, name) is not None
+    code = "import sys, amscr_ros.nodes, amscr_ros.nodes.entry; print('rclpy' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.stdout.strip() == "False", out.stderr  # the entry point loads no rclpy
