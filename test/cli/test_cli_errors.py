@@ -27,28 +27,23 @@ def _subcommands() -> dict[str, argparse.ArgumentParser]:
 def _cases() -> list[tuple[str, list[str], str]]:
     cases: list[tuple[str, list[str], str]] = []
     for name, p in _subcommands().items():
-        # a valid value for each required option (its first choice, or "1") and a word for
-        # each positional argument, so that only the option under test is wrong
+        positionals = [
+            "some_file"
+            for a in p._actions
+            if not a.option_strings and a.nargs not in ("?", "*") and a.dest != "help"
+        ]
         required = {
-            a.option_strings[-1]: str(next(iter(a.choices))) if a.choices else "1"
+            a.option_strings[-1]: str(sorted(a.choices)[0]) if a.choices else "1"
             for a in p._actions
             if a.required and a.option_strings
         }
-        positional = [
-            "some_" + a.dest
-            for a in p._actions
-            if not a.option_strings and a.nargs not in ("?", "*", argparse.SUPPRESS)
-        ]
 
         def base(
-            skip: str = "",
-            name: str = name,
-            required: dict[str, str] = required,
-            positional: list[str] = positional,
+            skip: str = "", name: str = name, pos: list[str] = positionals, req: dict = required
         ) -> list[str]:
             """The subcommand with what it requires (valid values), but the option tested."""
-            out = [name, *positional]
-            for opt, value in required.items():
+            out = [name, *pos]
+            for opt, value in req.items():
                 if opt != skip:
                     out += [opt, value]
             return out
