@@ -67,12 +67,12 @@ if TYPE_CHECKING:
         serialize,
         stamp_ns,
     )
-    from amscr_ros.bags.writer import BagWriter
+    from amscr_ros.bags.writer import BagWriter, absolute_topic
 
 _MODULES: dict[str, tuple[str, ...]] = {
     "reader": ("Bag", "BagMessage", "BagRecord", "BagTopic", "DamageReport", "open_bag"),
     "salvage": ("SalvageResult", "salvage_bag"),
-    "writer": ("BagWriter",),
+    "writer": ("BagWriter", "absolute_topic"),
     "replay": (
         "Comparison",
         "ErrorStats",
@@ -134,6 +134,7 @@ __all__ = [
     "SalvageResult",
     "Snap",
     "TopicSpec",
+    "absolute_topic",
     "compare",
     "compare_with_robot",
     "deserialize",

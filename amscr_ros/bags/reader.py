@@ -56,6 +56,51 @@ class BagMessage(NamedTuple):
     msg: Any
 
 
+def resolve_topic(name: str, names: Iterable[str]) -> str | None:
+    """The one of ``names`` (a bag's topics) that ``name`` means, or None.
+
+    A name among them is itself. A relative name (``field/request``, as in
+    :mod:`amscr_ros.bags.topics`) is ``/field/request`` or, in a bag of a namespaced rig,
+    the one name ending in ``/field/request`` (``/rig2/field/request``); None when there
+    are several.
+    """
+    known = names if isinstance(names, (set, frozenset, dict)) else set(names)
+    if name in known:
+        return name
+    if not name or name.startswith("/"):
+        return None
+    if "/" + name in known:
+        return "/" + name
+    found = [n for n in known if n.endswith("/" + name)]
+    return found[0] if len(found) == 1 else None
+
+
+class TopicTable(Mapping[str, "BagTopic"]):
+    """A bag's topics by their names in the bag; relative names are found as :func:`resolve_topic`.
+
+    Read-only. Iteration, ``len`` and equality use the bag's names (``/field/request``);
+    lookups also take the relative names of :mod:`amscr_ros.bags.topics`.
+    """
+
+    def __init__(self, data: Mapping[str, BagTopic]) -> None:
+        self._data = dict(data)
+
+    def __getitem__(self, name: str) -> BagTopic:
+        found = resolve_topic(name, self._data)
+        if found is None:
+            raise KeyError(name)
+        return self._data[found]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._data)
+
+    def __len__(self) -> int:
+        return len(self._data)
+
+    def __repr__(self) -> str:
+        return f"TopicTable({self._data!r})"
+
+
 class BagRecord(NamedTuple):
     """One message as stored: topic, type, log and publish times (ns), sequence, CDR bytes."""
 
@@ -203,10 +248,20 @@ class Bag:
             return get_typestore()
         return self._typestore
 
+    def resolve(self, topic: str) -> str | None:
+        """The bag's name of ``topic``, or None when the bag does not have it.
+
+        A name the bag has is itself. A relative name (``field/request``, as in
+        :mod:`amscr_ros.bags.topics`) is the bag's ``/field/request`` or, in a bag of a
+        namespaced rig, its one topic ending in ``/field/request`` (``/rig2/field/request``);
+        None when there are several.
+        """
+        return resolve_topic(topic, self.topics)
+
     def count(self, topic: str) -> int:
-        """Messages on ``topic`` (0 when the bag does not have it)."""
-        info = self.topics.get(topic)
-        return info.count if info else 0
+        """Messages on ``topic`` (0 when the bag does not have it; names as :meth:`resolve`)."""
+        name = self.resolve(topic)
+        return self.topics[name].count if name is not None else 0
 
     def records(self, topics: Iterable[str] | str | None = None) -> Iterator[BagRecord]:
         """Iterate the messages as stored (:class:`BagRecord`), in log-time order.
@@ -214,7 +269,8 @@ class Bag:
         Parameters
         ----------
         topics : str or iterable of str, optional
-            Only these topics (names the bag does not have are ignored). Default all.
+            Only these topics (names the bag does not have are ignored; relative names
+            as :meth:`resolve`, and records carry the name asked for). Default all.
 
         Raises
         ------
@@ -224,17 +280,27 @@ class Bag:
         """
         if isinstance(topics, str):
             topics = [topics]
-        wanted = set(self.topics) if topics is None else set(topics) & set(self.topics)
+        # the bag's name -> the name asked for (relative names resolved as in resolve())
+        asked = {name: name for name in self.topics}
+        if topics is not None:
+            asked = {}
+            for topic in topics:
+                name = self.resolve(topic)
+                if name is not None:
+                    asked[name] = topic
+        wanted = set(asked)
         if not wanted:
             return
         if self._rosbags_target is not None:
-            yield from _rosbags_records(self.path, self._rosbags_target, wanted)
-            return
-        sources = [self._layout_records(layout, wanted) for layout in self._layouts]
-        if len(sources) == 1:
-            yield from sources[0]
+            found: Iterable[BagRecord] = _rosbags_records(self.path, self._rosbags_target, wanted)
         else:
-            yield from heapq.merge(*sources, key=lambda r: r.t_ns)
+            sources = [self._layout_records(layout, wanted) for layout in self._layouts]
+            found = (
+                sources[0] if len(sources) == 1 else heapq.merge(*sources, key=lambda r: r.t_ns)
+            )
+        for record in found:
+            name = asked[record.topic]
+            yield record if name == record.topic else record._replace(topic=name)
 
     def _layout_records(self, layout: MR.Layout, wanted: set[str]) -> Iterator[BagRecord]:
         channels = {
@@ -518,7 +584,7 @@ def _bag(
     return Bag(
         bag_path,
         files[0],
-        MappingProxyType(dict(sorted(topics.items()))),
+        TopicTable(dict(sorted(topics.items()))),
         sum(t.count for t in topics.values()),
         min(starts) if starts else None,
         max(ends) if ends else None,
@@ -623,7 +689,7 @@ def _open_rosbags(bag_path: Path, target: Path, notes: list[str]) -> Bag:
     return Bag(
         bag_path,
         storage,
-        MappingProxyType(dict(sorted(topics.items()))),
+        TopicTable(dict(sorted(topics.items()))),
         count,
         start,
         end,

@@ -8,23 +8,30 @@ in rosbags or mcap by importing it), and the recorder and the offline tools use
 =====================  =========================  ===========  ===============================
 constant               topic                      QoS kind     message type
 =====================  =========================  ===========  ===============================
-FIELD_REQUEST          ``/field/request``         reliable     amscr_msgs/FieldRequest
-FIELD_APPLIED          ``/field/applied``         reliable     amscr_msgs/FieldState
-COIL_CURRENTS          ``/coils/currents``        reliable     amscr_msgs/CoilCurrents
-TRUE_POSTURE           ``/rig/true_posture``      reliable     amscr_msgs/Posture
-CAMERA_IMAGE           ``/camera/image_raw``      sensor_data  sensor_msgs/Image
-CAMERA_INFO            ``/camera/camera_info``    sensor_data  sensor_msgs/CameraInfo
-TRACKER_TIP            ``/tracker/tip``           reliable     amscr_msgs/TipMeasurement
-PREDICTED_POSTURE      ``/predictor/posture``     reliable     amscr_msgs/Posture
-PREDICTOR_MARKER       ``/predictor/marker``      reliable     visualization_msgs/Marker
-EXPERIMENT_EVENTS      ``/experiment/events``     reliable     amscr_msgs/ExperimentEvent
-DIAGNOSTICS            ``/diagnostics``           reliable     diagnostic_msgs/DiagnosticArray
+FIELD_REQUEST          ``field/request``          reliable     amscr_msgs/FieldRequest
+FIELD_APPLIED          ``field/applied``          reliable     amscr_msgs/FieldState
+COIL_CURRENTS          ``coils/currents``         reliable     amscr_msgs/CoilCurrents
+TRUE_POSTURE           ``rig/true_posture``       reliable     amscr_msgs/Posture
+CAMERA_IMAGE           ``camera/image_raw``       sensor_data  sensor_msgs/Image
+CAMERA_INFO            ``camera/camera_info``     sensor_data  sensor_msgs/CameraInfo
+TRACKER_TIP            ``tracker/tip``            reliable     amscr_msgs/TipMeasurement
+PREDICTED_POSTURE      ``predictor/posture``      reliable     amscr_msgs/Posture
+PREDICTOR_MARKER       ``predictor/marker``       reliable     visualization_msgs/Marker
+EXPERIMENT_EVENTS      ``experiment/events``      reliable     amscr_msgs/ExperimentEvent
+DIAGNOSTICS            ``diagnostics``            reliable     diagnostic_msgs/DiagnosticArray
 =====================  =========================  ===========  ===============================
 
-QoS kinds (rig.md: images use the sensor-data QoS, commands and states are reliable):
+Every name is relative: it resolves in the namespace of the node that uses it, so
+``--ros-args -r __ns:=/rig2`` (or the launch file's ``namespace:=/rig2``) moves the whole
+rig, ``/rig2/field/request`` and so on; in the root namespace it is ``/field/request``.
 
-- ``"reliable"``: keep last 10, reliable, volatile (the rclpy default profile);
-- ``"sensor_data"``: keep last 5, best effort, volatile (``rclpy.qos.qos_profile_sensor_data``).
+QoS kinds (rig.md, REP 2003):
+
+- ``"reliable"``: commands and states; published and subscribed keep last 10, reliable,
+  volatile (the rclpy default profile);
+- ``"sensor_data"``: sensor streams; published reliable, keep last 5, and subscribed with
+  the sensor-data profile (best effort, keep last 5: ``rclpy.qos.qos_profile_sensor_data``),
+  so a reliable subscriber gets every frame and a consumer never slows the camera.
 
 Message types are written in the rosbag2 form ``package/msg/Name``.
 """
@@ -42,17 +49,17 @@ QOS_RELIABLE: QosKind = "reliable"
 QOS_SENSOR_DATA: QosKind = "sensor_data"
 QOS_KINDS: tuple[QosKind, ...] = (QOS_RELIABLE, QOS_SENSOR_DATA)
 
-FIELD_REQUEST = "/field/request"
-FIELD_APPLIED = "/field/applied"
-COIL_CURRENTS = "/coils/currents"
-TRUE_POSTURE = "/rig/true_posture"
-CAMERA_IMAGE = "/camera/image_raw"
-CAMERA_INFO = "/camera/camera_info"
-TRACKER_TIP = "/tracker/tip"
-PREDICTED_POSTURE = "/predictor/posture"
-PREDICTOR_MARKER = "/predictor/marker"
-EXPERIMENT_EVENTS = "/experiment/events"
-DIAGNOSTICS = "/diagnostics"
+FIELD_REQUEST = "field/request"
+FIELD_APPLIED = "field/applied"
+COIL_CURRENTS = "coils/currents"
+TRUE_POSTURE = "rig/true_posture"
+CAMERA_IMAGE = "camera/image_raw"
+CAMERA_INFO = "camera/camera_info"
+TRACKER_TIP = "tracker/tip"
+PREDICTED_POSTURE = "predictor/posture"
+PREDICTOR_MARKER = "predictor/marker"
+EXPERIMENT_EVENTS = "experiment/events"
+DIAGNOSTICS = "diagnostics"
 
 
 @dataclass(frozen=True)
@@ -62,7 +69,7 @@ class TopicSpec:
     Attributes
     ----------
     name : str
-        Topic name, absolute (``/field/request``).
+        Topic name, relative (``field/request``; see the module docstring).
     msgtype : str
         Message type, rosbag2 form (``amscr_msgs/msg/FieldRequest``).
     qos : {"reliable", "sensor_data"}

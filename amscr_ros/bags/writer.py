@@ -87,9 +87,10 @@ def _library() -> str:
 def qos_profiles(kind: str) -> QosProfiles:
     """The offered QoS profiles of a QoS kind, as rosbag2 (metadata version 9) writes them.
 
-    ``"reliable"``: keep last 10, reliable, volatile; ``"sensor_data"``: keep last 5, best
-    effort, volatile. Deadline, lifespan and liveliness lease are infinite, liveliness
-    automatic, as rclpy's defaults.
+    ``"reliable"``: keep last 10, reliable, volatile; ``"sensor_data"``: keep last 5,
+    reliable, volatile (what the graph's sensor streams offer: REP 2003, published reliable
+    and subscribed with the sensor-data profile). Deadline, lifespan and liveliness lease
+    are infinite, liveliness automatic, as rclpy's defaults.
 
     Raises
     ------
@@ -98,9 +99,7 @@ def qos_profiles(kind: str) -> QosProfiles:
     """
     if kind not in QOS_KINDS:
         raise BagInputError(f"qos must be one of {list(QOS_KINDS)}, got {kind!r}")
-    depth, reliability = {QOS_RELIABLE: (10, "reliable"), QOS_SENSOR_DATA: (5, "best_effort")}[
-        kind
-    ]
+    depth, reliability = {QOS_RELIABLE: (10, "reliable"), QOS_SENSOR_DATA: (5, "reliable")}[kind]
     return [
         {
             "history": "keep_last",
@@ -123,6 +122,11 @@ def _dump(data: Any) -> str:
 def _open_exclusive(path: Path) -> BinaryIO:
     """A new file, unbuffered (a failed write surfaces at the call that made it)."""
     return open(path, "xb", buffering=0)  # noqa: SIM115 - the writer owns and closes it
+
+
+def absolute_topic(name: str) -> str:
+    """``name`` resolved in the root namespace: ``field/request`` -> ``/field/request``."""
+    return name if name.startswith("/") else "/" + name
 
 
 class BagWriter:
@@ -299,7 +303,9 @@ class BagWriter:
         Parameters
         ----------
         name : str
-            Topic name, absolute (``/field/request``).
+            Topic name: absolute (``/rig2/field/request``) or relative to the root
+            namespace, as the names of :mod:`amscr_ros.bags.topics` (``field/request`` is
+            written as ``/field/request``).
         msgtype : str
             Message type, ``pkg/msg/Name``; must be known to the typestore (its definition
             is embedded in the bag).
@@ -315,10 +321,11 @@ class BagWriter:
         BagInputError
             Bad topic name or QoS kind.
         """
-        if not isinstance(name, str) or not name.startswith("/") or len(name) < 2:
+        if not isinstance(name, str) or name.strip("/") == "" or name.endswith("/"):
             raise BagInputError(
-                f"topic name must be an absolute name like '/field/request', got {name!r}"
+                f"topic name must be a name like '/field/request' or 'field/request', got {name!r}"
             )
+        name = absolute_topic(name)
         profiles = qos_profiles(qos) if isinstance(qos, str) else [dict(p) for p in qos]
         with self._lock:
             self._check_open()
@@ -420,7 +427,7 @@ class BagWriter:
 
     def _entry(self, topic: str) -> tuple[int, str, QosProfiles, str]:
         try:
-            return self._topics[topic]
+            return self._topics[absolute_topic(topic)]
         except KeyError:
             known = ", ".join(self._topics) or "none"
             raise BagWriteError(
@@ -439,7 +446,7 @@ class BagWriter:
                 self._mcap.add_message(channel, stamp, sent, data)
             except OSError as err:
                 raise self._failed(err, f"cannot write to {topic}") from err
-            self._counts[topic] += 1
+            self._counts[absolute_topic(topic)] += 1
 
     def flush(self) -> None:
         """Write the pending chunk and fsync the file (bounds what a crash loses).

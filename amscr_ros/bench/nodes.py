@@ -84,7 +84,7 @@ STOP_TIMEOUT_S = 10.0
 SETTLE_S = 0.5  # what may still arrive after a window counts for it
 DOMAIN_ENV = "AMSCR_BENCH_ROS_DOMAIN_ID"
 REFERENCE_SWEEP_DEG = (0.0, 360.0, -360.0, 0.0)
-RECORDED_TOPICS = ("/camera/image_raw", "/field/applied", "/coils/currents")
+RECORDED_TOPICS = ("camera/image_raw", "field/applied", "coils/currents")  # bags.topics names
 
 Row = dict[str, str]
 

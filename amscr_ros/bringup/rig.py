@@ -286,7 +286,8 @@ def _supervise(
         ):
             # the bring-up's own view; the sweep aborts on its own view of the same topic
             raise BringupError(
-                f"coil driver silent: no {topics.COIL_CURRENTS} for {silent:.2f} s "
+                f"coil driver silent: no {plan.namespace}/{topics.COIL_CURRENTS} "
+                f"for {silent:.2f} s "
                 f"(limit {plan.driver_timeout_s:g} s); see {plan.log_dir / 'coil_driver.log'}"
             )
         now = time.monotonic()

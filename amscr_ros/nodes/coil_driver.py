@@ -6,15 +6,15 @@ vector limit, ramp, watchdog, faults) and a hardware backend from
 
 Topics
 ------
-- subscribes ``/field/request`` (amscr_msgs/FieldRequest, reliable). A request with a
+- subscribes ``field/request`` (amscr_msgs/FieldRequest, reliable). A request with a
   non-finite, negative or above ``max_field_a_per_m`` (rig.yaml) magnitude, or a
   non-finite direction, is rejected with a warning and never reaches the coils. A request
   that needs more than ``current_limit_a`` on some coil is scaled down as a whole vector
   (direction kept) and flagged ``saturated`` with its ``saturation_scale``.
-- publishes ``/coils/currents`` (amscr_msgs/CoilCurrents) and ``/field/applied``
+- publishes ``coils/currents`` (amscr_msgs/CoilCurrents) and ``field/applied``
   (amscr_msgs/FieldState: the field of the *measured* currents through the model K, its
   direction unwrapped near the last accepted request) at every step, ``rate_hz``.
-- publishes ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) at 1 Hz: state,
+- publishes ``diagnostics`` (diagnostic_msgs/DiagnosticArray) at 1 Hz: state,
   saturation, watchdog, temperature, power, fault, rejected requests. Level OK; WARN when
   the last request was saturated or the watchdog tripped; ERROR on a fault or a latched
   emergency stop.
@@ -197,19 +197,19 @@ class CoilDriverNode(Node):
         self.add_post_set_parameters_callback(self._on_parameters_set)
 
         self._pub_currents = self.create_publisher(
-            CoilCurrents, topics.COIL_CURRENTS, common.qos_for(topics.COIL_CURRENTS)
+            CoilCurrents, topics.COIL_CURRENTS, common.publisher_qos(topics.COIL_CURRENTS)
         )
         self._pub_field = self.create_publisher(
-            FieldState, topics.FIELD_APPLIED, common.qos_for(topics.FIELD_APPLIED)
+            FieldState, topics.FIELD_APPLIED, common.publisher_qos(topics.FIELD_APPLIED)
         )
         self._pub_diag = self.create_publisher(
-            DiagnosticArray, topics.DIAGNOSTICS, common.qos_for(topics.DIAGNOSTICS)
+            DiagnosticArray, topics.DIAGNOSTICS, common.publisher_qos(topics.DIAGNOSTICS)
         )
         self.create_subscription(
             FieldRequest,
             topics.FIELD_REQUEST,
             self._on_request,
-            common.qos_for(topics.FIELD_REQUEST),
+            common.subscription_qos(topics.FIELD_REQUEST),
         )
         self._driver_services = [
             self.create_service(Trigger, f"~/{name}", self._trigger(action))

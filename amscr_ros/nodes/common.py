@@ -42,7 +42,11 @@ for every frame is served; keep-last 5 never blocks the publisher)."""
 
 
 def _is_sensor_stream(topic: str) -> bool:
-    spec = TOPICS.get(topic)
+    """Whether ``topic`` (relative, or resolved: ``/rig2/camera/image_raw``) is a sensor stream."""
+    name = topic.lstrip("/")
+    spec = TOPICS.get(name) or next(
+        (s for key, s in TOPICS.items() if name.endswith("/" + key)), None
+    )
     return spec is not None and spec.qos == QOS_SENSOR_DATA
 
 

@@ -8,17 +8,17 @@ and live continuation around the folds and at other magnitudes.
 
 Topics
 ------
-- subscribes ``field_topic``: ``/field/applied`` (amscr_msgs/FieldState, the field the
-  coils produce; default) or ``/field/request`` (amscr_msgs/FieldRequest), reliable. A
+- subscribes ``field_topic``: ``field/applied`` (amscr_msgs/FieldState, the field the
+  coils produce; default) or ``field/request`` (amscr_msgs/FieldRequest), reliable. A
   message with a non-finite or negative magnitude or direction is dropped with a
   (throttled) warning and leaves the state unchanged.
-- publishes ``/predictor/posture`` (amscr_msgs/Posture): segment angles, tip angle, the
+- publishes ``predictor/posture`` (amscr_msgs/Posture): segment angles, tip angle, the
   centreline in m, branch index, stable (always true: the predictor follows stable
   branches), stability margin (smallest Hessian eigenvalue; only computed when
   ``publish_margin`` is true, NaN otherwise), the field it belongs to, and ``snapped``
   when the robot snapped on the way from the previous field. The header is the field
   message's (its stamp, frame ``rig``), so a posture is aligned with its field exactly.
-- publishes ``/predictor/marker`` (visualization_msgs/Marker): the centreline as a
+- publishes ``predictor/marker`` (visualization_msgs/Marker): the centreline as a
   LINE_STRIP in frame ``rig``, m, 1 mm wide; green, orange on a posture that snapped.
 
 Each snap is logged at INFO (field direction, tip angle before and after). Nothing else
@@ -30,7 +30,7 @@ Declared from :data:`SPECS` (see docs/parameters.md).
 robot (read-only, "conventional"): a name in config/robots or a YAML path.
 table_magnitude_a_per_m (read-only, default the robot's working field): the magnitude of
 the branch table; fields at exactly this magnitude are table lookups, others continuation.
-field_topic (read-only, ``/field/applied``; ``/field/request`` also allowed).
+field_topic (read-only, ``field/applied``; ``field/request`` also allowed).
 publish_margin (false; may change at run time): compute the stability margin (one
 eigen-solve per message).
 """
@@ -161,10 +161,10 @@ class PredictorNode(Node):
         self._marker: Marker | None = None
 
         self._pub_posture = self.create_publisher(
-            Posture, topics.PREDICTED_POSTURE, common.qos_for(topics.PREDICTED_POSTURE)
+            Posture, topics.PREDICTED_POSTURE, common.publisher_qos(topics.PREDICTED_POSTURE)
         )
         self._pub_marker = self.create_publisher(
-            Marker, topics.PREDICTOR_MARKER, common.qos_for(topics.PREDICTOR_MARKER)
+            Marker, topics.PREDICTOR_MARKER, common.publisher_qos(topics.PREDICTOR_MARKER)
         )
         self.create_subscription(
             FIELD_TOPICS[field_topic], field_topic, self._on_field, common.INPUT_QOS

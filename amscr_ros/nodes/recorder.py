@@ -212,7 +212,7 @@ class RecorderNode(Node):
                 message_class(spec.msgtype),
                 spec.name,
                 self._writer_callback(spec.name, clock),
-                common.qos_for(spec.name),
+                common.subscription_qos(spec.name),
                 raw=True,
             )
             self.recorded_topics[spec.name] = sub.topic_name

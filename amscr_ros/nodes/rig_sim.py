@@ -6,22 +6,22 @@ A thin adapter around :class:`amscr_ros.rig.plant.RobotPlant` and the camera ren
 
 Data path
 ---------
-- subscribes ``/coils/currents`` (amscr_msgs/CoilCurrents, reliable) and keeps the
+- subscribes ``coils/currents`` (amscr_msgs/CoilCurrents, reliable) and keeps the
   latest ``measured_a``. The field at the robot is ``K_true @ I_measured``: ``K_true``
   is the scene's true calibration (``calibration_mismatch``; the model K of rig.yaml
   when the scene has none). With the scene's ``current_noise`` the sensor noise therefore
   reaches the simulated field too (the amplifiers' true currents live in coil_driver's
   backend, which this node does not see).
 - a plant timer at ``plant_rate_hz`` (default 100 Hz) moves the robot to the latest field
-  (:meth:`RobotPlant.update`, node time in s) and publishes ``/rig/true_posture``
+  (:meth:`RobotPlant.update`, node time in s) and publishes ``rig/true_posture``
   (amscr_msgs/Posture, reliable, stamp = the update time). A timer rather than one update
   per currents message, so that the robot keeps relaxing (scene effect ``relaxation``)
   while the currents stand still or stop, and so that the plant's cost does not follow
   the driver's rate. Before the first currents message the field is zero (straight robot).
 - a camera timer at ``fps`` (default 30) renders the latest posture (its corner-free
   centreline, :meth:`amscr_ros.model.Robot.smooth_shape`), applies the scene's
-  camera effects and publishes ``/camera/image_raw`` (sensor_msgs/Image mono8, sensor-data
-  QoS, frame ``camera``, stamp = the render time) and ``/camera/camera_info`` (same stamp;
+  camera effects and publishes ``camera/image_raw`` (sensor_msgs/Image mono8, sensor-data
+  QoS, frame ``camera``, stamp = the render time) and ``camera/camera_info`` (same stamp;
   D = the ``lens_distortion`` coefficients, else zeros). A dropped frame (``dropped_frames``)
   publishes neither.
 
@@ -136,19 +136,19 @@ class RigSimNode(Node):
         self.add_post_set_parameters_callback(self._on_parameters_set)
 
         self._pub_posture = self.create_publisher(
-            Posture, topics.TRUE_POSTURE, common.qos_for(topics.TRUE_POSTURE)
+            Posture, topics.TRUE_POSTURE, common.publisher_qos(topics.TRUE_POSTURE)
         )
         self._pub_image = self.create_publisher(
-            Image, topics.CAMERA_IMAGE, common.qos_for(topics.CAMERA_IMAGE)
+            Image, topics.CAMERA_IMAGE, common.publisher_qos(topics.CAMERA_IMAGE)
         )
         self._pub_info = self.create_publisher(
-            CameraInfo, topics.CAMERA_INFO, common.qos_for(topics.CAMERA_INFO)
+            CameraInfo, topics.CAMERA_INFO, common.publisher_qos(topics.CAMERA_INFO)
         )
         self.create_subscription(
             CoilCurrents,
             topics.COIL_CURRENTS,
             self._on_currents,
-            common.qos_for(topics.COIL_CURRENTS),
+            common.subscription_qos(topics.COIL_CURRENTS),
         )
         self._plant_timer = self.create_timer(1.0 / plant_rate, self._on_plant)
         self._camera_timer = self.create_timer(1.0 / fps, self._on_camera)

@@ -297,7 +297,7 @@ class SweepNode(Node):
             topics.EXPERIMENT_EVENTS,
             common.publisher_qos(topics.EXPERIMENT_EVENTS),
         )
-        self.create_subscription(
+        self._sub_currents = self.create_subscription(
             CoilCurrents,
             topics.COIL_CURRENTS,
             self._on_currents,
@@ -416,7 +416,7 @@ class SweepNode(Node):
         silent_s = (now - self._driver_last_ns) * 1e-9
         if silent_s > self._driver_timeout_s:
             self._fail(
-                f"coil driver lost: no {topics.COIL_CURRENTS} for {silent_s:.2f} s "
+                f"coil driver lost: no {self._sub_currents.topic_name} for {silent_s:.2f} s "
                 f"(driver_timeout_s {self._driver_timeout_s:g}); aborting"
             )
         elif self._state in ("run", "linger") and self._driver_state != CoilCurrents.STATE_ENABLED:
@@ -429,7 +429,7 @@ class SweepNode(Node):
         if self._pub_request.get_subscription_count() < 1:
             missing.append(f"no subscriber of {self._pub_request.topic_name}")
         if self._driver_timeout_s > 0.0 and self._driver_last_ns is None:
-            missing.append(f"no {topics.COIL_CURRENTS} from the coil driver")
+            missing.append(f"no {self._sub_currents.topic_name} from the coil driver")
         if self._record and not self._recorder_start.service_is_ready():
             missing.append(f"no recorder ({self._recorder_start.srv_name})")
         return missing
@@ -451,10 +451,10 @@ class SweepNode(Node):
             else:
                 self._prepare(now)
         elif now - self._t_phase_ns >= self._timeout_ns():
+            who = "are the coil driver and the recorder" if self._record else "is the coil driver"
             self._fail(
                 f"the graph is not there after {self._service_timeout_s:g} s: "
-                f"{'; '.join(missing)} (are the coil driver"
-                f"{' and the recorder' if self._record else ''} running in this namespace?)"
+                f"{'; '.join(missing)} ({who} running in this namespace?)"
             )
 
     def _on_driver_state(self, response: Any) -> None:

@@ -4,16 +4,16 @@ A thin adapter around :func:`amscr_ros.vision.tip.measure_tip`.
 
 Topics
 ------
-- subscribes ``/camera/image_raw`` (sensor_msgs/Image, sensor-data QoS): 8-bit mono,
+- subscribes ``camera/image_raw`` (sensor_msgs/Image, sensor-data QoS): 8-bit mono,
   BGR(A) or RGB(A) frames.
 - if ``compressed`` is true, also subscribes ``/camera/image_raw/compressed``
   (sensor_msgs/CompressedImage, sensor-data QoS, decoded with ``cv2.imdecode``; e.g. a
   replayed bag of compressed frames). Every frame received on either topic is measured.
-- if ``use_camera_info`` is true, subscribes ``/camera/camera_info`` and takes the image
+- if ``use_camera_info`` is true, subscribes ``camera/camera_info`` and takes the image
   size, the focal length (K[0]) and the lens distortion D from it (the tip is then
   undistorted); the scale and the clamp pose come from the parameters, which must match
   the camera's (rig_sim's parameters of the same names).
-- publishes ``/tracker/tip`` (amscr_msgs/TipMeasurement, reliable), one per frame, with
+- publishes ``tracker/tip`` (amscr_msgs/TipMeasurement, reliable), one per frame, with
   the frame's header (so its stamp is the camera's). A frame that cannot be used (unknown
   encoding, wrong size, empty, undecodable, no robot found...) gives ``valid = false``
   with the reason; the node never raises on a frame.
@@ -106,24 +106,27 @@ class TrackerNode(Node):
         self.add_post_set_parameters_callback(self._on_parameters_set)
 
         self._pub = self.create_publisher(
-            TipMeasurement, topics.TRACKER_TIP, common.qos_for(topics.TRACKER_TIP)
+            TipMeasurement, topics.TRACKER_TIP, common.publisher_qos(topics.TRACKER_TIP)
         )
         self.create_subscription(
-            Image, topics.CAMERA_IMAGE, self._on_image, common.qos_for(topics.CAMERA_IMAGE)
+            Image,
+            topics.CAMERA_IMAGE,
+            self._on_image,
+            common.subscription_qos(topics.CAMERA_IMAGE),
         )
         if compressed:
             self.create_subscription(
                 CompressedImage,
                 COMPRESSED_IMAGE,
                 self._on_compressed,
-                common.qos_for(topics.CAMERA_IMAGE),
+                common.subscription_qos(topics.CAMERA_IMAGE),
             )
         if use_info:
             self.create_subscription(
                 CameraInfo,
                 topics.CAMERA_INFO,
                 self._on_camera_info,
-                common.qos_for(topics.CAMERA_INFO),
+                common.subscription_qos(topics.CAMERA_INFO),
             )
         self.get_logger().info(
             f"tracker: {self.camera.width_px} x {self.camera.height_px} px "

@@ -8,4 +8,4 @@ predictor:
     robot: conventional                # a name in config/robots or a YAML path
     # table_magnitude_a_per_m: 30000.0 # branch table magnitude, in (0, 1e+06] A/m; default: the robot's working field.
     #                                  # Other magnitudes are followed by live continuation (slower)
-    field_topic: /field/applied        # one of /field/applied, /field/request (FieldState: what the coils make; FieldRequest)
+    field_topic: field/applied         # one of field/applied, field/request (FieldState: what the coils make; FieldRequest)

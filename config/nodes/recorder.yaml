@@ -11,14 +11,14 @@ recorder:
     # read-only (set at start only)
     autostart: true                    # open a bag at start; false: ~/start and ~/stop (the sweep calls them)
     topics:                            # names from amscr_ros.bags.topics (QoS from there too)
-      - /field/request
-      - /field/applied
-      - /coils/currents
-      - /rig/true_posture
-      - /camera/image_raw
-      - /camera/camera_info
-      - /tracker/tip
-      - /predictor/posture
-      - /predictor/marker
-      - /experiment/events
-      - /diagnostics
+      - field/request
+      - field/applied
+      - coils/currents
+      - rig/true_posture
+      - camera/image_raw
+      - camera/camera_info
+      - tracker/tip
+      - predictor/posture
+      - predictor/marker
+      - experiment/events
+      - diagnostics

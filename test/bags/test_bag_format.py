@@ -17,7 +17,7 @@ from typing import Any, BinaryIO
 import pytest
 import yaml
 
-from amscr_ros.bags import BagWriteError, BagWriter, get_typestore, open_bag
+from amscr_ros.bags import BagWriteError, BagWriter, absolute_topic, get_typestore, open_bag
 from amscr_ros.bags import topics as T
 from amscr_ros.bags import types as M
 
@@ -119,7 +119,11 @@ def test_flush_puts_the_topics_and_messages_on_disk(tmp_path: Path) -> None:
     writer = BagWriter(tmp_path / "k", topics=T.DEFAULT_TOPICS)
     try:
         bag = open_bag(tmp_path / "k", allow_partial=True)
-        assert bag.partial and bag.message_count == 0 and set(bag.topics) == set(T.TOPICS)
+        assert (
+            bag.partial
+            and bag.message_count == 0
+            and set(bag.topics) == {absolute_topic(t) for t in T.TOPICS}
+        )
         for k in range(5):
             writer.write(T.TRACKER_TIP, T0 + k, tip(T0 + k))
         assert open_bag(tmp_path / "k", allow_partial=True).message_count == 0  # pending

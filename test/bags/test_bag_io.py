@@ -10,7 +10,14 @@ import numpy as np
 import pytest
 import yaml
 
-from amscr_ros.bags import BagError, BagReadError, BagWriteError, BagWriter, open_bag
+from amscr_ros.bags import (
+    BagError,
+    BagReadError,
+    BagWriteError,
+    BagWriter,
+    absolute_topic,
+    open_bag,
+)
 from amscr_ros.bags import topics as T
 from amscr_ros.bags import types as M
 
@@ -69,7 +76,7 @@ def write_all_topics(path: Path, compression: str | None = None) -> dict[str, in
 def all_topics_bag(request: pytest.FixtureRequest, tmp_path: Path) -> Path:
     path = tmp_path / "all_topics"
     counts = write_all_topics(path, request.param)
-    assert counts == {spec.name: FRAMES for spec in T.DEFAULT_TOPICS}
+    assert counts == {absolute_topic(spec.name): FRAMES for spec in T.DEFAULT_TOPICS}
     return path
 
 
@@ -89,16 +96,16 @@ def test_layout_and_metadata(all_topics_bag: Path) -> None:
     assert meta["custom_data"] == {"experiment": "unit"}
     assert meta["ros_distro"] == "jazzy"
     topics = {t["topic_metadata"]["name"]: t for t in meta["topics_with_message_count"]}
-    assert set(topics) == set(T.TOPICS)
+    assert set(topics) == {absolute_topic(t) for t in T.TOPICS}
     for name, entry in topics.items():
-        spec = T.TOPICS[name]
+        spec = T.TOPICS[name.lstrip("/")]
         tm = entry["topic_metadata"]
         assert entry["message_count"] == FRAMES
         assert tm["type"] == spec.msgtype
         assert tm["serialization_format"] == "cdr"
         assert tm["type_description_hash"].startswith("RIHS01_")
         (qos,) = tm["offered_qos_profiles"]
-        expected = "best_effort" if spec.qos == "sensor_data" else "reliable"
+        expected = "reliable"  # sensor streams too (REP 2003: published reliable)
         assert qos["reliability"] == expected
         assert qos["history"] == "keep_last" and qos["durability"] == "volatile"
 
@@ -109,9 +116,9 @@ def test_our_reader(all_topics_bag: Path) -> None:
     assert bag.message_count == FRAMES * len(T.DEFAULT_TOPICS)
     assert (bag.start_ns, bag.end_ns) == (T0, T0 + (FRAMES - 1) * 33_000_000)
     assert {n: (i.msgtype, i.count) for n, i in bag.topics.items()} == {
-        s.name: (s.msgtype, FRAMES) for s in T.DEFAULT_TOPICS
+        absolute_topic(s.name): (s.msgtype, FRAMES) for s in T.DEFAULT_TOPICS
     }
-    assert bag.topics[T.CAMERA_IMAGE].reliability == "best_effort"
+    assert bag.topics[absolute_topic(T.CAMERA_IMAGE)].reliability == "reliable"
     assert bag.topics[T.TRACKER_TIP].reliability == "reliable"
     times = [m.t_ns for m in bag.messages()]
     assert times == sorted(times) and len(times) == bag.message_count
@@ -136,11 +143,11 @@ def test_rosbags_own_reader(all_topics_bag: Path) -> None:
     with AnyReader([all_topics_bag]) as reader:
         assert reader.message_count == FRAMES * len(T.DEFAULT_TOPICS)
         assert {c.topic: c.msgtype for c in reader.connections} == {
-            s.name: s.msgtype for s in T.DEFAULT_TOPICS
+            absolute_topic(s.name): s.msgtype for s in T.DEFAULT_TOPICS
         }
         seen = {}
         for conn, _t_ns, raw in reader.messages():
-            seen[conn.topic] = reader.deserialize(raw, conn.msgtype)
+            seen[conn.topic.lstrip("/")] = reader.deserialize(raw, conn.msgtype)
         assert seen[T.FIELD_APPLIED].magnitude_a_per_m == 29.9e3
         assert seen[T.EXPERIMENT_EVENTS].phase == "up"
         assert seen[T.CAMERA_IMAGE].width == 64
@@ -160,7 +167,7 @@ def test_plain_mcap_reader(all_topics_bag: Path) -> None:
             c.message_encoding == "cdr" and "offered_qos_profiles" in c.metadata
             for c in summary.channels.values()
         )
-        messages = list(reader.iter_messages(topics=[T.FIELD_REQUEST]))
+        messages = list(reader.iter_messages(topics=[absolute_topic(T.FIELD_REQUEST)]))
         assert len(messages) == FRAMES
         schema, channel, message = messages[0]
         msg = M.deserialize(message.data, schema.name)
@@ -197,7 +204,7 @@ def test_finish_twice_and_no_write_after(tmp_path: Path) -> None:
     bag.finish()
     with bag:
         pass  # __exit__ finishes again: still fine
-    assert bag.finished and bag.stats() == {T.FIELD_REQUEST: 1}
+    assert bag.finished and bag.stats() == {absolute_topic(T.FIELD_REQUEST): 1}
     with pytest.raises(BagWriteError, match="is finished"):
         bag.write(T.FIELD_REQUEST, T0, M.make_field_request(T0, 1.0, 0.0))
     assert open_bag(tmp_path / "b").message_count == 1
@@ -318,8 +325,8 @@ def test_truncated_file_partial_read(tmp_path: Path) -> None:
     bag = open_bag(tmp_path / "full", allow_partial=True)
     assert bag.partial and "truncated" in bag.warning and "3 complete chunks" in bag.warning
     assert bag.count(T.TRACKER_TIP) == 15 and bag.message_count == 15
-    assert set(bag.topics) == set(T.TOPICS)
-    assert bag.topics[T.CAMERA_IMAGE].reliability == "best_effort"
+    assert set(bag.topics) == {absolute_topic(t) for t in T.TOPICS}
+    assert bag.topics[absolute_topic(T.CAMERA_IMAGE)].reliability == "reliable"
     times = [m.t_ns for m in bag.messages(T.TRACKER_TIP)]
     assert times == [T0 + k * 1_000_000 for k in range(15)]
     assert (bag.start_ns, bag.end_ns) == (times[0], times[-1])

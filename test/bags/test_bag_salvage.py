@@ -8,7 +8,14 @@ from pathlib import Path
 
 import pytest
 
-from amscr_ros.bags import BagInputError, BagReadError, BagWriter, open_bag, salvage_bag
+from amscr_ros.bags import (
+    BagInputError,
+    BagReadError,
+    BagWriter,
+    absolute_topic,
+    open_bag,
+    salvage_bag,
+)
 from amscr_ros.bags import topics as T
 from amscr_ros.bags import types as M
 from amscr_ros.cli import main
@@ -60,10 +67,10 @@ def test_salvage_a_damaged_bag(tmp_path: Path) -> None:
     src = open_bag(tmp_path / "src", allow_partial=True)
     assert [r[:5] for r in fixed.records()] == [r[:5] for r in src.records()]  # times kept
     assert all(r.t_ns - r.publish_ns == 7 for r in fixed.records())
-    for name in (T.TRACKER_TIP, T.CAMERA_IMAGE):
+    for name in (absolute_topic(T.TRACKER_TIP), absolute_topic(T.CAMERA_IMAGE)):
         assert fixed.topics[name].type_hash == src.topics[name].type_hash != ""
         assert fixed.topics[name].offered_qos_profiles == src.topics[name].offered_qos_profiles
-    assert fixed.topics[T.CAMERA_IMAGE].reliability == "best_effort"
+    assert fixed.topics[absolute_topic(T.CAMERA_IMAGE)].reliability == "reliable"
 
 
 def test_salvage_an_unfinished_recording(tmp_path: Path) -> None:

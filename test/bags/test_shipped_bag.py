@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from amscr_ros.bags import open_bag
+from amscr_ros.bags import absolute_topic, open_bag
 from amscr_ros.bags.topics import DEFAULT_TOPICS
 from amscr_ros.cli import main
 
@@ -21,7 +21,9 @@ def test_shipped_bag_is_small_and_complete() -> None:
     bag = open_bag(SHIPPED)
     counts = {name: t.count for name, t in bag.topics.items()}
     for spec in DEFAULT_TOPICS:
-        assert counts.get(spec.name, 0) > 0, f"{spec.name} missing from the shipped bag"
+        assert counts.get(absolute_topic(spec.name), 0) > 0, (
+            f"{spec.name} missing from the shipped bag"
+        )
 
 
 def test_shipped_bag_opens_with_rosbags_and_mcap() -> None:
@@ -34,7 +36,7 @@ def test_shipped_bag_opens_with_rosbags_and_mcap() -> None:
         msgs = [
             reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(connections=conn)
         ]
-    assert {s.name for s in DEFAULT_TOPICS} <= names
+    assert {absolute_topic(s.name) for s in DEFAULT_TOPICS} <= names
     assert any(m.valid for m in msgs)
     mcap_file = next(SHIPPED.glob("*.mcap"))
     with open(mcap_file, "rb") as f:

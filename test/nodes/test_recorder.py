@@ -20,9 +20,10 @@ from sensor_msgs.msg import Image  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from visualization_msgs.msg import Marker  # noqa: E402
 
-from amscr_ros.bags import (
-    open_bag,  # noqa: E402
-    topics,  # noqa: E402
+from amscr_ros.bags import (  # noqa: E402
+    absolute_topic,
+    open_bag,
+    topics,
 )
 from amscr_ros.bringup import NodeSpec  # noqa: E402
 from amscr_ros.config_paths import config_path  # noqa: E402
@@ -116,10 +117,12 @@ class Publishers:
         """
         for topic, n in counts.items():
             for k in range(n):
-                before = node.counts()[topic]
+                before = node.counts()[absolute_topic(topic)]
                 self.publish(topic, k)
                 self.graph.wait_for(
-                    lambda topic=topic, before=before: node.counts()[topic] > before,
+                    lambda topic=topic, before=before: (
+                        node.counts()[absolute_topic(topic)] > before
+                    ),
                     what=f"{topic} message {k} recorded",
                 )
 
@@ -152,14 +155,17 @@ def test_start_record_stop_and_read_back_with_three_readers(graph, tmp_path: Pat
     stopped = trigger(graph, "stop")
     assert stopped.success, stopped.message
     assert f"{sum(COUNTS.values())} messages" in stopped.message
-    assert node.counts() == COUNTS
+    assert node.counts() == {absolute_topic(t): n for t, n in COUNTS.items()}
 
     path = tmp_path / "run"
     assert (path / "metadata.yaml").is_file() and (path / "run.mcap").is_file()
     bag = open_bag(path)
     assert not bag.partial
-    assert {name: t.count for name, t in bag.topics.items()} == COUNTS
-    assert bag.topics[topics.CAMERA_IMAGE].reliability == "best_effort"
+    assert {name: t.count for name, t in bag.topics.items()} == {
+        absolute_topic(t): n for t, n in COUNTS.items()
+    }
+    # offered QoS, as the camera publishes (REP 2003: reliable, the last 5)
+    assert bag.topics[absolute_topic(topics.CAMERA_IMAGE)].reliability == "reliable"
     assert bag.topics[topics.FIELD_REQUEST].reliability == "reliable"
     images = [m.msg for m in bag.messages(topics.CAMERA_IMAGE)]
     assert (images[2].height, images[2].width, images[2].encoding) == (48, 64, "mono8")
@@ -174,7 +180,9 @@ def test_start_record_stop_and_read_back_with_three_readers(graph, tmp_path: Pat
     from rosbags.highlevel import AnyReader
 
     with AnyReader([path]) as reader:
-        assert {c.topic: c.msgcount for c in reader.connections} == COUNTS
+        assert {c.topic: c.msgcount for c in reader.connections} == {
+            absolute_topic(t): n for t, n in COUNTS.items()
+        }
         for conn, _, raw in reader.messages():
             reader.deserialize(
                 raw, conn.msgtype
@@ -190,7 +198,7 @@ def test_start_record_stop_and_read_back_with_three_readers(graph, tmp_path: Pat
             summary.channels[cid].topic: n
             for cid, n in summary.statistics.channel_message_counts.items()
         }
-        assert by_channel == COUNTS
+        assert by_channel == {absolute_topic(t): n for t, n in COUNTS.items()}
         assert all(s.encoding == "ros2msg" and s.data for s in summary.schemas.values())
         assert {summary.channels[cid].message_encoding for cid in summary.channels} == {"cdr"}
 
@@ -271,7 +279,7 @@ def test_signal_finishes_the_bag(start_node, tmp_path: Path, sig: int) -> None:
     out = proc.output()
     assert (bag / "metadata.yaml").is_file(), out
     assert "finished: 0 messages" in out
-    assert open_bag(bag).topics[topics.FIELD_REQUEST].count == 0
+    assert open_bag(bag).count(topics.FIELD_REQUEST) == 0
 
 
 def test_config_file_declares_only_known_parameters(graph) -> None:
@@ -312,7 +320,7 @@ def test_publish_times_are_the_source_timestamps(graph, tmp_path: Path) -> None:
     pubs.publish_all(node, {topics.FIELD_REQUEST: 10})
     diag = diagnostics_of(node)
     assert diag["level"] == "0" and "recording to" in diag["message"]
-    assert diag["messages"] == "10" and diag[topics.FIELD_REQUEST] == "10"
+    assert diag["messages"] == "10" and diag[absolute_topic(topics.FIELD_REQUEST)] == "10"
     assert int(diag["bytes written"]) > 0 and diag["write errors"] == "0"
     assert trigger(graph, "stop").success
     records = list(open_bag(tmp_path / "run").records())
@@ -353,7 +361,7 @@ def test_a_full_disk_stops_the_recording_cleanly(graph, tmp_path: Path, monkeypa
     assert trigger(graph, "start").success
     sent = 0
     while node.recording:
-        before = node.counts()[topics.CAMERA_IMAGE] + node._diag.dropped_count(
+        before = node.counts()[absolute_topic(topics.CAMERA_IMAGE)] + node._diag.dropped_count(
             "messages after the write failure"
         )
         pubs.publish(topics.CAMERA_IMAGE, sent)  # 3 kB frames
@@ -361,7 +369,7 @@ def test_a_full_disk_stops_the_recording_cleanly(graph, tmp_path: Path, monkeypa
         assert sent < 200, "the full disk was never noticed"
         graph.wait_for(
             lambda before=before: (
-                node.counts()[topics.CAMERA_IMAGE] > before or not node.recording
+                node.counts()[absolute_topic(topics.CAMERA_IMAGE)] > before or not node.recording
             ),
             what=f"frame {sent} handled",
         )
@@ -374,7 +382,7 @@ def test_a_full_disk_stops_the_recording_cleanly(graph, tmp_path: Path, monkeypa
         lambda: node._diag.dropped_count("messages after the write failure") >= 1,
         what="a frame after the failure counted as dropped",
     )
-    kept = node.counts()[topics.CAMERA_IMAGE]
+    kept = node.counts()[absolute_topic(topics.CAMERA_IMAGE)]
     bag = open_bag(tmp_path / "run", allow_partial=True)  # finished, or cut back and readable
     lost = int(diag["messages lost in the failure"])
     assert bag.count(topics.CAMERA_IMAGE) + lost == kept and bag.count(topics.CAMERA_IMAGE) > 5
