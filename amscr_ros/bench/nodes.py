@@ -89,7 +89,7 @@ START_TIMEOUT_S = (
 STOP_TIMEOUT_S = 10.0
 SETTLE_S = 0.5  # what may still arrive after a window counts for it
 REFERENCE_SWEEP_DEG = (0.0, 360.0, -360.0, 0.0)
-RECORDED_TOPICS = ("/camera/image_raw", "/field/applied", "/coils/currents")
+RECORDED_TOPICS = ("camera/image_raw", "field/applied", "coils/currents")  # bags.topics names
 
 Row = dict[str, str]
 
