@@ -6,10 +6,12 @@
 
 Starts coil_driver, rig_sim, tracker, predictor, recorder (only with ``record:=true``)
 and sweep, each with its parameters file from the package's share directory
-(``share/amscr_ros/config/nodes/<node>.yaml``) and the launch arguments on top. The sweep
+(``share/amscr_ros/config/nodes/<node>.yaml``) and the launch arguments on top. The coil
+driver is a managed node that starts unconfigured at 0 A: the launch configures it,
+activates it once it is inactive, and starts the sweep once it is active. The sweep
 starts and stops the recording itself (the recorder is started with ``autostart:
 false``). When the sweep exits, the launch shuts everything down (the recorder finishes
-its bag on the SIGINT that launch sends); when the sweep failed (a bad experiment, no
+its bag and the coil driver ramps to 0 A on the SIGINT that launch sends); when the sweep failed (a bad experiment, no
 coil driver, the driver lost), or another node died before that, the launch still shuts
 down and exits with status 1, the reason on its last line.
 
@@ -33,10 +35,13 @@ from launch.actions import (
 )
 from launch.conditions import IfCondition
 from launch.event_handlers import OnProcessExit
-from launch.events import Shutdown
+from launch.events import Shutdown, matches_action
 from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
+from launch_ros.actions import LifecycleNode, Node
+from launch_ros.event_handlers import OnStateTransition
+from launch_ros.events.lifecycle import ChangeState
 from launch_ros.parameter_descriptions import ParameterValue
+from lifecycle_msgs.msg import Transition
 
 from launch import LaunchDescription
 
@@ -78,12 +83,17 @@ def flag(name: str) -> ParameterValue:
     return ParameterValue(LaunchConfiguration(name), value_type=bool)
 
 
-def rig_node(executable: str, overrides: dict | None = None, **kwargs: Any) -> Node:
-    """One node of the rig: its params file, the overrides, namespace, sim time, log level."""
+def rig_node(
+    executable: str, overrides: dict | None = None, *, kind: Any = Node, **kwargs: Any
+) -> Node:
+    """One node of the rig: its params file, the overrides, namespace, sim time, log level.
+
+    ``kind`` is ``LifecycleNode`` for a managed node (the coil driver).
+    """
     parameters: list = [params_file(executable), {"use_sim_time": flag("use_sim_time")}]
     if overrides:
         parameters.append(overrides)
-    return Node(
+    return kind(
         package=PACKAGE,
         executable=executable,
         name=executable,
@@ -92,6 +102,13 @@ def rig_node(executable: str, overrides: dict | None = None, **kwargs: Any) -> N
         parameters=parameters,
         ros_arguments=["--log-level", LaunchConfiguration("log_level")],
         **kwargs,
+    )
+
+
+def change_state(node: LifecycleNode, transition: int) -> EmitEvent:
+    """Ask the managed ``node`` for a lifecycle transition."""
+    return EmitEvent(
+        event=ChangeState(lifecycle_node_matcher=matches_action(node), transition_id=transition)
     )
 
 
@@ -122,7 +139,7 @@ def generate_launch_description() -> LaunchDescription:
     """The rig (module docstring)."""
     record = LaunchConfiguration("record")
     nodes = {
-        "coil_driver": rig_node("coil_driver", {"scene": text("scene")}),
+        "coil_driver": rig_node("coil_driver", {"scene": text("scene")}, kind=LifecycleNode),
         "rig_sim": rig_node("rig_sim", {"robot": text("robot"), "scene": text("scene")}),
         "tracker": rig_node("tracker"),
         "predictor": rig_node("predictor", {"robot": text("robot")}),
@@ -136,11 +153,30 @@ def generate_launch_description() -> LaunchDescription:
             {
                 "experiment": text("experiment"),
                 "record": flag("record"),
-                # the coil driver is not a managed node yet (coils helper): nothing to ask
-                "require_active_driver": False,
             },
         ),
     }
+    driver, sweep = nodes["coil_driver"], nodes["sweep"]
+    lifecycle = [
+        # configure at once, activate once inactive, then start the sweep once active
+        RegisterEventHandler(
+            OnStateTransition(
+                target_lifecycle_node=driver,
+                start_state="configuring",
+                goal_state="inactive",
+                entities=[change_state(driver, Transition.TRANSITION_ACTIVATE)],
+            )
+        ),
+        RegisterEventHandler(
+            OnStateTransition(
+                target_lifecycle_node=driver,
+                start_state="activating",
+                goal_state="active",
+                entities=[LogInfo(msg="coil driver active: starting the sweep"), sweep],
+            )
+        ),
+        change_state(driver, Transition.TRANSITION_CONFIGURE),
+    ]
     watchers = [
         RegisterEventHandler(OnProcessExit(target_action=node, on_exit=node_exited))
         for name, node in nodes.items()
@@ -152,7 +188,8 @@ def generate_launch_description() -> LaunchDescription:
                 DeclareLaunchArgument(name, default_value=default, description=description)
                 for name, default, description in ARGUMENTS
             ),
-            *nodes.values(),
+            *(node for name, node in nodes.items() if name != "sweep"),
+            *lifecycle,
             *watchers,
             RegisterEventHandler(
                 OnProcessExit(

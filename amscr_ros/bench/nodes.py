@@ -668,6 +668,38 @@ def _bench_predictor(b: _Bench, quick: bool) -> list[Row]:
 
 
 # --------------------------------------------------------------------------- 3: coil driver
+def _activate_lifecycle(node: Node, proc: NodeProcess, name: str) -> None:
+    """Configure, then activate the managed node ``name`` (its ``change_state`` service)."""
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
+
+    client = node.create_client(ChangeState, f"{name}/change_state")
+    if not _wait(client.service_is_ready, START_TIMEOUT_S, poll=0.01):
+        raise proc.failure(f"{name}/change_state did not appear")
+    states = node.create_client(GetState, f"{name}/get_state")
+    for transition, goal in (
+        (Transition.TRANSITION_CONFIGURE, "inactive"),
+        (Transition.TRANSITION_ACTIVATE, "active"),
+    ):
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while True:
+            request = ChangeState.Request()
+            request.transition.id = transition
+            future = client.call_async(request)
+            if _wait(future.done, 5.0, poll=0.01):
+                if not future.result().success:
+                    raise proc.failure(f"{name} refused lifecycle transition {transition}")
+                break
+            # the answer of a call right after discovery can be lost: ask the state
+            asked = states.call_async(GetState.Request())
+            if _wait(asked.done, 5.0, poll=0.01) and asked.result().current_state.label == goal:
+                break
+            if time.monotonic() > deadline:
+                raise proc.failure(f"{name}: no answer to lifecycle transition {transition}")
+    node.destroy_client(client)
+    node.destroy_client(states)
+
+
 def _bench_coil_driver(b: _Bench, quick: bool) -> list[Row]:
     from amscr_msgs.msg import CoilCurrents, FieldRequest
 
@@ -703,6 +735,7 @@ def _bench_coil_driver(b: _Bench, quick: bool) -> list[Row]:
             CoilCurrents, topics.COIL_CURRENTS, on_currents, qos_for(topics.COIL_CURRENTS)
         )
         _wait_connected(proc, [pub], [sub])
+        _activate_lifecycle(node, proc, "coil_driver")  # a managed node starts unconfigured
         stamps = _Stamps()
         msgs = [
             field_request(FIELD_A_PER_M, (k + 1) * step, stamps.next()[0]) for k in range(warm + n)

@@ -7,16 +7,19 @@
 2. starts coil_driver, rig_sim, tracker, predictor and recorder, each its own process
    (:class:`~amscr_ros.bringup.process.NodeGroup`), loopback, in the domain of
    :func:`~amscr_ros.bringup.domain.domain_id` (purpose ``rig``);
-3. waits until the graph flows: coil currents, camera info, tracker tips and predicted
+3. brings the managed coil driver up: ``coil_driver/change_state`` configure, then
+   activate (the driver starts unconfigured at 0 A; only this bring-up and the launch
+   file switch the simulated rig's coils on);
+4. waits until the graph flows: coil currents, camera info, tracker tips and predicted
    postures arrive at a monitoring node in this process
    (:class:`amscr_ros.nodes.monitor.GraphMonitor`) and the recorder's services answer;
    a node that dies meanwhile ends the wait at once with its last lines;
-4. starts the sweep (no start delay: the graph is up) and supervises until it exits: a
+5. starts the sweep (no start delay: the graph is up) and supervises until it exits: a
    node that dies, or a coil driver silent for ``driver_timeout_s``, aborts the run with
    one line; nodes running below their configured rate are reported as warnings;
-5. stops the sweep first (if it still runs, it aborts and stops the recording), then the
+6. stops the sweep first (if it still runs, it aborts and stops the recording), then the
    other nodes together (SIGINT: the recorder finishes its bag, the driver ramps to 0 A);
-6. checks that the bag was written.
+7. checks that the bag was written.
 
 The offline comparison of the bag is the caller's (``amscr rig`` prints it).
 """
@@ -47,6 +50,8 @@ READY_TOPICS = (
     topics.PREDICTED_POSTURE,
 )
 """The graph is up when each of these has delivered a message to the monitor."""
+DRIVER = "coil_driver"
+"""The managed node the bring-up configures and activates."""
 READY_TIMEOUT_S = 90.0
 """How long the nodes may take to start and connect (imports, a branch table to build)."""
 SUPERVISE_PERIOD_S = 0.05
@@ -100,9 +105,7 @@ class RigPlan:
                 "record": True,
                 "start_delay_s": 0.0,
                 "driver_timeout_s": self.driver_timeout_s,
-                # the coil driver is not a managed node yet (coils helper): its lifecycle
-                # state cannot be asked; the bring-up checks that its currents flow instead
-                "require_active_driver": False,
+                "require_active_driver": True,
             },
         }
         overrides = {**per_node[node], **self.extra_overrides.get(node, {})}
@@ -207,6 +210,7 @@ def run_rig(plan: RigPlan, *, say: Say | None = _stderr) -> dict[str, Any]:
     try:
         for node in GRAPH_NODES:
             group.start(plan.spec(node))
+        _activate_driver(monitor, group, tell)
         _wait_ready(monitor, group, tell)
         tell(f"rig: graph up after {time.monotonic() - t_start:.1f} s; starting the sweep")
         sweep = group.start(plan.spec("sweep"))
@@ -232,6 +236,34 @@ def run_rig(plan: RigPlan, *, say: Say | None = _stderr) -> dict[str, Any]:
         "wall_time_s": time.monotonic() - t_start,
         "warnings": warnings,
     }
+
+
+def _activate_driver(monitor: Any, group: NodeGroup, tell: Say) -> None:
+    """Configure, then activate the managed coil driver (each must succeed)."""
+    try:
+        wait_until(
+            lambda: monitor.lifecycle_state(DRIVER, timeout_s=1.0) is not None,
+            timeout_s=READY_TIMEOUT_S,
+            what=f"{DRIVER}/get_state",
+            poll_s=0.05,
+            abort=group.died,
+        )
+    except BringupError as err:
+        raise BringupError(f"{err}; see the {DRIVER} log") from None
+    for transition, goal in (("configure", "inactive"), ("activate", "active")):
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        while True:
+            ok, after = monitor.change_state(DRIVER, transition, timeout_s=5.0)
+            if ok:
+                break
+            # a first call right after discovery can lose its answer (the server has not
+            # seen the client's reply reader yet): the state says whether it happened
+            if monitor.lifecycle_state(DRIVER, timeout_s=5.0) == goal:
+                break
+            if "did not answer" not in after or time.monotonic() > deadline:
+                raise group[DRIVER].failure(f"{DRIVER} could not {transition}: {after}")
+            group.check()
+    tell(f"rig: {DRIVER} configured and active")
 
 
 def _wait_ready(monitor: Any, group: NodeGroup, tell: Say) -> None:

@@ -54,21 +54,19 @@ def _backend_options(args: argparse.Namespace) -> dict[str, Any]:
             ("--dialect", args.dialect),
             ("--compliance-v", args.compliance_v),
             ("--visa-timeout-s", args.visa_timeout_s),
+            ("--supply-watchdog-s", args.supply_watchdog_s),
         )
         if value is not None
     ]
     if args.backend == "simulated":
         if scpi_given:
             raise CliError(f"amscr coils: {scpi_given[0]} applies to --backend scpi only")
-        options: dict[str, Any] = {"scene": args.scene or "ideal"}
-        if args.supply_watchdog_s is not None:
-            options["supply_watchdog_s"] = args.supply_watchdog_s
-        return options
+        return {"scene": args.scene or "ideal"}
     if args.scene is not None:
         raise CliError("amscr coils: --scene applies to --backend simulated only")
     if args.instruments is not None and args.visa_library is not None:
         raise CliError("amscr coils: give --instruments (simulated supplies) or --visa-library")
-    options = {}
+    options: dict[str, Any] = {}
     if args.instruments is not None:
         path = Path(args.instruments).expanduser()
         if not path.is_file():
@@ -283,6 +281,6 @@ def register(add: AddCommand) -> dict[str, Handler]:
         "--supply-watchdog-s",
         type=float,
         metavar="S",
-        help="the supplies' watchdog delay (scpi 0.5, 0 = off; simulated: off unless given)",
+        help="the supplies' output watchdog delay (0.5; 0 = not armed)",
     )
     return {"coils": cmd_coils}

@@ -31,6 +31,7 @@ from amscr_ros.rig.errors import (
     CoilError,
     DriverError,
     ExperimentError,
+    InstrumentError,
     RigConfigError,
     RigError,
     RigInputError,
@@ -55,6 +56,8 @@ _LAZY: dict[str, str] = {
     "DriverMode": "driver",
     "DriverState": "driver",
     "Transition": "driver",
+    # the simulated rig's view of the driver
+    "DriverLink": "driver_link",
     # backends
     "BACKENDS": "backends",
     "BackendStatus": "backends",
@@ -96,10 +99,12 @@ __all__ = [
     "CoilError",
     "DEFAULT_CAMERA",
     "DriverError",
+    "DriverLink",
     "DriverMode",
     "DriverState",
     "Experiment",
     "ExperimentError",
+    "InstrumentError",
     "LimitedCurrents",
     "PlantState",
     "RigConfig",
@@ -176,6 +181,7 @@ if TYPE_CHECKING:  # the names for type checkers and IDEs (loaded lazily at run 
         rig_config_from_dict,
     )
     from amscr_ros.rig.driver import CoilDriver, DriverMode, DriverState, Transition
+    from amscr_ros.rig.driver_link import DriverLink
     from amscr_ros.rig.experiment import Experiment, Segment, load_experiment
     from amscr_ros.rig.plant import PlantState, RobotPlant
     from amscr_ros.rig.robot_config import known_robots, load_robot

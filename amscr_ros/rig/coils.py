@@ -20,6 +20,7 @@ input is an error, never clipped into range.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple, cast
@@ -150,6 +151,14 @@ def in_plane_field(magnitude_a_per_m: ArrayLike, direction_rad: ArrayLike) -> Fl
     ndarray, shape (..., 3)
         Field, A/m.
     """
+    if (
+        type(magnitude_a_per_m) is float
+        and type(direction_rad) is float
+        and 0.0 <= magnitude_a_per_m < math.inf
+        and math.isfinite(direction_rad)
+    ):  # one field, the driver's hot path: no array validation needed
+        m, p = magnitude_a_per_m, direction_rad
+        return np.array([-m * math.sin(p), m * math.cos(p), 0.0])
     mag = validate_array("field magnitude (A/m)", magnitude_a_per_m, error=CoilError)
     phi = validate_array("field direction (rad)", direction_rad, error=CoilError)
     if np.any(mag < 0.0):
@@ -235,6 +244,16 @@ def limit_currents(
     CoilError
         Non-finite currents or an invalid limit.
     """
+    if (
+        type(limit_a) is float
+        and 0.0 < limit_a < math.inf
+        and isinstance(currents_a, np.ndarray)
+        and currents_a.shape == (3,)
+        and currents_a.dtype == np.float64
+    ):  # one vector, the driver's hot path: the same rule on three floats
+        one = _limit_one(currents_a.tolist(), limit_a)
+        if one is not None:
+            return one
     limit = validate_scalar(
         "current limit", limit_a, low=0.0, low_open=True, unit="A", error=CoilError
     )
@@ -245,6 +264,17 @@ def limit_currents(
     scale = np.where(saturated, limit / np.where(saturated, peak, 1.0), 1.0)
     limited = np.clip(i_arr * scale[..., None], -limit, limit)
     return LimitedCurrents(limited, np.asarray(scale, dtype=np.float64), np.asarray(saturated))
+
+
+def _limit_one(values: list[float], limit: float) -> LimitedCurrents | None:
+    """:func:`limit_currents` of one finite vector in plain floats; None if not finite."""
+    if not all(math.isfinite(v) for v in values):
+        return None  # the validating path names the culprit
+    peak = max(abs(v) for v in values)
+    saturated = peak > limit
+    scale = limit / peak if saturated else 1.0
+    limited = [min(max(v * scale, -limit), limit) for v in values]
+    return LimitedCurrents(np.array(limited), np.asarray(scale), np.asarray(saturated))
 
 
 # ----------------------------------------------------------------------- calibration
@@ -294,6 +324,13 @@ class CoilCalibration:
 
     def currents(self, field_a_per_m: ArrayLike) -> FloatArray:
         """Unlimited currents ``K^-1 H`` (A, shape (..., 3)) for a field (A/m, shape (..., 3))."""
+        if (
+            isinstance(field_a_per_m, np.ndarray)
+            and field_a_per_m.shape == (3,)
+            and field_a_per_m.dtype == np.float64
+            and all(math.isfinite(v) for v in field_a_per_m.tolist())
+        ):  # one finite field: the driver's hot path
+            return self.inverse @ field_a_per_m
         h = validate_array("field (A/m)", field_a_per_m, shape=(3,), error=CoilError)
         return h @ self.inverse.T
 

@@ -302,15 +302,22 @@ class CoilDriver:
             and the previous target kept.
         """
         self._check_open("request_field")
-        mag = validate_scalar(
-            "field magnitude",
-            magnitude_a_per_m,
-            low=0.0,
-            high=self.config.max_field_a_per_m,
-            unit="A/m",
-            error=CoilError,
-        )
-        phi = validate_scalar("field direction", direction_rad, unit="rad", error=CoilError)
+        mag, phi = magnitude_a_per_m, direction_rad
+        if not (  # the hot path: plain floats in range; anything else is validated
+            type(mag) is float
+            and type(phi) is float
+            and 0.0 <= mag <= self.config.max_field_a_per_m
+            and math.isfinite(phi)
+        ):
+            mag = validate_scalar(
+                "field magnitude",
+                magnitude_a_per_m,
+                low=0.0,
+                high=self.config.max_field_a_per_m,
+                unit="A/m",
+                error=CoilError,
+            )
+            phi = validate_scalar("field direction", direction_rad, unit="rad", error=CoilError)
         t = self._check_time(t, "request_field")
         currents = self.config.calibration.currents(in_plane_field(mag, phi))
         limited = limit_currents(currents, self._limit)
@@ -390,9 +397,10 @@ class CoilDriver:
 
         ``disable()`` (nothing to do in ESTOP: already 0 A), then :meth:`step` every
         ``period_s`` until the commanded currents are exactly 0 A, which takes
-        ``safe_ramp_s``; should the clock stall, 0 A is commanded at once after twice
-        that. The caller's clean stop (``amscr coils``, the node's deactivate, cleanup,
-        shutdown, SIGINT and SIGTERM) runs this before :meth:`shutdown`.
+        ``safe_ramp_s``; should the clock stall (a simulated time that stopped), 0 A is
+        commanded at once after twice that, counted in sleeps. Every clean stop
+        (``amscr coils``; the node's deactivate, cleanup, shutdown, SIGINT and SIGTERM)
+        runs this before :meth:`shutdown`.
 
         Parameters
         ----------
@@ -420,10 +428,12 @@ class CoilDriver:
                 raise RigInputError(f"safe_stop: the clock gave {t!r} s")
             return max(t, self._t if self._t is not None else t)
 
-        deadline = clock() + 2.0 * self.config.safe_ramp_s
+        budget_s = 2.0 * self.config.safe_ramp_s
+        deadline = clock() + budget_s
+        slept = 0.0  # a second bound that does not trust the clock (a stalled sim time)
         while True:
             t = clock()
-            if t > deadline and self._mode is not DriverMode.ESTOP:
+            if (t > deadline or slept > budget_s) and self._mode is not DriverMode.ESTOP:
                 self._stop_from = np.zeros(3)  # the clock stalled: zero at once
             state = self.step(t)
             if on_state is not None:
@@ -431,6 +441,7 @@ class CoilDriver:
             if state.at_zero and not state.output_on:
                 return state
             sleep(period_s)
+            slept += period_s
 
     def shutdown(self) -> None:
         """Command 0 A at once, switch the outputs off and close the backend. Safe twice."""
@@ -478,13 +489,14 @@ class CoilDriver:
         cfg = self.config
         reason = None
         trip_a = self._limit + cfg.overcurrent_margin_a
-        peak = np.abs(measured)
+        values = measured.tolist()
+        peak = [abs(v) for v in values]
         if status.fault is not None:
             reason = f"backend fault: {status.fault}"
-        elif not np.all(np.isfinite(measured)):
-            reason = f"measured currents not finite: {measured.tolist()} A"
-        elif np.any(peak > trip_a):
-            k = int(np.argmax(peak))
+        elif not all(math.isfinite(v) for v in values):
+            reason = f"measured currents not finite: {values} A"
+        elif max(peak) > trip_a:
+            k = peak.index(max(peak))
             reason = (
                 f"over-current: coil {AXES[k]} measured {measured[k]:.4g} A, beyond the limit "
                 f"{self._limit:g} A + margin {cfg.overcurrent_margin_a:g} A"
@@ -522,9 +534,11 @@ class CoilDriver:
         self.backend.set_output(on, t)
 
     def _send(self, currents: FloatArray, t: float) -> None:
-        # The ramp of limited targets stays inside the limit; this clip is the backstop.
-        safe = np.clip(
-            np.nan_to_num(currents, nan=0.0, posinf=0.0, neginf=0.0), -self._limit, self._limit
+        # The ramp of limited targets stays inside the limit; this clip is the backstop
+        # (and anything not finite is 0 A), on plain floats: it runs at every step.
+        lim = self._limit
+        safe = np.array(
+            [min(max(v, -lim), lim) if math.isfinite(v) else 0.0 for v in currents.tolist()]
         )
         self._commanded = safe
         self.backend.command(safe, t)

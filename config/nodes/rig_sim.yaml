@@ -9,6 +9,10 @@ rig_sim:
     robot: conventional       # a name in config/robots or a YAML path
     scene: ideal              # a name in config/scenes or a YAML path
     rig_config: ""            # model K for the true field when the scene has no calibration_mismatch; "" = config/rig.yaml
+    driver_timeout_s: 0.5     # the supplies' watchdog: no coils/currents for this long = the driver gone, field 0, in [0.01, 10] s
+    publish_clock: false      # true: publish /clock and run on the simulated rig's own time (use_sim_time for the others)
+    time_scale: 1.0           # simulated seconds per wall second, in [0.01, 100] (with publish_clock; > 1: faster than real time)
+    clock_rate_hz: 250.0      # /clock messages per wall second, in [1, 2000] Hz (with publish_clock)
     width_px: 640             # in [16, 10000] px
     height_px: 480            # in [16, 10000] px
     px_per_mm: 10.0           # in [0.001, 1000] px/mm

@@ -1,6 +1,8 @@
-"""coil_driver node.
+"""coil_driver node, in-process.
 
-Currents K^-1 H, the 20 A limit under any input, saturation, e-stop, watchdog, diagnostics.
+A managed node: nothing flows before activate; deactivate, cleanup and shutdown ramp to
+0 A. Currents K^-1 H, the 20 A limit under any input, saturation, e-stop, watchdog,
+diagnostics, parameters.
 """
 
 from __future__ import annotations
@@ -15,6 +17,8 @@ pytest.importorskip("rclpy")
 
 from amscr_msgs.msg import CoilCurrents, FieldRequest, FieldState  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+from lifecycle_msgs.msg import Transition  # noqa: E402
+from lifecycle_msgs.srv import ChangeState, GetState  # noqa: E402
 from rclpy.parameter import Parameter, parameter_dict_from_yaml_file  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
@@ -36,7 +40,8 @@ def params(**values: object) -> list[Parameter]:
     return [Parameter(name, value=value) for name, value in values.items()]
 
 
-def start_driver(graph, **overrides: object) -> CoilDriverNode:
+def start_driver(graph, *, activate: bool = True, **overrides: object) -> CoilDriverNode:
+    """A driver node in the graph; configured and activated unless ``activate`` is False."""
     values = {"ramp_tau_s": 0.002, "command_timeout_s": 10.0, **overrides}
     node = graph.add(CoilDriverNode(context=graph.context, parameter_overrides=params(**values)))
     probe = graph.probe
@@ -48,8 +53,41 @@ def start_driver(graph, **overrides: object) -> CoilDriverNode:
     )
     graph.start()
     graph.wait_matched(graph.request_pub)
-    graph.wait_for(lambda: probe.last(topics.COIL_CURRENTS), what="first CoilCurrents")
+    if activate:
+        assert change_state(graph, node, Transition.TRANSITION_CONFIGURE)
+        assert change_state(graph, node, Transition.TRANSITION_ACTIVATE)
+        graph.wait_for(lambda: probe.last(topics.COIL_CURRENTS), what="first CoilCurrents")
     return node
+
+
+def change_state(graph, node: CoilDriverNode, transition: int) -> bool:
+    """Ask for a lifecycle transition through ``coil_driver/change_state``."""
+    client = graph.probe.node.create_client(ChangeState, f"/{node.get_name()}/change_state")
+    req = ChangeState.Request()
+    req.transition.id = transition
+    return bool(graph.call(client, req).success)
+
+
+def wait_zero_state(graph) -> CoilCurrents:
+    """Wait until the last CoilCurrents says 0 A commanded, disabled.
+
+    The answer of a lifecycle transition can overtake the last messages published
+    during it, and a process's last messages arrive after it has exited.
+    """
+    return graph.wait_for(
+        lambda: (
+            (m := graph.probe.last(topics.COIL_CURRENTS))
+            and not any(m.commanded_a)
+            and m.state == CoilCurrents.STATE_DISABLED
+            and m
+        ),
+        what="the zero state",
+    )
+
+
+def lifecycle_state(graph, node: CoilDriverNode) -> str:
+    client = graph.probe.node.create_client(GetState, f"/{node.get_name()}/get_state")
+    return str(graph.call(client, GetState.Request()).current_state.label)
 
 
 def request(graph, magnitude: float, direction_rad: float) -> None:
@@ -75,7 +113,7 @@ def trigger(graph, node: CoilDriverNode, name: str) -> Trigger.Response:
 
 def test_currents_equal_k_inverse_h(graph) -> None:
     node = start_driver(graph)
-    assert node.driver.state.value == "enabled"  # auto_enable
+    assert node.driver.state.value == "enabled"  # activated
     for deg in (0.0, 60.0, -135.0, 400.0):
         phi = math.radians(deg)
         expected = K_INV @ in_plane_field(FIELD, phi)
@@ -126,7 +164,10 @@ def test_no_input_commands_more_than_the_limit(graph) -> None:
     # one at a time: a burst could overflow the queue (depth 10)
     for i, (mag, phi) in enumerate(bad):
         request(graph, mag, phi)
-        graph.wait_for(lambda i=i: node._rejected == i + 1, what=f"rejection of ({mag}, {phi})")
+        graph.wait_for(
+            lambda i=i: node.diagnostics.dropped_count("field requests (rejected)") == i + 1,
+            what=f"rejection of ({mag}, {phi})",
+        )
     request(graph, 50_000.0, 0.0)  # the largest valid request: exactly 20 A on one coil
     wait_currents(graph, K_INV @ in_plane_field(50_000.0, 0.0))
     msgs = graph.probe.got(topics.COIL_CURRENTS)
@@ -208,6 +249,11 @@ def test_emergency_stop_latches_until_reset_and_enable(graph) -> None:
     wait_currents(graph, K_INV @ in_plane_field(FIELD, 1.0))
     assert trigger(graph, node, "disable").success
     wait_currents(graph, np.zeros(3), tol=0.0, what="zero after disable")
+    graph.wait_for(
+        lambda: (m := graph.probe.last(topics.COIL_CURRENTS)) and not any(m.commanded_a),
+        what="0 A commanded after disable",
+    )
+    assert not node.driver.output_on
 
 
 def test_watchdog_ramps_to_zero_when_requests_stop(graph) -> None:
@@ -238,20 +284,33 @@ def test_diagnostics_and_parameters(graph) -> None:
     assert (
         st.name == "coil_driver: coils"
         and st.level == DiagnosticStatus.OK
-        and st.hardware_id == "simulated"
+        and st.hardware_id == "simulated (scene ideal)"
     )
     keys = {kv.key: kv.value for kv in st.values}
-    for key in ("state", "saturated", "watchdog_tripped", "temperature", "fault", "power"):
+    for key in (
+        "state",
+        "lifecycle",
+        "saturated",
+        "watchdog_tripped",
+        "temperature",
+        "fault",
+        "power",
+        "output_on",
+        "coils/currents achieved (Hz)",
+        "coils/currents configured (Hz)",
+    ):
         assert key in keys
-    assert keys["state"] == "enabled"
+    assert keys["state"] == "enabled" and keys["lifecycle"] == "active"
     # run-time parameters are applied; structural ones are read-only; ranges are enforced
     assert node.set_parameters(params(rate_hz=100.0, ramp_tau_s=0.02))[0].successful
     assert node._step_timer.timer_period_ns == 10_000_000 and node.driver.config.ramp_tau_s == 0.02
     assert not node.set_parameters(params(current_limit_a=30.0))[0].successful
     assert not node.set_parameters(params(scene="noisy_coils"))[0].successful
     assert not node.set_parameters(params(rate_hz=-5.0))[0].successful
+    driver = node.driver
     node.close()
-    assert np.all(node.driver.commanded_a == 0.0) and node.driver.backend.closed
+    assert np.all(driver.commanded_a == 0.0) and driver.backend.closed and not driver.output_on
+    assert node.driver is None
     node.close()  # twice is fine
 
 
@@ -264,3 +323,67 @@ def test_config_file_declares_only_known_parameters(graph) -> None:
     assert not unknown
     assert node.get_parameter("current_limit_a").value == LIMIT_A
     assert node.describe_parameter("backend").read_only
+    assert node.driver is None  # the shipped file does not switch anything on
+
+
+def test_no_current_flows_before_activate(graph) -> None:
+    node = start_driver(graph, activate=False)
+    assert lifecycle_state(graph, node) == "unconfigured" and node.driver is None
+    request(graph, FIELD, 0.3)  # unconfigured: dropped, nothing published
+    graph.wait_for(
+        lambda: node.diagnostics.dropped_count("field requests (not configured)") == 1,
+        what="the request dropped",
+    )
+    assert graph.probe.got(topics.COIL_CURRENTS) == []
+    assert change_state(graph, node, Transition.TRANSITION_CONFIGURE)
+    assert lifecycle_state(graph, node) == "inactive"
+    backend = node.driver.backend
+    assert not backend.output_on
+    request(graph, FIELD, 0.3)  # inactive: accepted but not driven
+    graph.wait_for(lambda: len(graph.probe.got(topics.COIL_CURRENTS)) >= 20, what="currents")
+    msgs = graph.probe.got(topics.COIL_CURRENTS)
+    assert all(m.state == CoilCurrents.STATE_DISABLED for m in msgs)
+    assert all(not any(m.commanded_a) and not any(m.measured_a) for m in msgs)
+    assert not np.any(backend.actual_currents(node.driver._t)) and not backend.output_on
+    resp = trigger(graph, node, "enable")
+    assert not resp.success and "activate it first" in resp.message
+    assert change_state(graph, node, Transition.TRANSITION_ACTIVATE)
+    assert backend.output_on
+    request(graph, FIELD, 0.3)
+    wait_currents(graph, K_INV @ in_plane_field(FIELD, 0.3))
+
+
+def test_deactivate_cleanup_and_shutdown_ramp_to_zero(graph) -> None:
+    node = start_driver(graph, ramp_tau_s=0.0)
+    on = K_INV @ in_plane_field(FIELD, 0.8)
+    request(graph, FIELD, 0.8)
+    wait_currents(graph, on)
+    graph.probe.clear(topics.COIL_CURRENTS)
+    assert change_state(graph, node, Transition.TRANSITION_DEACTIVATE)
+    wait_zero_state(graph)
+    mags = [float(np.max(np.abs(m.commanded_a))) for m in graph.probe.got(topics.COIL_CURRENTS)]
+    assert any(0.0 < v < np.max(np.abs(on)) for v in mags)  # a ramp, not a jump
+    assert not node.driver.output_on and lifecycle_state(graph, node) == "inactive"
+    assert change_state(graph, node, Transition.TRANSITION_CLEANUP)
+    assert node.driver is None and lifecycle_state(graph, node) == "unconfigured"
+    assert change_state(graph, node, Transition.TRANSITION_CONFIGURE)
+    assert change_state(graph, node, Transition.TRANSITION_ACTIVATE)
+    request(graph, FIELD, 0.8)
+    wait_currents(graph, on)
+    backend = node.driver.backend
+    graph.probe.clear(topics.COIL_CURRENTS)
+    assert change_state(graph, node, Transition.TRANSITION_ACTIVE_SHUTDOWN)
+    wait_zero_state(graph)
+    assert backend.closed and not backend.output_on and node.driver is None
+    assert lifecycle_state(graph, node) == "finalized"
+
+
+def test_a_backend_that_cannot_open_fails_configure(graph) -> None:
+    node = start_driver(
+        graph,
+        activate=False,
+        backend="scpi",
+        visa_resources=["TCPIP0::coil-supply-10a.sim::inst0::INSTR"],
+    )
+    assert not change_state(graph, node, Transition.TRANSITION_CONFIGURE)
+    assert lifecycle_state(graph, node) == "unconfigured" and node.driver is None

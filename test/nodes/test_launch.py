@@ -65,10 +65,13 @@ def stand_ins(share: Path) -> dict[str, types.ModuleType]:
         ],
         "launch.conditions": ["IfCondition"],
         "launch.event_handlers": ["OnProcessExit"],
-        "launch.events": ["Shutdown"],
+        "launch.events": ["Shutdown", "matches_action"],
         "launch.substitutions": ["LaunchConfiguration"],
         "launch_ros": [],
-        "launch_ros.actions": ["Node"],
+        "launch_ros.actions": ["Node", "LifecycleNode"],
+        "launch_ros.event_handlers": ["OnStateTransition"],
+        "launch_ros.events": [],
+        "launch_ros.events.lifecycle": ["ChangeState"],
         "launch_ros.parameter_descriptions": ["ParameterValue"],
     }
     for name, classes in layout.items():
@@ -103,8 +106,33 @@ def test_launch_description_structure(monkeypatch: pytest.MonkeyPatch) -> None:
     }
     assert declared == ARGUMENTS
 
-    nodes = {e.kwargs["executable"]: e for e in entities if type(e).__name__ == "Node"}
-    assert tuple(nodes) == NODES
+    handlers = [e.args[0] for e in entities if type(e).__name__ == "RegisterEventHandler"]
+    on_state = [h for h in handlers if type(h).__name__ == "OnStateTransition"]
+    started_later = [a for h in on_state for a in h.kwargs["entities"]]
+    nodes = {
+        e.kwargs["executable"]: e
+        for e in (*entities, *started_later)
+        if type(e).__name__ in ("Node", "LifecycleNode")
+    }
+    assert set(nodes) == set(NODES)
+    # the coil driver is managed: configured at start, activated once inactive (after
+    # configuring, not after a deactivate), and the sweep starts only once it is active
+    driver = nodes["coil_driver"]
+    assert type(driver).__name__ == "LifecycleNode"
+    emitted = [
+        e.kwargs["event"]
+        for e in entities
+        if type(e).__name__ == "EmitEvent" and type(e.kwargs["event"]).__name__ == "ChangeState"
+    ]
+    assert [e.kwargs["transition_id"] for e in emitted] == [1]  # configure
+    by_goal = {h.kwargs["goal_state"]: h for h in on_state}
+    assert set(by_goal) == {"inactive", "active"}
+    assert all(h.kwargs["target_lifecycle_node"] is driver for h in on_state)
+    assert by_goal["inactive"].kwargs["start_state"] == "configuring"
+    (activate,) = by_goal["inactive"].kwargs["entities"]
+    assert activate.kwargs["event"].kwargs["transition_id"] == 3  # activate
+    assert nodes["sweep"] in by_goal["active"].kwargs["entities"]
+    assert "require_active_driver" not in nodes["sweep"].kwargs["parameters"][2]
     for exe, node in nodes.items():
         assert node.kwargs["package"] == "amscr_ros" and node.kwargs["name"] == exe
         # the whole rig moves with namespace:=, and every node gets the log level
@@ -142,9 +170,9 @@ def test_launch_description_structure(monkeypatch: pytest.MonkeyPatch) -> None:
     condition = nodes["recorder"].kwargs["condition"]
     assert type(condition).__name__ == "IfCondition" and condition.args[0].args[0] == "record"
 
-    handlers = [e.args[0] for e in entities if type(e).__name__ == "RegisterEventHandler"]
-    assert all(type(h).__name__ == "OnProcessExit" for h in handlers)
-    watched = {h.kwargs["target_action"].kwargs["executable"]: h for h in handlers}
+    exits = [h for h in handlers if type(h).__name__ == "OnProcessExit"]
+    assert len(exits) + len(on_state) == len(handlers)
+    watched = {h.kwargs["target_action"].kwargs["executable"]: h for h in exits}
     assert set(watched) == set(NODES)  # every node's exit is handled
     module = sys.modules["rig_launch_under_test"]
     assert watched["sweep"].kwargs["on_exit"] is module.sweep_exited

@@ -58,7 +58,9 @@ def ns(msg) -> int:
 def test_tracker_follows_the_true_tip_through_a_sweep(graph) -> None:
     graph.add(
         RigSimNode(
-            context=graph.context, parameter_overrides=params(fps=60.0, plant_rate_hz=200.0)
+            context=graph.context,
+            # one currents message per step: no driver_timeout_s silence while the step waits
+            parameter_overrides=params(fps=60.0, plant_rate_hz=200.0, driver_timeout_s=10.0),
         )
     )
     graph.add(TrackerNode(context=graph.context))

@@ -14,6 +14,7 @@ command still takes effect).
 from __future__ import annotations
 
 import collections
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -127,7 +128,7 @@ class SimulatedCoilBackend:
 
     name = "simulated"
 
-    OPTIONS: tuple[str, ...] = ("scene", "supply_watchdog_s")
+    OPTIONS: tuple[str, ...] = ("scene",)
     """Keyword options of :meth:`from_config` (the coil driver's parameters of these names)."""
 
     def __init__(
@@ -199,9 +200,7 @@ class SimulatedCoilBackend:
         self._fault: str | None = None
 
     @classmethod
-    def from_config(
-        cls, config: Any, *, scene: Scene | str = "ideal", supply_watchdog_s: float = 0.0
-    ) -> SimulatedCoilBackend:
+    def from_config(cls, config: Any, *, scene: Scene | str = "ideal") -> SimulatedCoilBackend:
         """The simulated rig for a :class:`~amscr_ros.rig.coils.RigConfig`.
 
         Parameters
@@ -211,29 +210,22 @@ class SimulatedCoilBackend:
             scenes that could exceed them.
         scene : Scene or str
             A scene, or a name / path for :func:`~amscr_ros.rig.scene.load_scene`.
-        supply_watchdog_s : float
-            The supplies' watchdog delay, s; 0 leaves it off (the default: in one
-            process with the driver it could only fire when the driver stalls, which
-            rig_sim's own watchdog already models).
+
+
+        Notes
+        -----
+        The supplies' watchdog stays off here: in the driver's own process it could only
+        fire when the driver stalls, and rig_sim models it for a driver that died.
         """
         if isinstance(scene, str):
             from amscr_ros.rig.scene import load_scene
 
             scene = load_scene(scene)
-        wd = validate_scalar(
-            "supply_watchdog_s",
-            supply_watchdog_s,
-            low=0.0,
-            high=60.0,
-            unit="s",
-            error=BackendError,
-        )
         return cls(
             scene=scene,
             calibration=config.calibration,
             current_limit_a=config.current_limit_a,
             overcurrent_margin_a=config.overcurrent_margin_a,
-            watchdog_s=wd or None,
         )
 
     # -- time -----------------------------------------------------------------------
@@ -272,11 +264,21 @@ class SimulatedCoilBackend:
         The backend does not limit currents (the driver does); it rejects non-finite ones.
         With the outputs off the setpoint is kept and 0 A flows.
         """
-        currents = validate_array("commanded coil currents (A)", currents_a, error=BackendError)
-        if currents.shape != (3,):
-            raise BackendError(
-                f"commanded coil currents (A) must have shape (3,), got {currents.shape}"
+        if (
+            isinstance(currents_a, np.ndarray)
+            and currents_a.shape == (3,)
+            and currents_a.dtype == np.float64
+            and all(math.isfinite(v) for v in currents_a.tolist())
+        ):  # the driver's hot path: a finite vector as it sends it
+            currents = currents_a
+        else:
+            currents = validate_array(
+                "commanded coil currents (A)", currents_a, error=BackendError
             )
+            if currents.shape != (3,):
+                raise BackendError(
+                    f"commanded coil currents (A) must have shape (3,), got {currents.shape}"
+                )
         self._advance(t, "command")
         for apply in self._filters:
             currents = apply(currents)
