@@ -10,6 +10,7 @@ arguments and returns the JSON-able result; it prints its human summary itself u
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -35,8 +36,21 @@ class CliError(InputError):
     """A command-line option is invalid."""
 
 
+NUMBER_LIST = re.compile(
+    r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?(\s*,\s*[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?)*,?$"
+)
+"""A value that starts with '-' but is a number or a list of numbers (``-1e-3``,
+``-109.8,20,45``): argparse's own rule only knows ``-12`` and ``-1.5``."""
+
+
 class Parser(argparse.ArgumentParser):
-    """argparse with one-line errors."""
+    """argparse with one-line errors, and negative numbers (lists, exponents) as values."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        # argparse reads an argument as an option when it starts with '-' unless it
+        # matches this (no option of ours looks like a number)
+        self._negative_number_matcher = NUMBER_LIST
 
     def error(self, message: str) -> None:  # type: ignore[override]
         raise CliError(f"{self.prog}: {message}")
@@ -86,25 +100,44 @@ def robot_from_args(args: argparse.Namespace) -> Any:
     """The robot the options describe (a :class:`amscr_ros.model.Robot`)."""
     from dataclasses import replace
 
-    from amscr_ros.model import Pattern, Robot
+    from amscr_ros.model import Pattern, Robot, RobotParams
+    from amscr_ros.model.robot import MAX_LAMBDA
+    from amscr_ros.params import specs_of
     from amscr_ros.rig.robot_config import load_robot
+    from amscr_ros.validation import validate_scalar
 
     robot = load_robot(args.robot) if args.robot else Robot(name="conventional")
     params = robot.params
     physical = {
-        "youngs_modulus_pa": (args.youngs_modulus_pa, 1.0),
-        "magnetization_a_per_m": (args.magnetization_a_per_m, 1.0),
-        "field_a_per_m": (args.field_a_per_m, 1.0),
-        "free_length_m": (args.free_length_mm, 1e-3),
-        "width_m": (args.width_mm, 1e-3),
-        "thickness_m": (args.thickness_mm, 1e-3),
-    }
-    changes = {k: v * s for k, (v, s) in physical.items() if v is not None}
+        "youngs_modulus_pa": (args.youngs_modulus_pa, 1.0, "--youngs-modulus-pa", "Pa"),
+        "magnetization_a_per_m": (
+            args.magnetization_a_per_m, 1.0, "--magnetization-a-per-m", "A/m"
+        ),
+        "field_a_per_m": (args.field_a_per_m, 1.0, "--field-a-per-m", "A/m"),
+        "free_length_m": (args.free_length_mm, 1e-3, "--free-length-mm", "mm"),
+        "width_m": (args.width_mm, 1e-3, "--width-mm", "mm"),
+        "thickness_m": (args.thickness_mm, 1e-3, "--thickness-mm", "mm"),
+    }  # fmt: skip
+    specs = {s.name: s for s in specs_of(RobotParams)}
+    changes = {}
+    for key, (value, scale, option, unit) in physical.items():
+        if value is not None:
+            # the option checked in its own unit against the parameter's range
+            spec = specs[key]
+            scaled = replace(
+                spec,
+                default=None,
+                unit=unit,
+                low=None if spec.low is None else spec.low / scale,
+                high=None if spec.high is None else spec.high / scale,
+            )
+            changes[key] = scaled.validate(value, label=option, error=CliError) * scale
     if changes:
         params = replace(params, **changes)
     if args.lam is not None:
         if args.magnetization_a_per_m is not None:
             raise CliError("give either --lambda or --magnetization-a-per-m, not both")
+        validate_scalar("--lambda", args.lam, low=0.0, high=MAX_LAMBDA, error=CliError)
         params = params.with_lambda(args.lam)
     pattern = robot.pattern
     if args.samples_deg or args.samples_file:

@@ -201,7 +201,7 @@ def cmd_map(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def cmd_design(args: argparse.Namespace) -> dict[str, Any]:
-    from amscr_ros.model import Pattern, compare_patterns, scan_tip_angle, workspace
+    from amscr_ros.model import Pattern, compare_patterns, grid_deg, scan_tip_angle, workspace
 
     robot = robot_from_args(args)
     pattern = args.pattern or "linear"
@@ -211,7 +211,8 @@ def cmd_design(args: argparse.Namespace) -> dict[str, Any]:
         raise CliError(f"--tip-range-deg must be finite with high > low, got {lo:g} {hi:g}")
     if not (np.isfinite(args.tip_step_deg) and args.tip_step_deg > 0):
         raise CliError(f"--tip-step-deg must be > 0, got {args.tip_step_deg:g}")
-    tips = np.radians(np.arange(lo, hi + 0.5 * args.tip_step_deg, args.tip_step_deg))
+    # counted before anything is allocated (at most 100000 values)
+    tips = grid_deg(lo, hi, args.tip_step_deg, "psi_tip (--tip-range-deg / --tip-step-deg)")
     t0 = time.perf_counter()
     scan = scan_tip_angle(base, tips, pattern=pattern)
     dt = time.perf_counter() - t0

@@ -705,32 +705,48 @@ static Py_ssize_t count_below(Py_ssize_t m, const double *h, double sigma)
 /* Smallest eigenvalue of tridiag(-1, h, -1) (bisection on Sturm counts) and, if v is not
  * NULL, its unit eigenvector (inverse iteration), signed so that v[n-1] >= 0 as
  * linalg.smallest_eigenpair. Scratch: d, y (n each). */
+/* The k-th smallest eigenvalue (k >= 1) of tridiag(-1, h, -1), by bisection on Sturm
+ * counts from the Gershgorin interval, to the last bit; *lo_out: its lower bracket. */
+static double kth_eigen(Py_ssize_t n, const double *h, Py_ssize_t k, double *lo_out)
+{
+    double lo = INFINITY, hi = -INFINITY;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double r = n == 1 ? 0.0 : (i == 0 || i == n - 1) ? 1.0 : 2.0;
+        if (h[i] - r < lo) lo = h[i] - r;
+        if (h[i] + r > hi) hi = h[i] + r;
+    }
+    if (!isfinite(lo) || !isfinite(hi)) {
+        *lo_out = NAN;
+        return NAN;
+    }
+    for (int it = 0; it < 2200; it++) {
+        double mid = 0.5 * (lo + hi);
+        if (!(mid > lo && mid < hi)) break;
+        if (count_below(n, h, mid) >= k)
+            hi = mid;
+        else
+            lo = mid;
+    }
+    *lo_out = lo;
+    return 0.5 * (lo + hi);
+}
+
+/* Smallest eigenvalue of tridiag(-1, h, -1) (bisection on Sturm counts) and, if v is not
+ * NULL, its unit eigenvector (inverse iteration), signed so that v[n-1] >= 0 as
+ * linalg.smallest_eigenpair. Scratch: d, y (n each). */
 static double smallest_eigen(Py_ssize_t n, const double *h, double *v, double *d, double *y)
 {
     if (n == 1) {
         if (v) v[0] = 1.0;
         return h[0];
     }
-    double lo = INFINITY, hi = -INFINITY;
-    for (Py_ssize_t i = 0; i < n; i++) {
-        double r = (i == 0 || i == n - 1) ? 1.0 : 2.0;
-        if (h[i] - r < lo) lo = h[i] - r;
-        if (h[i] + r > hi) hi = h[i] + r;
-    }
-    if (!isfinite(lo) || !isfinite(hi)) {
+    double lo;
+    double lam = kth_eigen(n, h, 1, &lo);
+    if (!(lam == lam)) {
         if (v)
             for (Py_ssize_t i = 0; i < n; i++) v[i] = NAN;
         return NAN;
     }
-    for (int it = 0; it < 200; it++) {
-        double mid = 0.5 * (lo + hi);
-        if (!(mid > lo && mid < hi)) break;
-        if (count_below(n, h, mid) >= 1)
-            hi = mid;
-        else
-            lo = mid;
-    }
-    double lam = 0.5 * (lo + hi);
     if (v) {
         /* inverse iteration just below the eigenvalue: tridiag - sigma is positive definite */
         double sigma = lo - 1e-10 * (1.0 + fabs(lo));
@@ -897,6 +913,10 @@ typedef struct {
     double phi0, lam0, dphi, dlam;
 } seg_t;
 
+/* A located fold is regular when its smallest eigenvalue is below this fraction of the
+ * next one (continuation.FOLD_EIG_RATIO). */
+#define FOLD_EIG_RATIO 1e-3
+
 /* A fold of the branch through th near path fraction t (in: guess; out: the fold).
  * Unknowns theta and t; equations g = 0 and d_n = 0, d_n the last LDL^T pivot of H (its
  * Schur complement over the free block H_ff = H[:n-1, :n-1], which stays positive
@@ -910,6 +930,9 @@ static int rod_fold(rod_t *R, const double *th, double *t_io, const seg_t *S, do
     memcpy(x, th, sizeof(double) * (size_t)n);
     double t = *t_io;
     double res_prev = INFINITY;
+    /* the state is fixed to round-off only (about 100 eps n for a long rod) */
+    double step_tol = 100.0 * 2.220446049250313e-16 * (double)n;
+    if (step_tol < 1e-12) step_tol = 1e-12;
     int conv = 0;
     for (int it = 0; it < 12; it++) {
         double phi = S->phi0 + t * S->dphi, lam = S->lam0 + t * S->dlam;
@@ -968,7 +991,7 @@ static int rod_fold(rod_t *R, const double *th, double *t_io, const seg_t *S, do
         for (Py_ssize_t i = 0; i < n; i++)
             if (!(fabs(R->g[i]) <= rnorm)) rnorm = fabs(R->g[i]);
         double stepmax = scale * (big > fabs(dtt) ? big : fabs(dtt));
-        if (stepmax <= 1e-12 && rnorm <= 1e-9) {
+        if (stepmax <= step_tol && rnorm <= 1e-9) {
             conv = 1;
             break;
         }
@@ -979,11 +1002,10 @@ static int rod_fold(rod_t *R, const double *th, double *t_io, const seg_t *S, do
     double lam = S->lam0 + t * S->dlam;
     rod_phase(R, x, S->phi0 + t * S->dphi);
     rod_grad_hess(R, x, lam);
-    double sc = 1e-6 * (1.0 + max_abs(n, R->h));
-    /* |lambda_1| <= sc and lambda_2 > 10 sc */
-    if (count_below(n, R->h, -sc) != 0 || count_below(n, R->h, sc) < 1 ||
-        count_below(n, R->h, 10.0 * sc) != 1)
-        return 0;
+    /* a regular fold: lambda_1 = 0 (to 1e-3 of lambda_2), lambda_2 clearly positive */
+    double lo, l1 = kth_eigen(n, R->h, 1, &lo);
+    double l2 = n > 1 ? kth_eigen(n, R->h, 2, &lo) : INFINITY;
+    if (!(l2 > 1e-12 * (1.0 + max_abs(n, R->h))) || !(fabs(l1) <= FOLD_EIG_RATIO * l2)) return 0;
     *t_io = t;
     return 1;
 }

@@ -27,7 +27,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from amscr_ros.model import energy as E
+from amscr_ros.model.accel import resolve_engine
+from amscr_ros.model.budget import check_budget, estimate_seconds
 from amscr_ros.model.continuation import ContinuationOptions, follow
+from amscr_ros.model.errors import validate_scalar
 from amscr_ros.model.linalg import factor_and_solve
 from amscr_ros.model.response import BranchFollower, Snap, _field_lambda, ramp_up
 from amscr_ros.model.robot import Robot
@@ -212,8 +215,15 @@ def build_table(
     """Compute the principal branch table (see module docstring)."""
     lam = float(_field_lambda(robot, magnitude_a_per_m))
     psi, w = robot.psi, robot.weights
-    start = ramp_up(robot, 0.0, lam, options=options).theta[-1]
     limit = 4.0 * np.pi
+    samples = 2.0 * (limit / validate_scalar("table step (rad)", step_rad, low=1e-6, high=1.0))
+    check_budget(
+        f"a branch table of {samples:.3g} postures at n = {robot.n}",
+        memory_bytes=8.0 * robot.n * samples * 4,  # postures, slopes, and their halves
+        seconds=estimate_seconds("step", resolve_engine(None), 3.0 * samples, robot.n),
+        advice="a larger table step or fewer segments",
+    )
+    start = ramp_up(robot, 0.0, lam, options=options).theta[-1]
     grid = np.arange(0.0, limit + 0.5 * step_rad, step_rad)
     sides = []
     folds = []
@@ -403,7 +413,9 @@ class BranchPredictor:
             and abs(lam - self._table_lam) <= MAGNITUDE_MATCH_REL * self._table_lam
         ):
             lam = self._table_lam
-            magnitude_a_per_m = lam / self.robot.params.lam_per_field
+            per_field = self.robot.params.lam_per_field
+            # M = 0 (a rod with no magnetization): Lambda is 0 at every field
+            magnitude_a_per_m = lam / per_field if per_field > 0 else float(magnitude_a_per_m)
         tbl = self.table
         if (
             tbl is not None

@@ -337,9 +337,11 @@ def solve_fold(
     off-diagonal being -1). Newton on the bordered system, eliminated through H_ff: with
     v = (H_ff^-1 e, 1) (the null vector at the fold), d d_n / d theta_i =
     mu_i sin(c_i) v_i^2 and d d_n / dt = sum dh_i/dt v_i^2; each iteration is three
-    tridiagonal solves and a 2 x 2 system, batched. Returns the fold states, their t, and
-    which members converged to a regular fold (one zero eigenvalue, the rest clearly
-    positive: not a pitchfork or a saddle).
+    tridiagonal solves and a 2 x 2 system, batched. Steps stop at ``tol`` or at the
+    round-off floor of a long rod, 100 eps n. Returns the fold states, their t,
+    and which members converged to a regular fold (the smallest eigenvalue zero relative
+    to the next, :data:`FOLD_EIG_RATIO`, the next clearly positive: not a pitchfork or a
+    saddle).
     """
     m, n = theta.shape
     k = n - 1
@@ -351,6 +353,8 @@ def solve_fold(
     ok = np.zeros(m, dtype=bool)
     live = np.arange(m)
     res_prev = np.full(m, np.inf)
+    # the state is fixed to round-off only (about 100 eps n for a long rod)
+    step_tol = max(tol, 100.0 * np.finfo(np.float64).eps * n)
     for it in range(max_iter):
         _, _, a, mu = path.at(idx[live], t[live])
         th_l = th[live]
@@ -396,7 +400,7 @@ def solve_fold(
         th[live] += scale[:, None] * step
         t[live] += scale * d_t
         rnorm = np.maximum(np.max(np.abs(g), axis=1), np.abs(dn))
-        conv = good & (scale * np.maximum(big, np.abs(d_t)) <= tol) & (rnorm <= 1e-9)
+        conv = good & (scale * np.maximum(big, np.abs(d_t)) <= step_tol) & (rnorm <= 1e-9)
         ok[live] = conv
         # drop members that converged, failed, or whose residual stopped shrinking
         diverging = (it >= 3) & (rnorm > 0.5 * res_prev[live])
@@ -406,10 +410,18 @@ def solve_fold(
             break
     _, _, a, mu = path.at(idx, t)
     hdiag = E.hessian_diagonal(th, a, mu)
-    lam1 = two_smallest_eigenvalues(hdiag)
-    scale = 1e-6 * (1.0 + np.max(np.abs(hdiag), axis=1))
-    ok &= (np.abs(lam1[:, 0]) <= scale) & (lam1[:, 1] > 10 * scale) & np.isfinite(t)
+    lam12 = two_smallest_eigenvalues(hdiag)
+    # regular: lambda_1 = 0 relative to lambda_2 (which is ~ 1/n^2 for a long rod),
+    # lambda_2 clearly positive
+    floor = 1e-12 * (1.0 + np.max(np.abs(hdiag), axis=1))
+    ok &= (lam12[:, 1] > floor) & (np.abs(lam12[:, 0]) <= FOLD_EIG_RATIO * lam12[:, 1])
+    ok &= np.isfinite(t)
     return th, t, ok
+
+
+FOLD_EIG_RATIO = 1e-3
+"""A located fold is regular when its smallest Hessian eigenvalue is below this fraction of
+the next one (the kernels use the same)."""
 
 
 def _relax(

@@ -6,7 +6,7 @@ measured extreme, and the fixation mold.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -14,11 +14,26 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import cumulative_trapezoid
 from scipy.optimize import brentq
 
+from amscr_ros.model.accel import resolve_engine
+from amscr_ros.model.budget import Budget, check_budget
 from amscr_ros.model.continuation import ContinuationOptions
-from amscr_ros.model.errors import ModelError, ModelInputError, validate_finite, validate_scalar
+from amscr_ros.model.errors import (
+    ModelError,
+    ModelInputError,
+    validate_finite,
+    validate_int,
+    validate_scalar,
+)
 from amscr_ros.model.patterns import PATTERN_SHAPES, Pattern
 from amscr_ros.model.robot import Robot
-from amscr_ros.model.workspace import Workspace, WorkspaceBatch, workspace, workspace_batch
+from amscr_ros.model.workspace import (
+    DEFAULT_STEP_RAD,
+    Workspace,
+    WorkspaceBatch,
+    workspace,
+    workspace_batch,
+    workspace_cost,
+)
 
 Array = NDArray[np.float64]
 
@@ -94,16 +109,36 @@ def scan_tip_angle(
     tips = validate_finite("psi_tip (rad)", tips_rad).ravel()
     if tips.size == 0:
         raise ModelInputError("psi_tip (rad) needs at least one value")
-    psi = np.stack([Pattern(pattern, float(t))(robot.s_nodes) for t in tips])
-    ws = workspace_batch(
-        psi,
-        robot.weights,
-        robot.lam,
-        options=options,
-        sides=sides,
-        phi_limit_rad=phi_limit_rad,
-        engine=engine,
+    name = resolve_engine(engine)
+    n = robot.n
+    samples = int(np.floor(phi_limit_rad / min(DEFAULT_STEP_RAD, options.max_step))) + 50
+    per_robot, seconds = workspace_cost(n, samples, tips.size, len(sides), name)
+    check_budget(
+        f"a psi_tip scan of {tips.size} workspaces at n = {n}",
+        seconds=seconds,
+        memory_bytes=per_robot,
+        advice="fewer psi_tip values (a larger step) or fewer segments",
     )
+    # in pieces whose arrays (psi and the sweeps' states) stay within a quarter of the
+    # memory budget, so that any number of psi_tip values runs in bounded memory
+    chunk = max(1, int(Budget.from_env().memory_bytes / 4 // (per_robot + 8.0 * n)))
+    parts = []
+    for k in range(0, tips.size, chunk):
+        psi = np.stack([Pattern(pattern, float(t))(robot.s_nodes) for t in tips[k : k + chunk]])
+        parts.append(
+            workspace_batch(
+                psi,
+                robot.weights,
+                robot.lam,
+                options=options,
+                sides=sides,
+                phi_limit_rad=phi_limit_rad,
+                engine=name,
+            )
+        )
+    ws = parts[0] if len(parts) == 1 else WorkspaceBatch(
+        *(np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(WorkspaceBatch))
+    )  # fmt: skip
     return TipScan(pattern, tips, ws)
 
 
@@ -123,6 +158,10 @@ def compare_patterns(
         )
         for name in patterns
     }
+
+
+CALIBRATION_WORKSPACES = 40
+"""Workspaces a calibration may need: brentq to xtol 1e-10 on the bracket (measured 12-16)."""
 
 
 @dataclass(frozen=True)
@@ -150,6 +189,15 @@ def calibrate(
     model.md; the bracket ends must enclose the target, else a clear error.
     """
     target = validate_scalar("target tip angle (rad)", target_rad, low=1e-6, high=np.pi * 1.5)
+    per_robot, seconds = workspace_cost(
+        robot.n, 361, CALIBRATION_WORKSPACES, 2, resolve_engine(engine)
+    )
+    check_budget(
+        f"a calibration at n = {robot.n} (up to {CALIBRATION_WORKSPACES} workspaces)",
+        memory_bytes=per_robot,
+        seconds=seconds,
+        advice="fewer segments (the calibration converges in n: see docs/benchmarks.md)",
+    )
 
     def extreme(lam: float) -> float:
         r = robot.with_(params=robot.params.with_lambda(lam))
@@ -242,6 +290,10 @@ class Mold:
         return path
 
 
+MAX_MOLD_POINTS = 1_000_000
+"""Centreline samples at most (a 30 mm groove at 30 nm; the CSV is then 40 MB)."""
+
+
 def mold(
     robot: Robot,
     *,
@@ -265,6 +317,7 @@ def mold(
     """
     if span not in ("free", "sample"):
         raise ModelInputError(f"mold span must be 'free' or 'sample', got {span!r}")
+    points = validate_int("mold points", points, low=2, high=MAX_MOLD_POINTS)
     p = robot.params
     total_mm = (p.free_length_m + p.clamped_length_m) * 1e3
     clamp_mm = p.clamped_length_m * 1e3

@@ -26,6 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from amscr_ros.model import energy as E
 from amscr_ros.model.accel import compiled, default_threads, resolve_engine
+from amscr_ros.model.budget import check_budget, estimate_seconds
 from amscr_ros.model.errors import ModelInputError, validate_finite
 from amscr_ros.model.linalg import factor_and_solve
 from amscr_ros.model.robot import Robot
@@ -126,12 +127,29 @@ def energy_map(
     """
     phis = _validate_grid("map phi (rad)", phi_rad)
     tips = _validate_grid("map tip angle (rad)", tip_rad)
-    kernel = MAP_KERNELS[resolve_engine(engine)]
+    name = resolve_engine(engine)
+    kernel = MAP_KERNELS[name]
     n = robot.n
+    check_map_budget(phis.size, tips.size, n, name)
     mu = robot.lam * robot.weights / n**2
     total, elastic, magnetic, stable = kernel(phis, tips, robot.psi, mu, progress)
     return EnergyMap(
         phis, tips, total, elastic, magnetic, stable, robot.params.energy_scale_j(n), robot
+    )
+
+
+MAP_WORKING_ARRAYS = {"c": 5, "numpy": 24}
+"""(P, n) arrays of float64 each engine holds at once (states, tangents, temporaries)."""
+
+
+def check_map_budget(npsi: int, ntip: int, n: int, engine: str) -> None:
+    """Refuse a map whose memory or work is above the budget (:mod:`.budget`)."""
+    outputs = npsi * ntip * (3 * 8 + 1)  # total, elastic, magnetic, inner_stable
+    check_budget(
+        f"an energy map of {ntip} x {npsi} points at n = {n}",
+        memory_bytes=outputs + MAP_WORKING_ARRAYS[engine] * 8.0 * npsi * n,
+        seconds=estimate_seconds("map", engine, npsi * ntip, max(n - 1, 1)),
+        advice="a coarser grid (larger phi and tip steps) or fewer segments",
     )
 
 

@@ -19,6 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from amscr_ros.model import energy as E
 from amscr_ros.model.accel import resolve_engine
+from amscr_ros.model.budget import check_budget, estimate_seconds
 from amscr_ros.model.continuation import BranchEvent, ContinuationOptions, PathResult, follow
 from amscr_ros.model.errors import ModelInputError, validate_finite, validate_scalar
 from amscr_ros.model.linalg import smallest_eigenpair, smallest_eigenvalue
@@ -183,6 +184,19 @@ def ramp_up(
     )
 
 
+SNAP_STEPS = 2000.0
+"""Solver steps a snap may cost (the relaxation of a long rod), for the time estimate."""
+
+
+def _turns(phis: Array) -> float:
+    """Half-turns swept by a path (snaps come at most a few per half-turn), at least 1."""
+    return 1.0 + float(np.sum(np.abs(np.diff(phis)))) / np.pi
+
+
+MAX_WAYPOINTS = 10_000_000
+"""Waypoints of one sweep at most (80 MB of directions; the postures are budgeted apart)."""
+
+
 def sweep_path(phi_deg: ArrayLike, step_deg: float = 0.5) -> Array:
     """Field directions (rad) visiting ``phi_deg`` in order in steps of at most ``step_deg``.
 
@@ -194,9 +208,15 @@ def sweep_path(phi_deg: ArrayLike, step_deg: float = 0.5) -> Array:
         raise ModelInputError("phi (deg) needs at least one direction")
     step = validate_scalar("step (deg)", step_deg, low=1e-6, high=360.0)
     validate_phi("phi (deg)", np.radians(pts))
+    counts = np.maximum(1.0, np.ceil(np.abs(np.diff(pts)) / step - 1e-9))
+    total = 1 + float(np.sum(counts))
+    if total > MAX_WAYPOINTS:
+        raise ModelInputError(
+            f"the sweep would have {total:.3g} waypoints in steps of {step:g} deg; at most "
+            f"{MAX_WAYPOINTS:g}: use a larger step"
+        )
     out = [pts[:1]]
-    for a, b in zip(pts[:-1], pts[1:], strict=True):
-        k = max(1, int(np.ceil(abs(b - a) / step - 1e-9)))
+    for a, b, k in zip(pts[:-1], pts[1:], counts.astype(np.int64), strict=True):
         out.append(np.linspace(a, b, k + 1)[1:])
     return np.radians(np.concatenate(out))
 
@@ -275,6 +295,17 @@ def respond(
     lams = np.broadcast_to(_field_lambda(robot, magnitude_a_per_m), phis.shape).astype(np.float64)
     if phis.size == 0:
         raise ModelInputError("phi (rad) needs at least one direction")
+    check_budget(
+        f"a response of {phis.size} waypoints at n = {robot.n}",
+        memory_bytes=8.0 * robot.n * phis.size * 3,  # the postures, twice, and the tangents
+        seconds=estimate_seconds(
+            "step",
+            resolve_engine(engine),
+            3.0 * (phis.size + RAMP_WAYPOINTS) + SNAP_STEPS * _turns(phis),
+            robot.n,
+        ),
+        advice="fewer waypoints (a larger step) or fewer segments",
+    )
     ramp = ramp_up(robot, float(phis[0]), float(lams[0]), options=options, engine=engine)
     path = follow(
         ramp.theta[-1], robot.psi, robot.weights, phis, lams, options=options, engine=engine
@@ -291,6 +322,10 @@ def respond(
     return Response(
         robot, phis, mags, lams, path.theta, path.stable, branch, events, ramp.solves + path.solves
     )
+
+
+FOLLOW_PIECE = 4096
+"""Waypoints followed at once by :meth:`BranchFollower.update` (a long move goes in pieces)."""
 
 
 class BranchFollower:
@@ -341,22 +376,34 @@ class BranchFollower:
             return ()
         step = self.options.max_step if max_step_rad is None else max_step_rad
         k = max(1, int(np.ceil(abs(phi - self.phi_rad) / step)))
-        phis = np.linspace(self.phi_rad, phi, k + 1)
-        lams = np.linspace(self.lam, lam, k + 1)
-        res = follow(
-            self.theta,
-            self.robot.psi,
-            self.robot.weights,
-            phis,
-            lams,
-            options=self.options,
-            engine=self.engine,
-        )
-        self.theta = res.theta[-1].copy()
+        events: list[BranchEvent] = []
+        theta = self.theta
+        # a long move in pieces of FOLLOW_PIECE waypoints: memory bounded by the piece
+        dphi, dlam = (phi - self.phi_rad) / k, (lam - self.lam) / k
+        for j0 in range(0, k, FOLLOW_PIECE):
+            j1 = min(j0 + FOLLOW_PIECE, k)
+            # np.linspace(self.phi_rad, phi, k + 1)[j0 : j1 + 1], without the whole of it
+            idx = np.arange(j0, j1 + 1, dtype=np.float64)
+            phis: Array = idx * dphi + self.phi_rad
+            lams: Array = idx * dlam + self.lam
+            if j1 == k:
+                phis[-1], lams[-1] = phi, lam
+            res = follow(
+                theta,
+                self.robot.psi,
+                self.robot.weights,
+                phis,
+                lams,
+                options=self.options,
+                engine=self.engine,
+            )
+            theta = res.theta[-1].copy()
+            events.extend(res.events)
+        self.theta = theta
         self.phi_rad, self.lam = phi, lam
-        self.branch += len(res.events)
+        self.branch += len(events)
         self._margin = None
-        return tuple(_snap_from_event(ev) for ev in res.events)
+        return tuple(_snap_from_event(ev) for ev in events)
 
     @property
     def tip_rad(self) -> float:

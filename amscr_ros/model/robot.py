@@ -7,6 +7,7 @@ stiffness). Energies in joules are the dimensionless ones times ``E I n / L``.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Any
@@ -17,6 +18,7 @@ from numpy.typing import NDArray
 from amscr_ros.model.discretization import get_discretization, shape_points, smooth_shape_points
 from amscr_ros.model.errors import ModelInputError, validate_choice, validate_int, validate_scalar
 from amscr_ros.model.patterns import Pattern
+from amscr_ros.params import spec_field, validate_fields
 
 MU0 = 4e-7 * np.pi
 """Vacuum permeability (T m / A); the classical value, within 1e-9 of CODATA."""
@@ -29,55 +31,97 @@ checks it."""
 
 MAX_SEGMENTS = 100_000
 
+MAX_LAMBDA = 1e6
+"""Largest magneto-elastic number accepted (the solvers are tested to 1e7: the rod then
+aligns with the field within boundary layers of width 1 / sqrt(Lambda))."""
+
+MIN_MAGNETIZATION_A_PER_M = 1e-3
+MIN_FIELD_A_PER_M = 1e-3
+"""Below these (but above 0) a magnetization or field has no physical meaning; 0 does:
+an unmagnetized rod, or the coils off (Lambda = 0, the rod stays straight)."""
+
+
+def _zero_or_at_least(low: float, unit: str) -> Callable[[float], str | None]:
+    def check(value: float) -> str | None:
+        if value == 0.0 or value >= low:
+            return None
+        return f"must be 0 or at least {low:g} {unit}, got {value!r} {unit}"
+
+    return check
+
 
 @dataclass(frozen=True)
 class RobotParams:
     """Physical parameters of the rod and the working field (SI units).
 
+    Each field's physically meaningful range is declared once (its spec, see
+    :func:`amscr_ros.params.specs_of`): positive quantities that are divided by or raised
+    to a power are refused at zero, subnormal or beyond their range, and the Lambda they
+    give must be at most :data:`MAX_LAMBDA`.
+
     Attributes
     ----------
     youngs_modulus_pa : float
-        E (Pa); PDMS + 20 vol% NdFeB: about 3 MPa.
+        E (Pa), 1 Pa .. 1e13 Pa; PDMS + 20 vol% NdFeB: about 3 MPa.
     width_m : float
-        Cross-section size out of the bending plane (m).
+        Cross-section size out of the bending plane (m), 0.1 um .. 1 m.
     thickness_m : float
-        Cross-section size in the bending plane (m).
+        Cross-section size in the bending plane (m), 0.1 um .. 1 m.
     free_length_m : float
-        Bending length L outside the clamp (m).
+        Bending length L outside the clamp (m), 1 um .. 10 m.
     clamped_length_m : float
-        Length held in the clamp (m); the sample is ``free + clamped`` long.
+        Length held in the clamp (m), 0 .. 10 m; the sample is ``free + clamped`` long.
     magnetization_a_per_m : float
-        Magnetization magnitude M (A/m).
+        Magnetization magnitude M (A/m): 0 (an unmagnetized rod: it never bends) or
+        1e-3 .. 1e7 A/m (the strongest permanent magnets have about 1.1e6 A/m). Set
+        through :meth:`with_lambda` it is whatever the given Lambda needs.
     field_a_per_m : float
-        Working field |H| (A/m).
+        Working field |H| (A/m): 0 (coils off) or 1e-3 .. 1e8 A/m.
     """
 
-    youngs_modulus_pa: float = 3.0e6
-    width_m: float = 3.0e-3
-    thickness_m: float = 1.0e-3
-    free_length_m: float = 25.0e-3
-    clamped_length_m: float = 5.0e-3
-    magnetization_a_per_m: float = DEFAULT_MAGNETIZATION_A_PER_M
-    field_a_per_m: float = 30.0e3
+    youngs_modulus_pa: float = spec_field(
+        3.0e6, "Young's modulus E", unit="Pa", low=1.0, high=1e13
+    )
+    width_m: float = spec_field(
+        3.0e-3, "cross-section out of the plane", unit="m", low=1e-7, high=1.0
+    )
+    thickness_m: float = spec_field(
+        1.0e-3, "cross-section in the bending plane", unit="m", low=1e-7, high=1.0
+    )
+    free_length_m: float = spec_field(
+        25.0e-3, "bending length outside the clamp", unit="m", low=1e-6, high=10.0
+    )
+    clamped_length_m: float = spec_field(
+        5.0e-3, "length held in the clamp", unit="m", low=0.0, high=10.0
+    )
+    magnetization_a_per_m: float = spec_field(
+        DEFAULT_MAGNETIZATION_A_PER_M,
+        "magnetization magnitude M",
+        unit="A/m",
+        low=0.0,
+        high=1e7,
+        check=_zero_or_at_least(MIN_MAGNETIZATION_A_PER_M, "A/m"),
+    )
+    field_a_per_m: float = spec_field(
+        30.0e3,
+        "working field |H|",
+        unit="A/m",
+        low=0.0,
+        high=1e8,
+        check=_zero_or_at_least(MIN_FIELD_A_PER_M, "A/m"),
+    )
 
     def __post_init__(self) -> None:
-        validate_scalar(
-            "youngs_modulus_pa",
-            self.youngs_modulus_pa,
-            low=0.0,
-            low_open=True,
-            high=1e13,
-            unit="Pa",
-        )
-        for name in ("width_m", "thickness_m", "free_length_m"):
-            validate_scalar(
-                name, getattr(self, name), low=0.0, low_open=True, high=100.0, unit="m"
+        validate_fields(self, error=ModelInputError)
+        lam = self.lam
+        if not lam <= MAX_LAMBDA:
+            raise ModelInputError(
+                f"these robot parameters give Lambda = M B A L^2 / (E I) = {lam:.4g}, above "
+                f"the {MAX_LAMBDA:g} the solvers accept (E = {self.youngs_modulus_pa:g} Pa, "
+                f"M = {self.magnetization_a_per_m:g} A/m, |H| = {self.field_a_per_m:g} A/m, "
+                f"w x t = {self.width_m:g} x {self.thickness_m:g} m, "
+                f"L = {self.free_length_m:g} m)"
             )
-        validate_scalar("clamped_length_m", self.clamped_length_m, low=0.0, high=100.0, unit="m")
-        validate_scalar(
-            "magnetization_a_per_m", self.magnetization_a_per_m, low=0.0, high=1e8, unit="A/m"
-        )
-        validate_scalar("field_a_per_m", self.field_a_per_m, low=0.0, high=1e8, unit="A/m")
 
     @property
     def area_m2(self) -> float:
@@ -126,8 +170,13 @@ class RobotParams:
         )
 
     def with_lambda(self, lam: float) -> RobotParams:
-        """The same robot with M chosen so that Lambda = ``lam`` at the working field."""
-        lam = validate_scalar("lambda", lam, low=0.0, high=1e12)
+        """The same robot with M chosen so that Lambda = ``lam`` (0 .. 1e6) at the working field.
+
+        Lambda is what is given, and what is checked; the magnetization it implies is
+        bookkeeping then, and may lie outside the range a given M must be in (a Lambda of
+        1e4 at the default geometry means M = 1.06e8 A/m).
+        """
+        lam = validate_scalar("lambda", lam, low=0.0, high=MAX_LAMBDA)
         per_magnetization = (
             self.flux_density_t
             * self.area_m2
@@ -138,7 +187,9 @@ class RobotParams:
             raise ModelInputError(
                 "field_a_per_m must be > 0 to set lambda through the magnetization"
             )
-        return replace(self, magnetization_a_per_m=lam / per_magnetization)
+        out = replace(self, magnetization_a_per_m=0.0)
+        object.__setattr__(out, "magnetization_a_per_m", lam / per_magnetization)
+        return out
 
     def energy_scale_j(self, n: int) -> float:
         """EI / delta = E I n / L (J): converts dimensionless energies to joules."""

@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from amscr_ros.model.accel import compiled, default_threads, resolve_engine
+from amscr_ros.model.budget import check_budget, estimate_seconds
 from amscr_ros.model.continuation import ContinuationOptions, advance, follow, kernel_options
 from amscr_ros.model.errors import validate_scalar
 from amscr_ros.model.response import RAMP_WAYPOINTS
@@ -190,8 +191,11 @@ def workspace(
     """
     limit = validate_scalar("phi limit (rad)", phi_limit_rad, low=1e-3, high=1e4)
     step = validate_scalar("phi step (rad)", step_rad, low=1e-6, high=1.0)
+    count = int(np.floor(limit / step + 0.5)) + 1
+    name = resolve_engine(engine)
+    check_workspace_budget(robot.n, count, 1, 2, name, what=f"a workspace at n = {robot.n}")
     grid = np.arange(0.0, limit + 0.5 * step, step)
-    kernel = _workspaces_c if resolve_engine(engine) == "c" else _workspaces_numpy
+    kernel = _workspaces_c if name == "c" else _workspaces_numpy
     tip0, ext, phi_ext, snap_phi, snap_tip = (
         a[..., 0]
         for a in kernel(
@@ -203,6 +207,34 @@ def workspace(
         float(phi_ext[1]), float(snap_phi[0]), float(snap_tip[0]), float(snap_phi[1]),
         float(snap_tip[1]),
     )  # fmt: skip
+
+
+def workspace_cost(
+    n: int, samples: int, members: int, sides: int, engine: str
+) -> tuple[float, float]:
+    """(bytes held per robot, estimated seconds for all) of ``members`` workspaces.
+
+    Each side of each robot is at most ``samples`` waypoints after a 21-waypoint ramp, at
+    about three Newton iterations a waypoint; the numpy path keeps every state of a
+    sweep, the compiled one a few rods.
+    """
+    steps = 3.0 * members * (RAMP_WAYPOINTS + sides * samples)
+    per_robot = 8.0 * n * (3 * samples + 40 if engine == "numpy" else 40)
+    return per_robot, estimate_seconds("step", engine, steps, n)
+
+
+def check_workspace_budget(
+    n: int, samples: int, members: int, sides: int, engine: str, *, what: str
+) -> None:
+    """Refuse workspaces above the budget (:mod:`.budget`); the memory is per robot."""
+    per_robot, seconds = workspace_cost(n, samples, members, sides, engine)
+    check_budget(
+        what,
+        memory_bytes=per_robot,
+        seconds=seconds,
+        advice="fewer segments, a larger phi step or a smaller phi limit"
+        + (", or fewer robots (psi_tip values)" if members > 1 else ""),
+    )
 
 
 WorkspaceArrays = tuple[Array, Array, Array, Array, Array]
@@ -354,7 +386,18 @@ def workspace_batch(
     psi = np.atleast_2d(np.asarray(psi, dtype=np.float64))
     bsz, n = psi.shape
     lam_b = np.broadcast_to(np.asarray(lam, dtype=np.float64), (bsz,)).copy()
-    if resolve_engine(engine) == "c":
+    name = resolve_engine(engine)
+    samples = int(np.floor(phi_limit_rad / DEFAULT_STEP_RAD + 0.5)) + 1
+    if name == "numpy":  # the lock-step path samples every accepted step (max_step)
+        samples = int(np.floor(phi_limit_rad / options.max_step)) + 50
+    per_robot, seconds = workspace_cost(n, samples, bsz, len(sides), name)
+    check_budget(
+        f"{bsz} workspaces at n = {n}",
+        memory_bytes=per_robot * bsz,
+        seconds=seconds,
+        advice="fewer robots (psi_tip values), fewer segments or a smaller phi limit",
+    )
+    if name == "c":
         grid = np.arange(0.0, phi_limit_rad + 0.5 * DEFAULT_STEP_RAD, DEFAULT_STEP_RAD)
         tip0, ext, _, snap_phi, snap_tip = _workspaces_c(psi, weights, lam_b, grid, sides, options)
         nan = np.full(bsz, np.nan)

@@ -1,0 +1,69 @@
+"""Engine commands: the inputs of issues 8 (item 5) and 9 at the command line."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from amscr_ros.cli import main
+
+
+def run_json(capsys: pytest.CaptureFixture[str], *argv: str) -> dict:
+    assert main([*argv, "--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["--width-mm", "1e-320"], "--width-mm must be in [0.0001, 1000] mm"),
+        (["--thickness-mm", "1e-300"], "--thickness-mm must be in [0.0001, 1000] mm"),
+        (["--youngs-modulus-pa", "1e-320"], "--youngs-modulus-pa must be in [1, 1e+13] Pa"),
+        (["--free-length-mm", "0"], "--free-length-mm must be in"),
+        (["--magnetization-a-per-m", "1e-320"], "--magnetization-a-per-m must be 0 or at least"),
+        (["--field-a-per-m", "1e-320"], "--field-a-per-m must be 0 or at least"),
+        (["--lambda", "2e6"], "--lambda must be in [0, 1e+06]"),
+    ],
+)
+def test_physical_options_are_checked_in_their_own_units(
+    capsys: pytest.CaptureFixture[str], argv: list[str], needle: str
+) -> None:
+    assert main(["workspace", *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and needle in err, err
+
+
+def test_lambda_above_the_old_magnetization_bound(capsys: pytest.CaptureFixture[str]) -> None:
+    d = run_json(capsys, "workspace", "--lambda", "1e4")
+    assert d["robot"]["lambda"] == pytest.approx(1e4)
+
+
+def test_negative_values_are_values(capsys: pytest.CaptureFixture[str]) -> None:
+    d = run_json(capsys, "workspace", "--pattern", "custom", "--samples-deg", "-109.8,20,45")
+    assert d["robot"]["pattern"] == "custom"
+    d = run_json(capsys, "workspace", "--tip-deg", "-1e-3", "--pattern", "linear")
+    assert d["robot"]["tip_deg"] == pytest.approx(-1e-3)
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["map", "--n", "100000", "--no-plot"], "needs about"),
+        (["design", "--n", "100000", "--no-plot"], "would take about"),
+        (["design", "--tip-step-deg", "1e-9", "--no-plot"], "at most 100000"),
+        (["calibrate", "--n", "100000", "--target-deg", "123"], "would take about"),
+    ],
+)
+def test_oversized_computations_are_refused_up_front(
+    capsys: pytest.CaptureFixture[str], argv: list[str], needle: str
+) -> None:
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and needle in err, err
+
+
+def test_trapezoid_fold_at_n_640_is_exact(capsys: pytest.CaptureFixture[str]) -> None:
+    """Issue 9: 89.4367 deg (bracketed) was reported where the discrete fold is 89.4351."""
+    d = run_json(capsys, "workspace", "--discretization", "trapezoid", "--n", "640")
+    assert d["snap_plus_tip_deg"] == pytest.approx(89.4351, abs=5e-5)
