@@ -38,7 +38,7 @@
 /* The Python side refuses a module whose API differs from the one it was written for
  * (a stale build after an update of this file): bump it with every change of a
  * kernel's arguments or results. */
-#define KERNEL_API 1
+#define KERNEL_API 2
 
 /* Several versions of the SIMD kernels, the best one chosen at load time (x86-64 with
  * GCC on Linux; elsewhere one generic version). */

@@ -27,8 +27,11 @@ from typing import Any
 
 from amscr_ros.model.errors import ModelInputError, validate_choice
 
-KERNEL_API = 1
+KERNEL_API = 2
 """The API number of ``_kernels.c`` this Python code was written for."""
+
+KERNEL_FUNCTIONS = ("map_rows", "march", "workspaces", "small_sincos")
+"""What the Python side calls in the compiled module."""
 
 ENGINES: dict[str, str] = {
     "c": "compiled kernels (C, OpenMP, SIMD)",
@@ -46,7 +49,8 @@ def check_module(module: Any) -> tuple[ModuleType | None, str]:
         api = module.info().get("api")
     except Exception as err:  # noqa: BLE001 - any failure means: do not use it
         return None, f"the compiled kernels do not answer ({type(err).__name__}: {err})"
-    if api != KERNEL_API:
+    missing = [f for f in KERNEL_FUNCTIONS if not hasattr(module, f)]
+    if api != KERNEL_API or missing:
         return None, (
             f"the compiled kernels are stale (API {api}, this code needs {KERNEL_API}); "
             "rebuild them with `make setup` (or `pip install -e .`)"

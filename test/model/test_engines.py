@@ -120,6 +120,14 @@ def test_a_stale_extension_is_not_used() -> None:
 
     module, why = accel.check_module(Old())
     assert module is None and "stale" in why and "make setup" in why
+
+    class Partial:  # the right number, but built from an older source
+        @staticmethod
+        def info() -> dict[str, int]:
+            return {"api": accel.KERNEL_API}
+
+    module, why = accel.check_module(Partial())
+    assert module is None and "stale" in why
     module, why = accel.check_module(object())
     assert module is None and "do not answer" in why
 
