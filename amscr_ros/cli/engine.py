@@ -19,15 +19,29 @@ from amscr_ros.cli.common import (
 )
 
 
+def engine_name(args: argparse.Namespace) -> str:
+    """The engine a command runs on (``--engine``, else the default)."""
+    from amscr_ros.model.accel import resolve_engine
+
+    return resolve_engine(args.engine)
+
+
 def cmd_workspace(args: argparse.Namespace) -> dict[str, Any]:
     from amscr_ros.model import workspace
 
     robot = robot_from_args(args)
     t0 = time.perf_counter()
     ws = workspace(
-        robot, phi_limit_rad=np.radians(args.phi_limit_deg), step_rad=np.radians(args.step_deg)
+        robot,
+        phi_limit_rad=np.radians(args.phi_limit_deg),
+        step_rad=np.radians(args.step_deg),
+        engine=args.engine,
     )
-    out = ws.as_dict() | {"robot": robot_json(robot), "time_ms": 1e3 * (time.perf_counter() - t0)}
+    out = ws.as_dict() | {
+        "robot": robot_json(robot),
+        "time_ms": 1e3 * (time.perf_counter() - t0),
+        "engine": engine_name(args),
+    }
     if not args.json:
         d = ws.as_dict()
         print(robot.describe())
@@ -53,13 +67,14 @@ def cmd_calibrate(args: argparse.Namespace) -> dict[str, Any]:
     from amscr_ros.model import calibrate
 
     robot = robot_from_args(args)
-    cal = calibrate(robot, np.radians(args.target_deg))
+    cal = calibrate(robot, np.radians(args.target_deg), engine=args.engine)
     out = {
         "lambda": cal.lam,
         "magnetization_a_per_m": cal.magnetization_a_per_m,
         "target_deg": args.target_deg,
         "achieved_deg": float(np.degrees(cal.achieved_rad)),
         "robot": robot_json(cal.robot),
+        "engine": engine_name(args),
     }
     if not args.json:
         print(
@@ -94,7 +109,7 @@ def cmd_response(args: argparse.Namespace) -> dict[str, Any]:
     if mags is None and args.magnitude_a_per_m is not None:
         mags = np.full(phis.size, args.magnitude_a_per_m)
     t0 = time.perf_counter()
-    res = respond(robot, phis, mags)
+    res = respond(robot, phis, mags, engine=args.engine)
     dt = time.perf_counter() - t0
     out: dict[str, Any] = {
         "robot": robot_json(robot),
@@ -107,6 +122,7 @@ def cmd_response(args: argparse.Namespace) -> dict[str, Any]:
         "snaps": [s.as_dict() for s in res.snaps],
         "events": [s.as_dict() for s in res.events],
         "time_ms": 1e3 * dt,
+        "engine": engine_name(args),
     }
     if args.out:
         from amscr_ros.plots import plot_response
@@ -151,16 +167,19 @@ def cmd_map(args: argparse.Namespace) -> dict[str, Any]:
     update, close = progress_bar(tips.size, "energy map rows", not args.no_progress)
     t0 = time.perf_counter()
     try:
-        emap = energy_map(robot, phis, tips, progress=update)
+        emap = energy_map(robot, phis, tips, progress=update, engine=args.engine)
     finally:
         close()
     dt = time.perf_counter() - t0
     lo, hi = args.phi_range_deg
     legs = [0.0, min(hi, 360.0), max(lo, -360.0), 0.0]
-    res = respond(robot, sweep_path(legs, 0.5))
+    res = respond(robot, sweep_path(legs, 0.5), engine=args.engine)
     mp, mt = emap.minima()
     folder = out_dir(args.out, "out/map")
-    np.savez_compressed(
+    # uncompressed unless asked: zlib costs a second for the default map (float64 kept:
+    # readers get the energies to the solver's precision)
+    save = np.savez_compressed if args.compress else np.savez
+    save(
         folder / "energy_map.npz",
         phi_rad=emap.phi_rad,
         tip_rad=emap.tip_rad,
@@ -181,6 +200,7 @@ def cmd_map(args: argparse.Namespace) -> dict[str, Any]:
         "phi_step_deg": args.phi_step_deg,
         "tip_step_deg": args.tip_step_deg,
         "time_s": dt,
+        "engine": engine_name(args),
         "inner_minimum_unique": bool(robot.lam < convexity_limit(robot.n)),
         "inner_stable_fraction": float(np.mean(emap.inner_stable)),
         "minima_count": int(mp.size),
@@ -214,10 +234,10 @@ def cmd_design(args: argparse.Namespace) -> dict[str, Any]:
     # counted before anything is allocated (at most 100000 values)
     tips = grid_deg(lo, hi, args.tip_step_deg, "psi_tip (--tip-range-deg / --tip-step-deg)")
     t0 = time.perf_counter()
-    scan = scan_tip_angle(base, tips, pattern=pattern)
+    scan = scan_tip_angle(base, tips, pattern=pattern, engine=args.engine)
     dt = time.perf_counter() - t0
-    conv = workspace(base)
-    comparison = compare_patterns(base, np.radians(args.compare_tip_deg))
+    conv = workspace(base, engine=args.engine)
+    comparison = compare_patterns(base, np.radians(args.compare_tip_deg), engine=args.engine)
     plateau = np.degrees(scan.plateau)
     out: dict[str, Any] = {
         "robot": robot_json(base),
@@ -234,6 +254,7 @@ def cmd_design(args: argparse.Namespace) -> dict[str, Any]:
         "comparison_tip_deg": args.compare_tip_deg,
         "comparison": {k: v.as_dict() for k, v in comparison.items()},
         "scan_time_s": dt,
+        "engine": engine_name(args),
     }
     if not args.no_plot:
         from amscr_ros.plots import plot_design_curve, plot_pattern_comparison
@@ -315,9 +336,24 @@ def cmd_mold(args: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
+ENGINE_CHOICES = ("c", "numpy")
+"""The names of amscr_ros.model.accel.ENGINES (written out: building the parser must not
+import the model)."""
+
+
+def _engine_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--engine",
+        choices=ENGINE_CHOICES,
+        help="compiled kernels (c) or the numpy reference; default: c when built "
+        "($AMSCR_ENGINE overrides)",
+    )
+
+
 def register(add: AddCommand) -> dict[str, Handler]:
     """Add the engine's subcommands; return their handlers."""
     p = add("workspace", "extreme tip angles and snaps on the branch that starts at phi = 0")
+    _engine_option(p)
     p.add_argument(
         "--phi-limit-deg", type=float, default=720.0, help="sweep each side this far (deg)"
     )
@@ -329,6 +365,7 @@ def register(add: AddCommand) -> dict[str, Handler]:
     )
 
     p = add("map", "reduced energy map E*(phi, theta_n) with stable minima and snaps")
+    _engine_option(p)
     p.add_argument("--phi-step-deg", type=float, default=0.5)
     p.add_argument("--tip-step-deg", type=float, default=0.5)
     p.add_argument(
@@ -338,10 +375,14 @@ def register(add: AddCommand) -> dict[str, Handler]:
         "--tip-range-deg", type=float, nargs=2, default=(-360.0, 360.0), metavar=("LOW", "HIGH")
     )
     p.add_argument("--out", metavar="DIR", help="output folder (default out/map)")
+    p.add_argument(
+        "--compress", action="store_true", help="write the NPZ compressed (2.5x smaller, slower)"
+    )
     p.add_argument("--no-plot", action="store_true")
     p.add_argument("--no-progress", action="store_true")
 
     p = add("response", "quasi-static response to a field sweep, with snaps")
+    _engine_option(p)
     p.add_argument(
         "--phi-deg", type=float, nargs="+", metavar="DEG", help="directions visited in order (deg)"
     )
@@ -357,6 +398,7 @@ def register(add: AddCommand) -> dict[str, Handler]:
     p.add_argument("--out", metavar="DIR", help="write response.csv and response.png there")
 
     p = add("design", "psi_tip scan with its optimum and plateau, pattern comparison, report")
+    _engine_option(p)
     p.add_argument(
         "--tip-range-deg", type=float, nargs=2, default=(0.0, 180.0), metavar=("LOW", "HIGH")
     )
@@ -383,6 +425,7 @@ def register(add: AddCommand) -> dict[str, Handler]:
     p.add_argument("--no-plot", action="store_true")
 
     p = add("calibrate", "Lambda and M that give a target extreme tip angle theta_max+")
+    _engine_option(p)
     p.add_argument("--target-deg", type=float, required=True)
 
     return {

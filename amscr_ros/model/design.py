@@ -11,8 +11,6 @@ from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.integrate import cumulative_trapezoid
-from scipy.optimize import brentq
 
 from amscr_ros.model.accel import resolve_engine
 from amscr_ros.model.budget import Budget, check_budget
@@ -203,6 +201,8 @@ def calibrate(
         r = robot.with_(params=robot.params.with_lambda(lam))
         return workspace(r, engine=engine).max_plus
 
+    from scipy.optimize import brentq
+
     lo, hi = lam_bracket
     f_lo, f_hi = extreme(lo) - target, extreme(hi) - target
     if f_lo * f_hi > 0:
@@ -326,6 +326,8 @@ def mold(
         s = np.clip((length - clamp_mm) / (p.free_length_m * 1e3), 0.0, 1.0)
     else:
         s = length / total_mm
+    from scipy.integrate import cumulative_trapezoid
+
     psi = robot.pattern(s)
     x = cumulative_trapezoid(np.cos(psi), length, initial=0.0)
     y = cumulative_trapezoid(np.sin(psi), length, initial=0.0)

@@ -11,15 +11,16 @@ problem, which is O(n) in compiled code.
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg
 from numpy.typing import NDArray
-from scipy.linalg import lapack
 
 Array = NDArray[np.float64]
 
 _LAPACK_MIN_BATCH = 8
 """Batches up to this size (or up to n / 4 problems) go through LAPACK one by one; larger
-batches of short rods vectorize over the batch, where the loop over n is cheap."""
+batches of short rods vectorize over the batch, where the loop over n is cheap.
+
+scipy.linalg is imported where it is used: a command that only runs the compiled kernels
+(``amscr map``) starts without it."""
 _DENSE_EIG_MAX_N = 48
 _TINY = 1e-300
 
@@ -44,6 +45,8 @@ def is_positive_definite(h: Array) -> NDArray[np.bool_]:
     """(B,) whether tridiag(-1, h, -1) is positive definite."""
     h = np.asarray(h, dtype=np.float64)
     if _use_lapack(h):
+        from scipy.linalg import lapack
+
         out = np.empty(h.shape[0], dtype=bool)
         off = -np.ones(h.shape[1] - 1)
         for b in range(h.shape[0]):
@@ -75,6 +78,9 @@ def factor_and_solve(h: Array, rhs: Array) -> tuple[Array, NDArray[np.bool_]]:
     rhs = np.asarray(rhs, dtype=np.float64)
     n = h.shape[1]
     if _use_lapack(h):
+        import scipy.linalg
+        from scipy.linalg import lapack
+
         x = np.empty_like(rhs)
         pd = np.empty(h.shape[0], dtype=bool)
         off = -np.ones(n - 1)
@@ -126,6 +132,8 @@ def smallest_eigenpair(h: Array) -> tuple[Array, Array]:
         w, v = np.linalg.eigh(dense_tridiagonal(h))
         lam, vec = w[:, 0], v[:, :, 0]
     else:
+        import scipy.linalg
+
         lam = np.empty(bsz)
         vec = np.empty((bsz, n))
         off = -np.ones(n - 1)
@@ -165,6 +173,8 @@ def two_smallest_eigenvalues(h: Array) -> Array:
     if n <= _DENSE_EIG_MAX_N:
         out[fine] = np.linalg.eigvalsh(dense_tridiagonal(h[fine]))[:, :2]
         return out
+    import scipy.linalg
+
     off = -np.ones(n - 1)
     for b in np.flatnonzero(fine):
         out[b] = scipy.linalg.eigvalsh_tridiagonal(
@@ -179,6 +189,8 @@ def smallest_eigenvalue(h: Array) -> Array:
     bsz, n = h.shape
     if n <= _DENSE_EIG_MAX_N:
         return smallest_eigenpair(h)[0]
+    import scipy.linalg
+
     off = -np.ones(n - 1)
     out = np.empty(bsz)
     for b in range(bsz):

@@ -67,3 +67,33 @@ def test_trapezoid_fold_at_n_640_is_exact(capsys: pytest.CaptureFixture[str]) ->
     """Issue 9: 89.4367 deg (bracketed) was reported where the discrete fold is 89.4351."""
     d = run_json(capsys, "workspace", "--discretization", "trapezoid", "--n", "640")
     assert d["snap_plus_tip_deg"] == pytest.approx(89.4351, abs=5e-5)
+
+
+def test_engine_option_and_json_key(capsys: pytest.CaptureFixture[str]) -> None:
+    from amscr_ros.cli.engine import ENGINE_CHOICES
+    from amscr_ros.model.accel import ENGINES
+
+    assert ENGINE_CHOICES == tuple(ENGINES)
+    d = run_json(capsys, "workspace", "--engine", "numpy")
+    assert d["engine"] == "numpy"
+    fast = run_json(capsys, "workspace")
+    assert fast["max_plus_deg"] == pytest.approx(d["max_plus_deg"], abs=1e-9)
+
+
+@pytest.mark.parametrize("compress", [False, True])
+def test_map_npz_plain_or_compressed(
+    capsys: pytest.CaptureFixture[str], tmp_path, compress: bool
+) -> None:
+    import zipfile
+
+    import numpy as np
+
+    argv = ["map", "--phi-step-deg", "20", "--tip-step-deg", "20", "--no-plot", "--no-progress"]
+    d = run_json(capsys, *argv, "--out", str(tmp_path), *(["--compress"] if compress else []))
+    path = tmp_path / "energy_map.npz"
+    with zipfile.ZipFile(path) as z:
+        kinds = {info.compress_type for info in z.infolist()}
+    assert kinds == {zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED}
+    with np.load(path) as data:
+        assert data["total"].dtype == np.float64 and data["total"].shape == tuple(d["shape"])
+        np.testing.assert_array_equal(data["total"], data["elastic"] + data["magnetic"])
