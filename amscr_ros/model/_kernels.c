@@ -661,30 +661,32 @@ static double rod_energy(const rod_t *R, const double *th, double phi, double la
     return 0.5 * el - mg;
 }
 
-/* LDL^T pivots of tridiag(-1, h[0:m] + shift, -1) into d; 1 if all are positive. A zero
- * pivot is replaced by a tiny one (as linalg.ldl_pivots), so the solve stays finite. */
-static int ldl_shifted(Py_ssize_t m, const double *h, double shift, double *d)
+/* LDL^T factorization of tridiag(-1, h[0:m] + shift, -1): r receives the inverse pivots
+ * 1 / d_i (the solves then multiply: the recurrences' divisions are their critical path);
+ * 1 if every pivot is positive. A zero pivot is replaced by a tiny one (as
+ * linalg.ldl_pivots), so the solve stays finite. */
+static int ldl_shifted(Py_ssize_t m, const double *h, double shift, double *r)
 {
     int pd = 1;
     for (Py_ssize_t i = 0; i < m; i++) {
-        double di = i > 0 ? (h[i] + shift) - 1.0 / d[i - 1] : h[i] + shift;
+        double di = i > 0 ? (h[i] + shift) - r[i - 1] : h[i] + shift;
         if (di == 0.0) di = 1e-300;
         if (!(di > 0.0)) pd = 0;
-        d[i] = di;
+        r[i] = 1.0 / di;
     }
     return pd;
 }
 
-static int ldl(Py_ssize_t m, const double *h, double *d) { return ldl_shifted(m, h, 0.0, d); }
+static int ldl(Py_ssize_t m, const double *h, double *r) { return ldl_shifted(m, h, 0.0, r); }
 
-/* x = tridiag(-1, h, -1)^-1 b from the pivots d (x may alias b; y is scratch) */
-static void ldl_solve(Py_ssize_t m, const double *d, const double *b, double *y, double *x)
+/* x = tridiag(-1, h, -1)^-1 b from the inverse pivots r (x may alias b; y is scratch) */
+static void ldl_solve(Py_ssize_t m, const double *r, const double *b, double *y, double *x)
 {
     if (m == 0) return;
     y[0] = b[0];
-    for (Py_ssize_t i = 1; i < m; i++) y[i] = b[i] + y[i - 1] / d[i - 1];
-    x[m - 1] = y[m - 1] / d[m - 1];
-    for (Py_ssize_t i = m - 2; i >= 0; i--) x[i] = (y[i] + x[i + 1]) / d[i];
+    for (Py_ssize_t i = 1; i < m; i++) y[i] = b[i] + y[i - 1] * r[i - 1];
+    x[m - 1] = y[m - 1] * r[m - 1];
+    for (Py_ssize_t i = m - 2; i >= 0; i--) x[i] = (y[i] + x[i + 1]) * r[i];
 }
 
 /* Number of eigenvalues of tridiag(-1, h, -1) below sigma (Sylvester: non-positive pivots
@@ -793,19 +795,40 @@ static int rod_newton(rod_t *R, double *th, double phi, double lam, int max_iter
     const Py_ssize_t n = R->n;
     for (int it = 0; it < max_iter; it++) {
         R->newton_iterations++;
-        rod_phase(R, th, phi);
+        if (it == 0) rod_phase(R, th, phi); /* later: carried by the exact rotation below */
         rod_grad_hess(R, th, lam);
         int pd = ldl(n, R->h, R->d);
         for (Py_ssize_t i = 0; i < n; i++) R->p[i] = -R->g[i];
         ldl_solve(n, R->d, R->p, R->y, R->p);
         double big = max_abs(n, R->p);
         double scale = big > max_step ? max_step / big : 1.0;
-        for (Py_ssize_t i = 0; i < n; i++) th[i] += scale * R->p[i];
         if (!(big == big)) return 0;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            double x = scale * R->p[i];
+            th[i] += x;
+            if (x <= PIO4 && x >= -PIO4) {
+                double S = ksin(x), C = kcos(x), s0 = R->sn[i], c0 = R->cs[i];
+                R->sn[i] = s0 * C - c0 * S;
+                R->cs[i] = c0 * C + s0 * S;
+            } else {
+                double a = phi - R->psi[i] - th[i];
+                R->sn[i] = sin(a);
+                R->cs[i] = cos(a);
+            }
+        }
         if (pd && scale * big <= xtol) return 1;
         if (!pd) return 0;
     }
     return 0;
+}
+
+/* rod_tangent at the state a converged rod_newton left (same phi and Lambda): its phase
+ * and pivots are those of the last iterate, within xtol of th: good enough to predict. */
+static void rod_tangent_reuse(rod_t *R, double lam, double dphi, double dlam, double *tau)
+{
+    for (Py_ssize_t i = 0; i < R->n; i++)
+        tau[i] = lam * R->wn[i] * R->cs[i] * dphi + R->wn[i] * R->sn[i] * dlam;
+    ldl_solve(R->n, R->d, tau, R->y, tau);
 }
 
 enum { MIN_CONVERGED = 0, MIN_MAX_ITER = 1, MIN_LINE_SEARCH = 2 };
@@ -952,8 +975,8 @@ static int rod_fold(rod_t *R, const double *th, double *t_io, const seg_t *S, do
             }
             ldl_solve(k, R->d, R->a, R->y, R->a);
             ldl_solve(k, R->d, R->cv, R->y, R->cv);
-            R->u[k - 1] = 1.0 / R->d[k - 1];
-            for (Py_ssize_t i = k - 2; i >= 0; i--) R->u[i] = R->u[i + 1] / R->d[i];
+            R->u[k - 1] = R->d[k - 1];
+            for (Py_ssize_t i = k - 2; i >= 0; i--) R->u[i] = R->u[i + 1] * R->d[i];
             uL = R->u[k - 1];
             aL = R->a[k - 1];
             cL = R->cv[k - 1];
@@ -1252,11 +1275,15 @@ static march_t rod_march(rod_t *R, double *th, const double *phis, const double 
         if (out != NULL && t0 == 0.0) memcpy(out + seg0 * n, th, sizeof(double) * (size_t)n);
     }
     double t = t0;
+    int reuse = 0;
     for (Py_ssize_t i = seg0; i + 1 < K; i++) {
         seg_t S = {phis[i], lams[i], phis[i + 1] - phis[i], lams[i + 1] - lams[i]};
         int direct = 0;
         if (t == 0.0) {
-            rod_tangent(R, th, S.phi0, S.lam0, S.dphi, S.dlam, R->tau);
+            if (reuse)
+                rod_tangent_reuse(R, S.lam0, S.dphi, S.dlam, R->tau);
+            else
+                rod_tangent(R, th, S.phi0, S.lam0, S.dphi, S.dlam, R->tau);
             for (Py_ssize_t j = 0; j < n; j++) R->th1[j] = th[j] + R->tau[j];
             int conv = rod_newton(R, R->th1, phis[i + 1], lams[i + 1], o->waypoint_iter, o->xtol,
                                   o->newton_max_step);
@@ -1265,6 +1292,8 @@ static march_t rod_march(rod_t *R, double *th, const double *phis, const double 
                 direct = 1;
             }
         }
+        /* the next tangent may reuse this step's last factorization (same phi, Lambda) */
+        reuse = direct;
         while (!direct) {
             double tf = INFINITY;
             int st = rod_advance(R, th, &S, &t, &tf, o);
