@@ -38,7 +38,7 @@
 /* The Python side refuses a module whose API differs from the one it was written for
  * (a stale build after an update of this file): bump it with every change of a
  * kernel's arguments or results. */
-#define KERNEL_API 1
+#define KERNEL_API 2
 
 /* Several versions of the SIMD kernels, the best one chosen at load time (x86-64 with
  * GCC on Linux; elsewhere one generic version). */
@@ -661,30 +661,32 @@ static double rod_energy(const rod_t *R, const double *th, double phi, double la
     return 0.5 * el - mg;
 }
 
-/* LDL^T pivots of tridiag(-1, h[0:m] + shift, -1) into d; 1 if all are positive. A zero
- * pivot is replaced by a tiny one (as linalg.ldl_pivots), so the solve stays finite. */
-static int ldl_shifted(Py_ssize_t m, const double *h, double shift, double *d)
+/* LDL^T factorization of tridiag(-1, h[0:m] + shift, -1): r receives the inverse pivots
+ * 1 / d_i (the solves then multiply: the recurrences' divisions are their critical path);
+ * 1 if every pivot is positive. A zero pivot is replaced by a tiny one (as
+ * linalg.ldl_pivots), so the solve stays finite. */
+static int ldl_shifted(Py_ssize_t m, const double *h, double shift, double *r)
 {
     int pd = 1;
     for (Py_ssize_t i = 0; i < m; i++) {
-        double di = i > 0 ? (h[i] + shift) - 1.0 / d[i - 1] : h[i] + shift;
+        double di = i > 0 ? (h[i] + shift) - r[i - 1] : h[i] + shift;
         if (di == 0.0) di = 1e-300;
         if (!(di > 0.0)) pd = 0;
-        d[i] = di;
+        r[i] = 1.0 / di;
     }
     return pd;
 }
 
-static int ldl(Py_ssize_t m, const double *h, double *d) { return ldl_shifted(m, h, 0.0, d); }
+static int ldl(Py_ssize_t m, const double *h, double *r) { return ldl_shifted(m, h, 0.0, r); }
 
-/* x = tridiag(-1, h, -1)^-1 b from the pivots d (x may alias b; y is scratch) */
-static void ldl_solve(Py_ssize_t m, const double *d, const double *b, double *y, double *x)
+/* x = tridiag(-1, h, -1)^-1 b from the inverse pivots r (x may alias b; y is scratch) */
+static void ldl_solve(Py_ssize_t m, const double *r, const double *b, double *y, double *x)
 {
     if (m == 0) return;
     y[0] = b[0];
-    for (Py_ssize_t i = 1; i < m; i++) y[i] = b[i] + y[i - 1] / d[i - 1];
-    x[m - 1] = y[m - 1] / d[m - 1];
-    for (Py_ssize_t i = m - 2; i >= 0; i--) x[i] = (y[i] + x[i + 1]) / d[i];
+    for (Py_ssize_t i = 1; i < m; i++) y[i] = b[i] + y[i - 1] * r[i - 1];
+    x[m - 1] = y[m - 1] * r[m - 1];
+    for (Py_ssize_t i = m - 2; i >= 0; i--) x[i] = (y[i] + x[i + 1]) * r[i];
 }
 
 /* Number of eigenvalues of tridiag(-1, h, -1) below sigma (Sylvester: non-positive pivots
@@ -705,32 +707,48 @@ static Py_ssize_t count_below(Py_ssize_t m, const double *h, double sigma)
 /* Smallest eigenvalue of tridiag(-1, h, -1) (bisection on Sturm counts) and, if v is not
  * NULL, its unit eigenvector (inverse iteration), signed so that v[n-1] >= 0 as
  * linalg.smallest_eigenpair. Scratch: d, y (n each). */
+/* The k-th smallest eigenvalue (k >= 1) of tridiag(-1, h, -1), by bisection on Sturm
+ * counts from the Gershgorin interval, to the last bit; *lo_out: its lower bracket. */
+static double kth_eigen(Py_ssize_t n, const double *h, Py_ssize_t k, double *lo_out)
+{
+    double lo = INFINITY, hi = -INFINITY;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double r = n == 1 ? 0.0 : (i == 0 || i == n - 1) ? 1.0 : 2.0;
+        if (h[i] - r < lo) lo = h[i] - r;
+        if (h[i] + r > hi) hi = h[i] + r;
+    }
+    if (!isfinite(lo) || !isfinite(hi)) {
+        *lo_out = NAN;
+        return NAN;
+    }
+    for (int it = 0; it < 2200; it++) {
+        double mid = 0.5 * (lo + hi);
+        if (!(mid > lo && mid < hi)) break;
+        if (count_below(n, h, mid) >= k)
+            hi = mid;
+        else
+            lo = mid;
+    }
+    *lo_out = lo;
+    return 0.5 * (lo + hi);
+}
+
+/* Smallest eigenvalue of tridiag(-1, h, -1) (bisection on Sturm counts) and, if v is not
+ * NULL, its unit eigenvector (inverse iteration), signed so that v[n-1] >= 0 as
+ * linalg.smallest_eigenpair. Scratch: d, y (n each). */
 static double smallest_eigen(Py_ssize_t n, const double *h, double *v, double *d, double *y)
 {
     if (n == 1) {
         if (v) v[0] = 1.0;
         return h[0];
     }
-    double lo = INFINITY, hi = -INFINITY;
-    for (Py_ssize_t i = 0; i < n; i++) {
-        double r = (i == 0 || i == n - 1) ? 1.0 : 2.0;
-        if (h[i] - r < lo) lo = h[i] - r;
-        if (h[i] + r > hi) hi = h[i] + r;
-    }
-    if (!isfinite(lo) || !isfinite(hi)) {
+    double lo;
+    double lam = kth_eigen(n, h, 1, &lo);
+    if (!(lam == lam)) {
         if (v)
             for (Py_ssize_t i = 0; i < n; i++) v[i] = NAN;
         return NAN;
     }
-    for (int it = 0; it < 200; it++) {
-        double mid = 0.5 * (lo + hi);
-        if (!(mid > lo && mid < hi)) break;
-        if (count_below(n, h, mid) >= 1)
-            hi = mid;
-        else
-            lo = mid;
-    }
-    double lam = 0.5 * (lo + hi);
     if (v) {
         /* inverse iteration just below the eigenvalue: tridiag - sigma is positive definite */
         double sigma = lo - 1e-10 * (1.0 + fabs(lo));
@@ -777,19 +795,40 @@ static int rod_newton(rod_t *R, double *th, double phi, double lam, int max_iter
     const Py_ssize_t n = R->n;
     for (int it = 0; it < max_iter; it++) {
         R->newton_iterations++;
-        rod_phase(R, th, phi);
+        if (it == 0) rod_phase(R, th, phi); /* later: carried by the exact rotation below */
         rod_grad_hess(R, th, lam);
         int pd = ldl(n, R->h, R->d);
         for (Py_ssize_t i = 0; i < n; i++) R->p[i] = -R->g[i];
         ldl_solve(n, R->d, R->p, R->y, R->p);
         double big = max_abs(n, R->p);
         double scale = big > max_step ? max_step / big : 1.0;
-        for (Py_ssize_t i = 0; i < n; i++) th[i] += scale * R->p[i];
         if (!(big == big)) return 0;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            double x = scale * R->p[i];
+            th[i] += x;
+            if (x <= PIO4 && x >= -PIO4) {
+                double S = ksin(x), C = kcos(x), s0 = R->sn[i], c0 = R->cs[i];
+                R->sn[i] = s0 * C - c0 * S;
+                R->cs[i] = c0 * C + s0 * S;
+            } else {
+                double a = phi - R->psi[i] - th[i];
+                R->sn[i] = sin(a);
+                R->cs[i] = cos(a);
+            }
+        }
         if (pd && scale * big <= xtol) return 1;
         if (!pd) return 0;
     }
     return 0;
+}
+
+/* rod_tangent at the state a converged rod_newton left (same phi and Lambda): its phase
+ * and pivots are those of the last iterate, within xtol of th: good enough to predict. */
+static void rod_tangent_reuse(rod_t *R, double lam, double dphi, double dlam, double *tau)
+{
+    for (Py_ssize_t i = 0; i < R->n; i++)
+        tau[i] = lam * R->wn[i] * R->cs[i] * dphi + R->wn[i] * R->sn[i] * dlam;
+    ldl_solve(R->n, R->d, tau, R->y, tau);
 }
 
 enum { MIN_CONVERGED = 0, MIN_MAX_ITER = 1, MIN_LINE_SEARCH = 2 };
@@ -897,6 +936,10 @@ typedef struct {
     double phi0, lam0, dphi, dlam;
 } seg_t;
 
+/* A located fold is regular when its smallest eigenvalue is below this fraction of the
+ * next one (continuation.FOLD_EIG_RATIO). */
+#define FOLD_EIG_RATIO 1e-3
+
 /* A fold of the branch through th near path fraction t (in: guess; out: the fold).
  * Unknowns theta and t; equations g = 0 and d_n = 0, d_n the last LDL^T pivot of H (its
  * Schur complement over the free block H_ff = H[:n-1, :n-1], which stays positive
@@ -910,6 +953,9 @@ static int rod_fold(rod_t *R, const double *th, double *t_io, const seg_t *S, do
     memcpy(x, th, sizeof(double) * (size_t)n);
     double t = *t_io;
     double res_prev = INFINITY;
+    /* the state is fixed to round-off only (about 100 eps n for a long rod) */
+    double step_tol = 100.0 * 2.220446049250313e-16 * (double)n;
+    if (step_tol < 1e-12) step_tol = 1e-12;
     int conv = 0;
     for (int it = 0; it < 12; it++) {
         double phi = S->phi0 + t * S->dphi, lam = S->lam0 + t * S->dlam;
@@ -929,8 +975,8 @@ static int rod_fold(rod_t *R, const double *th, double *t_io, const seg_t *S, do
             }
             ldl_solve(k, R->d, R->a, R->y, R->a);
             ldl_solve(k, R->d, R->cv, R->y, R->cv);
-            R->u[k - 1] = 1.0 / R->d[k - 1];
-            for (Py_ssize_t i = k - 2; i >= 0; i--) R->u[i] = R->u[i + 1] / R->d[i];
+            R->u[k - 1] = R->d[k - 1];
+            for (Py_ssize_t i = k - 2; i >= 0; i--) R->u[i] = R->u[i + 1] * R->d[i];
             uL = R->u[k - 1];
             aL = R->a[k - 1];
             cL = R->cv[k - 1];
@@ -968,7 +1014,7 @@ static int rod_fold(rod_t *R, const double *th, double *t_io, const seg_t *S, do
         for (Py_ssize_t i = 0; i < n; i++)
             if (!(fabs(R->g[i]) <= rnorm)) rnorm = fabs(R->g[i]);
         double stepmax = scale * (big > fabs(dtt) ? big : fabs(dtt));
-        if (stepmax <= 1e-12 && rnorm <= 1e-9) {
+        if (stepmax <= step_tol && rnorm <= 1e-9) {
             conv = 1;
             break;
         }
@@ -979,11 +1025,10 @@ static int rod_fold(rod_t *R, const double *th, double *t_io, const seg_t *S, do
     double lam = S->lam0 + t * S->dlam;
     rod_phase(R, x, S->phi0 + t * S->dphi);
     rod_grad_hess(R, x, lam);
-    double sc = 1e-6 * (1.0 + max_abs(n, R->h));
-    /* |lambda_1| <= sc and lambda_2 > 10 sc */
-    if (count_below(n, R->h, -sc) != 0 || count_below(n, R->h, sc) < 1 ||
-        count_below(n, R->h, 10.0 * sc) != 1)
-        return 0;
+    /* a regular fold: lambda_1 = 0 (to 1e-3 of lambda_2), lambda_2 clearly positive */
+    double lo, l1 = kth_eigen(n, R->h, 1, &lo);
+    double l2 = n > 1 ? kth_eigen(n, R->h, 2, &lo) : INFINITY;
+    if (!(l2 > 1e-12 * (1.0 + max_abs(n, R->h))) || !(fabs(l1) <= FOLD_EIG_RATIO * l2)) return 0;
     *t_io = t;
     return 1;
 }
@@ -1230,11 +1275,15 @@ static march_t rod_march(rod_t *R, double *th, const double *phis, const double 
         if (out != NULL && t0 == 0.0) memcpy(out + seg0 * n, th, sizeof(double) * (size_t)n);
     }
     double t = t0;
+    int reuse = 0;
     for (Py_ssize_t i = seg0; i + 1 < K; i++) {
         seg_t S = {phis[i], lams[i], phis[i + 1] - phis[i], lams[i + 1] - lams[i]};
         int direct = 0;
         if (t == 0.0) {
-            rod_tangent(R, th, S.phi0, S.lam0, S.dphi, S.dlam, R->tau);
+            if (reuse)
+                rod_tangent_reuse(R, S.lam0, S.dphi, S.dlam, R->tau);
+            else
+                rod_tangent(R, th, S.phi0, S.lam0, S.dphi, S.dlam, R->tau);
             for (Py_ssize_t j = 0; j < n; j++) R->th1[j] = th[j] + R->tau[j];
             int conv = rod_newton(R, R->th1, phis[i + 1], lams[i + 1], o->waypoint_iter, o->xtol,
                                   o->newton_max_step);
@@ -1243,6 +1292,8 @@ static march_t rod_march(rod_t *R, double *th, const double *phis, const double 
                 direct = 1;
             }
         }
+        /* the next tangent may reuse this step's last factorization (same phi, Lambda) */
+        reuse = direct;
         while (!direct) {
             double tf = INFINITY;
             int st = rod_advance(R, th, &S, &t, &tf, o);
