@@ -68,10 +68,11 @@ the absolute difference over every sample where both series are finite and fresh
 
 A snap is a jump of more than ``snap_threshold_deg`` (default 20 deg) between consecutive
 valid samples of a series while the field magnitude holds (within 2 % of its maximum over
-``snap_settle_s`` before the jump: the ramp-up of |H| moves the tip fast but is no snap)
-and the direction moved by at most ``snap_max_phi_step_deg`` between the two samples (a
-jump across a longer gap in the samples cannot be told from the continuous response; it
-is reported in the notes, not as a snap).
+``snap_settle_s`` before the jump: the ramp-up of |H| moves the tip fast but is no snap),
+and larger than ``snap_max_slope`` (default 3) times the change of phi between the two
+samples: more than the continuous response could travel over that change (a slow tracker
+samples a fast sweep every 10 deg or so, and its steps must not count as snaps). The other
+jumps are reported in the notes, not as snaps.
 """
 
 from __future__ import annotations
@@ -190,7 +191,7 @@ def detect_snaps(
     threshold_rad: float,
     magnitude: FloatArray | None = None,
     magnitude_tolerance: float = 0.02,
-    max_phi_step_rad: float | None = None,
+    max_slope: float | None = None,
     settle_ns: int = 0,
 ) -> tuple[Snap, ...]:
     """Jumps of ``tip`` larger than ``threshold_rad`` between consecutive finite samples.
@@ -205,8 +206,9 @@ def detect_snaps(
         Field magnitude at the samples (A/m). A jump counts only when the magnitude stays
         within ``magnitude_tolerance`` of its maximum over the samples from ``settle_ns``
         before the jump to the sample after it (the ramp-up of |H| is no snap).
-    max_phi_step_rad : float, optional
-        A jump counts only when phi moved by at most this between the two samples.
+    max_slope : float, optional
+        A jump counts only when it is larger than this times the change of phi between
+        the two samples (rad of tip per rad of phi).
     """
     if not (threshold_rad > 0 and math.isfinite(threshold_rad)):
         raise BagInputError(f"snap threshold must be finite and > 0, got {threshold_rad!r}")
@@ -217,7 +219,7 @@ def detect_snaps(
         threshold_rad=threshold_rad,
         magnitude=magnitude,
         magnitude_tolerance=magnitude_tolerance,
-        max_phi_step_rad=max_phi_step_rad,
+        max_slope=max_slope,
         settle_ns=settle_ns,
     )
     return snaps
@@ -231,7 +233,7 @@ def _jumps(
     threshold_rad: float,
     magnitude: FloatArray | None,
     magnitude_tolerance: float,
-    max_phi_step_rad: float | None,
+    max_slope: float | None,
     settle_ns: int,
 ) -> tuple[tuple[Snap, ...], tuple[Snap, ...]]:
     """(snaps, jumps that are not snaps: across a gap, or while |H| changes)."""
@@ -261,10 +263,9 @@ def _jumps(
             seen = mag[window]
             seen = seen[np.isfinite(seen)]
             steady = bool(seen.size) and float(np.ptp(seen)) <= magnitude_tolerance * scale
-        if max_phi_step_rad is not None and not (
-            abs(float(phi[after]) - float(phi[before])) <= max_phi_step_rad
-        ):
-            steady = False
+        dphi = abs(float(phi[after]) - float(phi[before]))
+        if max_slope is not None and not abs(float(jumps[k])) > max_slope * dphi:
+            steady = False  # the continuous response could travel that far
         (snaps if steady else others).append(snap)
     return tuple(snaps), tuple(others)
 
@@ -1001,7 +1002,7 @@ def compare(
     stale_periods: float = 10.0,
     field_tolerance_deg: float = 1.0,
     snap_settle_s: float = 0.25,
-    snap_max_phi_step_deg: float = 10.0,
+    snap_max_slope: float = 3.0,
     robot: str = "",
 ) -> Comparison:
     """Compare predictions with measurements (and the truth) of a run.
@@ -1033,9 +1034,9 @@ def compare(
     field_tolerance_deg : float
         The series agree on the field when the field of each posture message is within
         this of the field at the sample (and within 2 % in magnitude), deg (> 0).
-    snap_settle_s, snap_max_phi_step_deg : float
-        A jump is a snap only while |H| held for ``snap_settle_s`` before it and phi moved
-        by at most ``snap_max_phi_step_deg`` between the two samples.
+    snap_settle_s, snap_max_slope : float
+        A jump is a snap only while |H| held for ``snap_settle_s`` before it, and when it
+        is larger than ``snap_max_slope`` times the change of phi over it.
     robot : str
         The name of the robot ``predict`` models (shown with the prediction).
 
@@ -1056,9 +1057,7 @@ def compare(
     periods = _check_option("stale_periods", stale_periods, low=0, low_open=True)
     _check_option("field_tolerance_deg", field_tolerance_deg, low=0, low_open=True)
     settle_ns = int(_check_option("snap_settle_s", snap_settle_s, low=0) * 1e9)
-    max_step = math.radians(
-        _check_option("snap_max_phi_step_deg", snap_max_phi_step_deg, low=0, low_open=True)
-    )
+    max_slope = _check_option("snap_max_slope", snap_max_slope, low=0)
     notes: list[str] = []
     if predict is not None:
         predicted, source = _recompute(run, predict, predict_on), "recomputed"
@@ -1125,7 +1124,7 @@ def compare(
         "threshold_rad": threshold,
         "magnitude": magnitude,
         "magnitude_tolerance": 0.02,
-        "max_phi_step_rad": max_step,
+        "max_slope": max_slope,
         "settle_ns": settle_ns,
     }
     for row in rows:
@@ -1150,7 +1149,8 @@ def compare(
         notes.append(
             f"a jump of {math.degrees(jump.jump_rad):.1f} deg at phi "
             f"{math.degrees(jump.phi_before_rad):.1f} -> {math.degrees(jump.phi_after_rad):.1f} "
-            "deg is not counted as a snap (across a gap in the samples, or while |H| changes)"
+            "deg is not counted as a snap (while |H| changes, or no larger than the continuous "
+            "response could travel over that change of phi)"
         )
     notes.extend(report.describe() for report in stale.values())
     if run.lost_messages:

@@ -191,31 +191,25 @@ def test_the_ramp_of_the_field_is_not_a_snap(tmp_path: Path, toy: SimpleNamespac
     assert len(c2.snaps) == 1 and c2.snaps[0].index == 18
 
 
-def test_a_jump_across_a_gap_in_the_samples_is_not_a_snap(
+def test_a_slow_trackers_steps_are_no_snaps_but_its_snaps_are(
     tmp_path: Path, toy: SimpleNamespace
 ) -> None:
+    """A gap in the samples: the tip moves 36 deg over 45 deg of phi, continuously."""
+    from amscr_ros.bags.replay import detect_snaps
+
     magnitude, direction = dwell_then_turn()
     tip = toy.tip_deg(direction)
     run = load_run(write_run(tmp_path / "gappy", magnitude, direction, tip))
     keep = np.ones(run.n, dtype=bool)
     keep[13:18] = False  # five frames missing: phi moves 45 deg, the tip 36 deg
     measured = np.where(keep, run.measured, np.nan)
-    c = compare(run, predict=lambda m, d: np.radians(toy.tip_deg(np.degrees(d))))
-    assert c.snaps == ()
-    from amscr_ros.bags.replay import detect_snaps
-
-    found = detect_snaps(
-        run.t_ns,
-        run.field_direction,
-        measured,
-        threshold_rad=math.radians(20),
-        max_phi_step_rad=math.radians(10),
-    )
-    assert found == ()
-    assert (
-        len(detect_snaps(run.t_ns, run.field_direction, measured, threshold_rad=math.radians(20)))
-        == 1
-    )
+    options = {"threshold_rad": math.radians(20)}
+    assert len(detect_snaps(run.t_ns, run.field_direction, measured, **options)) == 1
+    assert detect_snaps(run.t_ns, run.field_direction, measured, max_slope=3.0, **options) == ()
+    # a branch change of 200 deg across the same gap is a snap all the same
+    snapped = np.where(np.arange(run.n) >= 18, measured + math.radians(200.0), measured)
+    (snap,) = detect_snaps(run.t_ns, run.field_direction, snapped, max_slope=3.0, **options)
+    assert snap.index == 18
 
 
 def test_namespaced_topics(tmp_path: Path, toy: SimpleNamespace) -> None:
