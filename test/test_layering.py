@@ -21,8 +21,9 @@ ALLOWED = {
     "rig": {"model", "vision", "bags.topics"},
     "bags": {"model"},
     "nodes": {"model", "vision", "rig", "bags", "nodes"},
-    "bench": {"model", "vision", "rig", "bags", "nodes", "plots"},
-    "cli": {"model", "vision", "rig", "bags", "nodes", "bench", "plots", "report"},
+    "fit": {"model", "vision", "rig", "bags"},
+    "bench": {"model", "vision", "rig", "bags", "nodes", "plots", "fit"},
+    "cli": {"model", "vision", "rig", "bags", "nodes", "bench", "plots", "report", "fit"},
 }
 # The node benchmark's measuring node still lives in bench/nodes.py; it moves to nodes/
 # (a probe node there) so that the harness itself imports no rclpy.

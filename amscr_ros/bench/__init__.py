@@ -7,7 +7,8 @@ page under ``docs/`` (:func:`~amscr_ros.bench.common.write_block`), so that ``am
 
 Sections: ``targets``, ``baseline``, ``accuracy`` (the engine, :mod:`.engine`), ``rig``
 (the nodes' ROS-free hot paths, :mod:`.rig`), ``nodes`` (the nodes as processes on
-loopback DDS, :mod:`.nodes`; needs rclpy).
+loopback DDS, :mod:`.nodes`; needs rclpy), ``fit``, ``fit-identify`` and ``fit-coverage``
+(the fit, :mod:`.fit`; the last two only by name).
 """
 
 from __future__ import annotations
@@ -34,6 +35,13 @@ SECTIONS: tuple[Section, ...] = (
     Section("accuracy", "benchmarks.md", "amscr_ros.bench.engine", "section_accuracy"),
     Section("rig", "benchmarks.md", "amscr_ros.bench.rig", "section_rig"),
     Section("nodes", "benchmarks.md", "amscr_ros.bench.nodes", "section_nodes", needs="rclpy"),
+    Section("fit", "fit.md", "amscr_ros.bench.fit", "section_fit"),
+    Section(
+        "fit-identify", "fit.md", "amscr_ros.bench.fit", "section_fit_identify", default=False
+    ),
+    Section(
+        "fit-coverage", "fit.md", "amscr_ros.bench.fit", "section_fit_coverage", default=False
+    ),
 )
 """Every benchmark section, in the order a full run measures them."""
 

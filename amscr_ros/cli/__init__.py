@@ -29,7 +29,7 @@ EXIT_OK = 0
 EXIT_ERROR = 2
 EXIT_INTERNAL = 3
 
-COMMAND_MODULES: tuple[str, ...] = ("engine", "rig", "bags", "bench")
+COMMAND_MODULES: tuple[str, ...] = ("engine", "rig", "bags", "fit", "bench")
 """The command groups, in the order ``amscr --help`` lists them (modules of this package)."""
 
 
