@@ -7,8 +7,8 @@ page under ``docs/`` (:func:`~amscr_ros.bench.common.write_block`), so that ``am
 
 Sections: ``targets``, ``baseline``, ``accuracy`` (the engine, :mod:`.engine`), ``rig``
 (the nodes' ROS-free hot paths, :mod:`.rig`), ``nodes`` (the nodes as processes on
-loopback DDS, :mod:`.nodes`; needs rclpy), ``fit``, ``fit-identify`` and ``fit-coverage``
-(the fit, :mod:`.fit`; the last two only by name).
+loopback DDS, :mod:`.nodes`; needs rclpy), ``fit`` and, only by name, ``fit-identify``,
+``fit-snaps``, ``fit-tracker`` and ``fit-coverage`` (the fit, :mod:`.fit`).
 """
 
 from __future__ import annotations

@@ -124,7 +124,39 @@ def section_fit(options: BenchOptions) -> SectionResult:
             f"| {r['bag']} | {r['samples']} | {r['snaps']} | {r['free']} | "
             f"{r['evaluations']} | {r['time_s']:.2f} | {r['lambda']:.4f} | {r['rms_deg']:.3f} |"
         )
-    return SectionResult(lines, rows)
+    delay_rows = []
+    if shipped is not None and shipped.exists():
+        from amscr_ros.fit import FitOptions
+
+        lines += [
+            "",
+            "The shipped recording with and without the camera delay free (why `delay_s` is "
+            "a default): the measurement noise the residuals leave, and how well the snaps "
+            "are timed (fold-time chi2 per snap: 1 = as one frame gap allows).",
+            "",
+            "| free | Lambda | delay (ms) | noise (deg) | fold-time chi2 |",
+            "|---|---:|---:|---:|---:|",
+        ]
+        for free in (
+            ("lambda", "field_offset_deg", "camera_offset_deg"),
+            ("lambda", "field_offset_deg", "camera_offset_deg", "delay_s"),
+        ):
+            res = fit_bags([shipped], options=FitOptions(free=free, bootstrap=0))
+            delay = res.estimates["delay_s"].value * 1e3 if "delay_s" in res.estimates else 0.0
+            delay_rows.append(
+                {
+                    "free": list(free),
+                    "lambda": res.estimates["lambda"].value,
+                    "delay_ms": delay,
+                    "sigma_deg": res.sigma_deg,
+                    "snap_chi2": res.snap_chi2,
+                }
+            )
+            lines.append(
+                f"| {' '.join(free)} | {res.estimates['lambda'].value:.4f} | {delay:.1f} | "
+                f"{res.sigma_deg:.3f} | {res.snap_chi2:.2f} |"
+            )
+    return SectionResult(lines, {"fits": rows, "delay": delay_rows})
 
 
 # ---------------------------------------------------------------------- fit-identify
@@ -195,6 +227,122 @@ def section_fit_identify(options: BenchOptions) -> SectionResult:
                 + " |"
             )
         lines.append("")
+    return SectionResult(lines, rows)
+
+
+# ------------------------------------------------------------------------- fit-snaps
+def section_fit_snaps(options: BenchOptions) -> SectionResult:
+    """The ways of handling snaps compared on runs whose truth is known."""
+    from amscr_ros.fit import FitOptions, fit_runs, prepare_run, scene_with
+    from amscr_ros.fit.estimate import SNAP_HANDLING
+    from amscr_ros.fit.simulate import truth_of
+    from amscr_ros.rig.robot_config import load_robot
+
+    configured = load_robot("conventional")
+    true_robot = configured.with_(params=configured.params.with_lambda(configured.lam * 1.03))
+    lines = [
+        "## fit-snaps: how snaps enter the fit",
+        "",
+        "The conventional robot on the short sweep, simulated with Lambda 3 % above the "
+        "configured robot's, the coil frame rotated by 1.5 deg, the camera rolled by -1 deg "
+        "and the true tip angle plus 0.3 deg noise as measurement; without and with a rod "
+        "that relaxes to its equilibrium (scene effect `relaxation`, not in the model). "
+        "Each way of handling snaps (`amscr_ros.fit.estimate.SNAP_HANDLING`; the default "
+        "first) fits lambda, field_offset_deg, camera_offset_deg and delay_s from the "
+        "configured robot. z = (estimate - truth) / standard error.",
+        "",
+        "| rod | snaps handled by | Lambda error | z | 95 % half-width | RMS fitted (deg) "
+        "| RMS all steady (deg) |",
+        "|---|---|---:|---:|---:|---:|---:|",
+    ]
+    rows = []
+    for tau in (0.0, 0.02, 0.05):
+        effects: dict[str, Any] = {
+            "coils": {"calibration_mismatch": {"rotation_z_rad": math.radians(1.5)}}
+        }
+        if tau:
+            effects["robot"] = {"relaxation": {"tau_s": tau}}
+        scene = scene_with({"seed": 0}, **effects)
+        run, sim_options = _sim(
+            true_robot, "short_sweep", seed=0, measurement="truth", scene=scene, roll_deg=-1.0
+        )
+        data = prepare_run(run, metadata={})
+        truth = truth_of(true_robot, scene=scene, options=sim_options).lam
+        for name in SNAP_HANDLING:
+            res = fit_runs(
+                [data],
+                configured,
+                options=FitOptions(
+                    free=("lambda", "field_offset_deg", "camera_offset_deg", "delay_s"),
+                    snaps=name,
+                    bootstrap=0,
+                ),
+            )
+            e = res.estimates["lambda"]
+            err, z, half = (
+                e.value / truth - 1.0,
+                (e.value - truth) / e.se,
+                (e.high - e.low) / 2 / truth,
+            )
+            rows.append(
+                {
+                    "relaxation_s": tau,
+                    "snaps": name,
+                    "lambda_error": err,
+                    "z": z,
+                    "half_width": half,
+                    "rms_deg": res.rms_after_deg,
+                    "rms_all_deg": res.rms_all_after_deg,
+                }
+            )
+            rod = f"relaxation {tau * 1e3:.0f} ms" if tau else "quasi-static"
+            lines.append(
+                f"| {rod} | {name} | {err * 100:+.2f} % | {z:+.1f} | {half * 100:.2f} % | "
+                f"{res.rms_after_deg:.2f} | {res.rms_all_after_deg:.2f} |"
+            )
+    return SectionResult(lines, rows)
+
+
+# ----------------------------------------------------------------------- fit-tracker
+def section_fit_tracker(options: BenchOptions) -> SectionResult:
+    """How the tracker reads a simulated rod: its error against the true tip angle."""
+    from amscr_ros.rig.robot_config import load_robot
+
+    base = load_robot("conventional")
+    lines = [
+        "## fit-tracker: the measurement a fit sees",
+        "",
+        "The conventional robot on the short sweep, ideal rig and camera, measured by the "
+        "tracker from rendered frames: its error against the true tip angle, as a "
+        "straight-line fit error = a + b tip (b in % of the angle; a fit reads b as a "
+        "Lambda error of about twice b). The renderer draws the rod's corner-free "
+        "centreline through its n segment angles.",
+        "",
+        "| rod | frames | error sd (deg) | a (deg) | b (% of the angle) |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    rows = []
+    for n, disc in ((10, "paper"), (40, "trapezoid")):
+        robot = base.with_(n=n, discretization=disc)
+        run, _ = _sim(robot, "short_sweep", seed=0, measurement="tracker")
+        err = np.degrees(np.asarray(run.measured) - np.asarray(run.true))
+        tip = np.degrees(np.asarray(run.true))
+        ok = np.isfinite(err) & (np.abs(err) < 20.0)  # the frames of a snap's swing
+        design = np.column_stack([np.ones(int(ok.sum())), tip[ok]])
+        a, b = np.linalg.lstsq(design, err[ok], rcond=None)[0]
+        rows.append(
+            {
+                "n": n,
+                "discretization": disc,
+                "sd_deg": float(err[ok].std()),
+                "a_deg": float(a),
+                "b": float(b),
+            }
+        )
+        lines.append(
+            f"| n = {n} {disc} | {int(ok.sum())} | {err[ok].std():.3f} | {a:+.3f} "
+            f"| {b * 100:+.3f} |"
+        )
     return SectionResult(lines, rows)
 
 
@@ -365,6 +513,8 @@ def section_fit_coverage(options: BenchOptions) -> SectionResult:
 
 
 __all__ = [
+    "section_fit_snaps",
+    "section_fit_tracker",
     "COVERAGE_ERRORS",
     "CoverageErrors",
     "coverage_runs",

@@ -439,9 +439,10 @@ class _Problem:
         self._cache: tuple[bytes, bool, list[Prediction]] | None = None
         self.nfev = 0
         self.steady = [~r.transient for r in self.runs]
-        self.snap_rows = [[m for m in r.snaps] for r in self.runs]
         self.window_rad = math.radians(options.snap_window_deg)
         self.handling = SNAP_HANDLING[options.snaps]
+        # a measured and a predicted snap farther apart than this are not the same snap
+        self.match_s = max(2.0, 20.0 * options.snap_window_s)
 
     # -- points -------------------------------------------------------------------
     def point(self, x: Array) -> FitPoint:
@@ -520,7 +521,7 @@ class _Problem:
 
     def matches(self, preds: Sequence[Prediction]) -> list[list[int | None]]:
         return [
-            match_snaps(run.snaps, pred.snaps, max_s=max(2.0, 20 * self.options.snap_window_s))
+            match_snaps(run.snaps, pred.snaps, max_s=self.match_s)
             for run, pred in zip(self.runs, preds, strict=True)
         ]
 
@@ -788,7 +789,7 @@ def _rms_deg(runs: Sequence[RunData], preds: Sequence[Prediction], masks: Sequen
     return float(np.degrees(np.sqrt(np.mean(res**2)))) if res.size else math.nan
 
 
-def _snap_phi_deg(run: RunData, snap: PredictedSnap | None, point: FitPoint) -> float:
+def _snap_phi_deg(run: RunData, snap: PredictedSnap | None) -> float:
     if snap is None:
         return math.nan
     return float(np.degrees(np.interp(snap.t_s, run.t_s, run.phi_rec)))
@@ -810,6 +811,173 @@ def _fit_continuous(
     problem = _Problem(runs, robot, free, start, options)
     sol = _solve(problem, problem.x_of(start), options)
     return problem, sol
+
+
+@dataclass(frozen=True)
+class _Uncertainty:
+    """The fit's rows at the optimum and what the intervals are built from."""
+
+    r: Array
+    w: Array
+    cov: Array
+    s2: float
+    dof: int
+    boot: Array
+    kind: str
+
+
+def _uncertainty(problem: _Problem, sol: _Solution, options: FitOptions) -> _Uncertainty:
+    """Covariance from the Jacobian, and the block wild bootstrap."""
+    r, j, blocks = problem.rows(sol.x, sol.masks, sol.sigma, jacobian=True)
+    assert j is not None
+    soft = problem.handling.loss == "soft_l1"
+    w = _loss_weights(r, options.f_scale) if soft else np.ones_like(r)
+    p = len(problem.free)
+    if not p:
+        return _Uncertainty(r, w, np.zeros((0, 0)), 1.0, 1, np.zeros((0, 0)), "none")
+    cov, s2, dof = _covariance(j, r, w)
+    boot = np.zeros((0, p))
+    kind = "none"
+    if options.bootstrap:
+        rng = np.random.default_rng(options.seed)
+        n_lin = options.bootstrap - options.bootstrap_refits
+        parts = []
+        if n_lin:
+            parts.append(_bootstrap_linear(j, r, w, blocks, n_lin, rng))
+        if options.bootstrap_refits:
+            parts.append(
+                _bootstrap_refit(problem, sol, r, blocks, options.bootstrap_refits, rng, options)
+            )
+        boot = np.vstack(parts)
+        kind = (
+            f"{options.bootstrap} block wild-bootstrap resamples ({len(np.unique(blocks))} blocks"
+            + (f"; {options.bootstrap_refits} refitted" if options.bootstrap_refits else "")
+            + ")"
+        )
+    return _Uncertainty(r, w, cov, s2, dof, boot, kind)
+
+
+def _estimates(
+    problem: _Problem,
+    sol: _Solution,
+    unc: _Uncertainty,
+    initial: FitPoint,
+    options: FitOptions,
+) -> dict[str, Estimate]:
+    """Each free continuous parameter with its Jacobian and bootstrap intervals."""
+    out: dict[str, Estimate] = {}
+    if not problem.free:
+        return out
+    quantile = float(student_t.ppf(0.5 + options.confidence / 2.0, unc.dof))
+    se = np.sqrt(np.clip(np.diag(unc.cov), 0.0, None))
+    alpha = (1.0 - options.confidence) / 2.0
+    boot = unc.boot
+    for k, name in enumerate(problem.free):
+        spec = PARAMETERS[name]
+        value = float(sol.x[k])
+        jl, jh = value - quantile * se[k], value + quantile * se[k]
+        bse = float(np.std(boot[:, k], ddof=1)) if boot.shape[0] >= 2 else math.nan
+        bl, bh = math.nan, math.nan
+        if boot.shape[0] >= 20:
+            bl, bh = (value + np.quantile(boot[:, k], [alpha, 1.0 - alpha])).tolist()
+        low = min(jl, bl) if math.isfinite(bl) else jl
+        high = max(jh, bh) if math.isfinite(bh) else jh
+        out[name] = Estimate(
+            name,
+            spec.unit,
+            spec.to_display(value),
+            spec.to_display(initial.value(name)),
+            spec.to_display(se[k]),
+            spec.to_display(low),
+            spec.to_display(high),
+            (spec.to_display(jl), spec.to_display(jh)),
+            (spec.to_display(bl), spec.to_display(bh)),
+            spec.to_display(bse),
+        )
+    return out
+
+
+def _magnetization(lam: Estimate, robot: Robot, fitted: Robot, point: FitPoint) -> Estimate:
+    """Lambda's estimate as M (A/m): M is proportional to Lambda at a given geometry."""
+    m = fitted.params.magnetization_a_per_m / point.lam
+    return Estimate(
+        "magnetization_a_per_m",
+        "A/m",
+        lam.value * m,
+        robot.params.magnetization_a_per_m,
+        lam.se * m,
+        lam.low * m,
+        lam.high * m,
+        (lam.jacobian[0] * m, lam.jacobian[1] * m),
+        (lam.bootstrap[0] * m, lam.bootstrap[1] * m),
+        lam.bootstrap_se * m,
+    )
+
+
+def _correlations(
+    cov: Array, names: Sequence[str], limit: float
+) -> tuple[Array, tuple[tuple[str, str, float], ...]]:
+    """The correlation matrix and the pairs beyond ``limit``."""
+    if not names:
+        return np.zeros((0, 0)), ()
+    std = np.sqrt(np.clip(np.diag(cov), 1e-300, None))
+    corr = cov / np.outer(std, std)
+    pairs = tuple(
+        (a, b, float(corr[i, k]))
+        for i, a in enumerate(names)
+        for k, b in enumerate(names)
+        if k > i and abs(corr[i, k]) > limit
+    )
+    return corr, pairs
+
+
+def _compare_snaps(
+    problem: _Problem,
+    preds: Sequence[Prediction],
+    init_preds: Sequence[Prediction],
+) -> tuple[list[SnapComparison], list[float], int]:
+    """Each measured snap against the configured and the fitted model's.
+
+    Returns the comparisons, the fitted fold-time residuals (in standard deviations) and
+    the number of predicted snaps with no measured one.
+    """
+    snaps, residuals = [], []
+    unmatched = 0
+    for run, pred, ipred in zip(problem.runs, preds, init_preds, strict=True):
+        match = match_snaps(run.snaps, pred.snaps, max_s=problem.match_s)
+        imatch = match_snaps(run.snaps, ipred.snaps, max_s=problem.match_s)
+        unmatched += len(pred.snaps) - sum(1 for k in match if k is not None)
+        for m, jm, im in zip(run.snaps, match, imatch, strict=True):
+            fitted = pred.snaps[jm] if jm is not None else None
+            configured = ipred.snaps[im] if im is not None else None
+            if fitted is not None:
+                residuals.append((fitted.t_s - m.t_s) / m.sd_s)
+            snaps.append(
+                SnapComparison(
+                    run.name,
+                    m.t_s,
+                    math.degrees(m.phi_rad),
+                    math.degrees(m.tip_before_rad),
+                    math.degrees(m.tip_after_rad),
+                    _snap_phi_deg(run, configured),
+                    _snap_phi_deg(run, fitted),
+                    (fitted.t_s - m.t_s) if fitted is not None else math.nan,
+                )
+            )
+    return snaps, residuals, unmatched
+
+
+def _sample_counts(problem: _Problem, sol: _Solution) -> dict[str, int]:
+    steady = problem.steady
+    return {
+        "fitted": int(sum(int(m.sum()) for m in sol.masks)),
+        "snap_window": int(
+            sum(int((s & ~m).sum()) for s, m in zip(steady, sol.masks, strict=True))
+        ),
+        "transient": int(sum(int(run.transient.sum()) for run in problem.runs)),
+        "before_field": int(sum(run.dropped_before_field for run in problem.runs)),
+        "snaps": int(sum(len(run.snaps) for run in problem.runs)),
+    }
 
 
 def fit_runs(
@@ -844,141 +1012,31 @@ def fit_runs(
     notes = list(notes_free)
     initial = initial_point(robot)
     held = resolve_fixed(options.fixed, free, robot)
-    start = initial.with_values(held)
     for name, value in held.items():
         spec = PARAMETERS[name]
         notes.append(f"{name} held at {spec.to_display(value):g} {spec.unit}".rstrip())
+    start = initial.with_values(held)
     n_profile: list[tuple[int, float]] = []
     if "n" in free:
         problem, sol, n_profile = _profile_n(runs, robot, free, start, options)
     else:
         problem, sol = _fit_continuous(runs, robot, free, start, options)
     point = problem.point(sol.x)
-    preds = problem.predictions(point, jacobian=True)
     init_preds = problem.predictions(initial, jacobian=False)
-    preds = problem.predictions(point, jacobian=True)
-    r, j, blocks = problem.rows(sol.x, sol.masks, sol.sigma, jacobian=True)
-    assert j is not None
-    w = (
-        _loss_weights(r, options.f_scale)
-        if problem.handling.loss == "soft_l1"
-        else np.ones_like(r)
-    )
-    cov, s2, dof = _covariance(j, r, w) if problem.free else (np.zeros((0, 0)), 1.0, 1)
-    quantile = float(student_t.ppf(0.5 + options.confidence / 2.0, dof))
-    notes.extend(score_notes(problem, sol, r, w, s2))
-    rng = np.random.default_rng(options.seed)
-    boot = np.zeros((0, len(problem.free)))
-    kind = "none"
-    if options.bootstrap and problem.free:
-        n_lin = options.bootstrap - options.bootstrap_refits
-        parts = []
-        if n_lin:
-            parts.append(_bootstrap_linear(j, r, w, blocks, n_lin, rng))
-        if options.bootstrap_refits:
-            parts.append(
-                _bootstrap_refit(problem, sol, r, blocks, options.bootstrap_refits, rng, options)
-            )
-        boot = np.vstack(parts)
-        kind = (
-            f"{options.bootstrap} block wild-bootstrap resamples ({len(np.unique(blocks))} blocks"
-            + (f"; {options.bootstrap_refits} refitted" if options.bootstrap_refits else "")
-            + ")"
-        )
-    estimates: dict[str, Estimate] = {}
-    se = np.sqrt(np.clip(np.diag(cov), 0.0, None)) if problem.free else np.zeros(0)
-    alpha = (1.0 - options.confidence) / 2.0
-    for k, name in enumerate(problem.free):
-        spec = PARAMETERS[name]
-        value = float(sol.x[k])
-        jl, jh = value - quantile * se[k], value + quantile * se[k]
-        bse = float(np.std(boot[:, k], ddof=1)) if boot.shape[0] >= 2 else math.nan
-        if boot.shape[0] >= 20:
-            bl, bh = (value + np.quantile(boot[:, k], [alpha, 1.0 - alpha])).tolist()
-        else:
-            bl, bh = math.nan, math.nan
-        low = min(jl, bl) if math.isfinite(bl) else jl
-        high = max(jh, bh) if math.isfinite(bh) else jh
-        estimates[name] = Estimate(
-            name,
-            spec.unit,
-            spec.to_display(value),
-            spec.to_display(initial.value(name)),
-            spec.to_display(se[k]),
-            spec.to_display(low),
-            spec.to_display(high),
-            (spec.to_display(jl), spec.to_display(jh)),
-            (spec.to_display(bl), spec.to_display(bh)),
-            spec.to_display(bse),
-        )
+    preds = problem.predictions(point, jacobian=True)  # last: the rows below reuse it
+    unc = _uncertainty(problem, sol, options)
+    notes.extend(score_notes(problem, sol, unc.r, unc.w, unc.s2))
+    estimates = _estimates(problem, sol, unc, initial, options)
     if "n" in free:
-        estimates["n"] = _n_estimate(n_profile, point.n, initial.n, s2, options)
-    fitted_robot = robot_at(robot, point)
-    fitted_robot = fitted_robot.with_(name=f"{robot.name}_fit")
+        estimates["n"] = _n_estimate(n_profile, point.n, initial.n, unc.s2, options)
+    fitted_robot = robot_at(robot, point).with_(name=f"{robot.name}_fit")
     if "lambda" in estimates:
-        lam = estimates["lambda"]
-        m_per_lam = fitted_robot.params.magnetization_a_per_m / point.lam
-        estimates["magnetization_a_per_m"] = Estimate(
-            "magnetization_a_per_m",
-            "A/m",
-            lam.value * m_per_lam,
-            robot.params.magnetization_a_per_m,
-            lam.se * m_per_lam,
-            lam.low * m_per_lam,
-            lam.high * m_per_lam,
-            (lam.jacobian[0] * m_per_lam, lam.jacobian[1] * m_per_lam),
-            (lam.bootstrap[0] * m_per_lam, lam.bootstrap[1] * m_per_lam),
-            lam.bootstrap_se * m_per_lam,
+        estimates["magnetization_a_per_m"] = _magnetization(
+            estimates["lambda"], robot, fitted_robot, point
         )
-    std = np.sqrt(np.clip(np.diag(cov), 1e-300, None)) if problem.free else np.zeros(0)
-    corr = cov / np.outer(std, std) if problem.free else np.zeros((0, 0))
-    not_sep = tuple(
-        (a, b, float(corr[i, k]))
-        for i, a in enumerate(problem.free)
-        for k, b in enumerate(problem.free)
-        if k > i and abs(corr[i, k]) > options.correlation_limit
-    )
-    matches = problem.matches(preds)
-    init_matches = problem.matches(init_preds)
-    snaps = []
-    snap_res = []
-    for run, pred, ipred, match, imatch in zip(
-        problem.runs, preds, init_preds, matches, init_matches, strict=True
-    ):
-        for m, jm, im in zip(run.snaps, match, imatch, strict=True):
-            fitted = pred.snaps[jm] if jm is not None else None
-            configured = ipred.snaps[im] if im is not None else None
-            if fitted is not None:
-                snap_res.append((fitted.t_s - m.t_s) / m.sd_s)
-            snaps.append(
-                SnapComparison(
-                    run.name,
-                    m.t_s,
-                    math.degrees(m.phi_rad),
-                    math.degrees(m.tip_before_rad),
-                    math.degrees(m.tip_after_rad),
-                    _snap_phi_deg(run, configured, initial),
-                    _snap_phi_deg(run, fitted, point),
-                    (fitted.t_s - m.t_s) if fitted is not None else math.nan,
-                )
-            )
-    unmatched_pred = sum(
-        len(p.snaps) - sum(1 for j_ in match if j_ is not None)
-        for p, match in zip(preds, matches, strict=True)
-    )
+    corr, not_sep = _correlations(unc.cov, problem.free, options.correlation_limit)
+    snaps, snap_res, unmatched = _compare_snaps(problem, preds, init_preds)
     missing = sum(1 for s in snaps if not math.isfinite(s.fitted_phi_deg))
-    steady = [~run.transient for run in problem.runs]
-    fitted_count = int(sum(int(m.sum()) for m in sol.masks))
-    samples = {
-        "fitted": fitted_count,
-        "snap_window": int(
-            sum(int((s & ~m).sum()) for s, m in zip(steady, sol.masks, strict=True))
-        ),
-        "transient": int(sum(int(run.transient.sum()) for run in problem.runs)),
-        "before_field": int(sum(run.dropped_before_field for run in problem.runs)),
-        "snaps": int(sum(len(run.snaps) for run in problem.runs)),
-    }
-    success = sol.success and missing == 0
     message = sol.message
     if missing:
         message = (
@@ -988,7 +1046,7 @@ def fit_runs(
     if not problem.free and "n" not in free:
         message = "nothing free"
     return FitResult(
-        success=success,
+        success=sol.success and missing == 0,
         message=message,
         robot=fitted_robot,
         initial_robot=robot,
@@ -1001,19 +1059,19 @@ def fit_runs(
         not_separable=not_sep,
         rms_before_deg=_rms_deg(problem.runs, init_preds, sol.masks),
         rms_after_deg=_rms_deg(problem.runs, preds, sol.masks),
-        rms_all_before_deg=_rms_deg(problem.runs, init_preds, steady),
-        rms_all_after_deg=_rms_deg(problem.runs, preds, steady),
+        rms_all_before_deg=_rms_deg(problem.runs, init_preds, problem.steady),
+        rms_all_after_deg=_rms_deg(problem.runs, preds, problem.steady),
         sigma_deg=math.degrees(sol.sigma),
         snap_chi2=float(np.mean(np.square(snap_res))) if snap_res else math.nan,
         snaps=tuple(snaps),
-        unmatched_predicted=int(unmatched_pred),
-        samples=samples,
+        unmatched_predicted=int(unmatched),
+        samples=_sample_counts(problem, sol),
         runs=problem.runs,
         predictions=tuple(preds),
         initial_predictions=tuple(init_preds),
         masks=tuple(sol.masks),
         n_profile=tuple(n_profile),
-        bootstrap_kind=kind,
+        bootstrap_kind=unc.kind,
         nfev=problem.nfev,
         elapsed_s=time.perf_counter() - t_start,
         notes=tuple(notes),
