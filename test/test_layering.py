@@ -27,9 +27,21 @@ ALLOWED = {
     "rig": {"model", "vision", "bags.topics"},
     "bags": {"model"},
     "nodes": {"model", "vision", "rig", "bags", "nodes"},
-    "bench": {"model", "vision", "rig", "bags", "nodes", "bringup", "plots"},
+    "fit": {"model", "vision", "rig", "bags"},
+    "bench": {"model", "vision", "rig", "bags", "nodes", "bringup", "plots", "fit"},
     "bringup": {"model", "vision", "rig", "bags", "nodes"},
-    "cli": {"model", "vision", "rig", "bags", "nodes", "bench", "bringup", "plots", "report"},
+    "cli": {
+        "model",
+        "vision",
+        "rig",
+        "bags",
+        "nodes",
+        "bench",
+        "bringup",
+        "plots",
+        "report",
+        "fit",
+    },
 }
 # The node benchmark's measuring node still lives in bench/nodes.py; it moves to nodes/
 # (a probe node there) so that the harness itself imports no rclpy.

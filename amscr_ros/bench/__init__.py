@@ -7,9 +7,10 @@ page under ``docs/`` (:func:`~amscr_ros.bench.common.write_block`), so that ``am
 
 Sections: ``targets``, ``baseline``, ``accuracy`` (the engine, :mod:`.engine`), ``rig``
 (the nodes' ROS-free hot paths, :mod:`.rig`), ``nodes`` (the nodes as processes on
-loopback DDS, :mod:`.nodes`; needs rclpy), ``signals`` (how fast each node stops on
-SIGINT/SIGTERM at any moment, :mod:`.signals`) and ``soak`` (the coil driver at 1 kHz for
-minutes, :mod:`.soak`), both only when named with ``--only``.
+loopback DDS, :mod:`.nodes`; needs rclpy), ``fit`` (the fit, :mod:`.fit`), and only
+when named with ``--only``: ``signals`` (how fast each node stops on SIGINT/SIGTERM at any
+moment, :mod:`.signals`), ``soak`` (the coil driver at 1 kHz for minutes, :mod:`.soak`),
+``fit-identify``, ``fit-snaps``, ``fit-tracker`` and ``fit-coverage`` (:mod:`.fit`).
 """
 
 from __future__ import annotations
@@ -46,6 +47,15 @@ SECTIONS: tuple[Section, ...] = (
     ),
     Section(
         "soak", "soak.md", "amscr_ros.bench.soak", "section_soak", default=False, needs="rclpy"
+    ),
+    Section("fit", "fit.md", "amscr_ros.bench.fit", "section_fit"),
+    Section(
+        "fit-identify", "fit.md", "amscr_ros.bench.fit", "section_fit_identify", default=False
+    ),
+    Section("fit-snaps", "fit.md", "amscr_ros.bench.fit", "section_fit_snaps", default=False),
+    Section("fit-tracker", "fit.md", "amscr_ros.bench.fit", "section_fit_tracker", default=False),
+    Section(
+        "fit-coverage", "fit.md", "amscr_ros.bench.fit", "section_fit_coverage", default=False
     ),
 )
 """Every benchmark section, in the order a full run measures them."""
