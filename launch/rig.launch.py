@@ -11,9 +11,10 @@ driver is a managed node that starts unconfigured at 0 A: the launch configures 
 activates it once it is inactive, and starts the sweep once it is active. The sweep
 starts and stops the recording itself (the recorder is started with ``autostart:
 false``). When the sweep exits, the launch shuts everything down (the recorder finishes
-its bag and the coil driver ramps to 0 A on the SIGINT that launch sends); when the sweep failed (a bad experiment, no
-coil driver, the driver lost), or another node died before that, the launch still shuts
-down and exits with status 1, the reason on its last line.
+its bag and the coil driver ramps to 0 A on the SIGINT that launch sends); when the
+sweep failed (a bad experiment, no coil driver, the driver lost), or another node died
+before that, the launch still shuts down and exits with status 1, the reason on its last
+line.
 
 Arguments: robot (conventional), scene (ideal), experiment (reference_sweep), record
 (true), bag_dir (bags/, relative to the working directory), namespace ("" = the root:
