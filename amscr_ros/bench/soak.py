@@ -12,10 +12,10 @@ turn). Measured:
 - memory: the driver's resident set size (psutil RSS) once a second; the growth is the
   median of the last 30 s minus the median of the 30 s after the warm-up (the first
   minute, or a tenth of a short run): what a leak would show;
-- loss: ``/coils/currents`` messages received against ``rate_hz`` times the duration
-  (a timer that misses steps and a message lost on the way both count), and requests
-  that no currents message reflects, neither them nor a later request (a request
-  superseded by the next one within one step is not lost: the coils got the newer one);
+- loss: requests that no ``/coils/currents`` message carries (the driver publishes on
+  each request, so every request should come back once), and, looser, requests that no
+  currents message reflects, neither them nor a later one; the currents received and
+  their rate;
 - latency, per minute: request -> first ``/coils/currents`` reflecting it or a later
   request, median / p95 / p99 / max; the drift is the last minute's median minus the
   first's (after the warm-up).
@@ -40,6 +40,7 @@ from amscr_ros.bench.common import SectionResult
 from amscr_ros.bench.nodes import (
     FIELD_A_PER_M,
     SETTLE_S,
+    _activate_lifecycle,
     _Bench,
     _node_process,
     _ros_environment,
@@ -81,7 +82,8 @@ class SoakResult:
     warmup_s: float
     sent: int
     currents: int
-    unreflected: int
+    unreflected: int  # requests no currents message reflects, nor a later request
+    missing: int = 0  # requests no currents message carries (a later one may have)
     rss_mb: list[tuple[float, float]] = field(default_factory=list)  # (t, RSS)
     minutes: list[dict[str, float]] = field(default_factory=list)
     load: tuple[float, float] = (math.nan, math.nan)
@@ -89,13 +91,13 @@ class SoakResult:
     window_s: float = 60.0  # length of the latency windows (a minute; shorter in short runs)
 
     @property
-    def currents_loss(self) -> float:
-        expected = self.rate_hz * self.duration_s
-        return max(0.0, 1.0 - self.currents / expected) if expected > 0 else math.nan
+    def request_loss(self) -> float:
+        """Requests no currents message carries: the driver publishes on every request."""
+        return self.missing / self.sent if self.sent else math.nan
 
     @property
-    def request_loss(self) -> float:
-        return self.unreflected / self.sent if self.sent else math.nan
+    def currents_rate_hz(self) -> float:
+        return self.currents / self.duration_s if self.duration_s > 0 else math.nan
 
     def rss_growth_mb(self) -> float:
         """Median RSS of the last window minus that of the window after the warm-up."""
@@ -122,9 +124,10 @@ class SoakResult:
             "warmup_s": self.warmup_s,
             "requests_sent": self.sent,
             "currents_received": self.currents,
-            "currents_loss": self.currents_loss,
-            "requests_unreflected": self.unreflected,
+            "currents_rate_hz": self.currents_rate_hz,
+            "requests_missing": self.missing,
             "request_loss": self.request_loss,
+            "requests_unreflected": self.unreflected,
             "rss_growth_mb": self.rss_growth_mb(),
             "rss_mb": self.rss_mb,
             "latency_drift_ms": self.drift_ms(),
@@ -176,12 +179,13 @@ def _minutes(
 
 def soak(duration_s: float = SOAK_S, *, rate_hz: float = RATE_HZ) -> SoakResult:
     """Run the soak (module docstring); ``duration_s`` of requests at ``rate_hz``."""
-    from amscr_msgs.msg import CoilCurrents, FieldRequest
-
     from amscr_ros.bags import topics
     from amscr_ros.nodes.common import qos_for
-    from amscr_ros.nodes.convert import field_request, stamp_from_ns
+    from amscr_ros.nodes.convert import field_request, message_class, stamp_from_ns
     from amscr_ros.rig import load_rig_config
+
+    coil_currents = message_class("amscr_msgs/msg/CoilCurrents")
+    field_request_type = message_class("amscr_msgs/msg/FieldRequest")
 
     matrix = load_rig_config(None).calibration.matrix
     n = int(round(rate_hz * duration_s))
@@ -209,12 +213,15 @@ def soak(duration_s: float = SOAK_S, *, rate_hz: float = RATE_HZ) -> SoakResult:
                 bench.node("bench_soak") as node,
             ):
                 pub = node.create_publisher(
-                    FieldRequest, topics.FIELD_REQUEST, qos_for(topics.FIELD_REQUEST)
+                    field_request_type, topics.FIELD_REQUEST, qos_for(topics.FIELD_REQUEST)
                 )
                 sub = node.create_subscription(
-                    CoilCurrents, topics.COIL_CURRENTS, on_currents, qos_for(topics.COIL_CURRENTS)
+                    coil_currents, topics.COIL_CURRENTS, on_currents, qos_for(topics.COIL_CURRENTS)
                 )
                 _wait_connected(proc, [pub], [sub])
+                _activate_lifecycle(
+                    node, proc, "coil_driver"
+                )  # a managed node: configure, activate
                 rss: list[tuple[float, float]] = []
                 stop_sampling = threading.Event()
                 t_start = time.monotonic()
@@ -250,6 +257,7 @@ def soak(duration_s: float = SOAK_S, *, rate_hz: float = RATE_HZ) -> SoakResult:
         currents = counted[0]
     # receipts within the window + settle, in receipt order, monotone index
     latencies = assign_from_receipts(send_ns, got)
+    carried = {j for _, j in got if 0 <= j < len(send_ns)}
     result = SoakResult(
         duration_s=elapsed,
         rate_hz=rate_hz,
@@ -257,6 +265,7 @@ def soak(duration_s: float = SOAK_S, *, rate_hz: float = RATE_HZ) -> SoakResult:
         sent=len(send_ns),
         currents=currents,
         unreflected=sum(x is None for x in latencies),
+        missing=len(send_ns) - len(carried),
         rss_mb=rss,
         minutes=_minutes(send_ns, latencies, send_ns[0], window_s, rate_hz),
         load=(load0, os.getloadavg()[0]),
@@ -295,7 +304,7 @@ def section_soak(options: Any) -> SectionResult:
             "max_ms": max(m["max_ms"] for m in r.minutes),
         }
     met_mem = math.isfinite(growth) and growth < GROWTH_TARGET_MB
-    met_loss = r.currents_loss < LOSS_TARGET and r.request_loss < LOSS_TARGET
+    met_loss = r.request_loss < LOSS_TARGET
     rss_first = r.rss_mb[0][1] if r.rss_mb else math.nan
     rss_last = r.rss_mb[-1][1] if r.rss_mb else math.nan
     lines = [
@@ -313,19 +322,21 @@ def section_soak(options: Any) -> SectionResult:
         f"30 s after warm-up) | {_fmt(growth, ' MB')} (RSS {_fmt(rss_first, ' MB', 1)} at "
         f"start, {_fmt(rss_last, ' MB', 1)} at the end) | < {GROWTH_TARGET_MB:g} MB | "
         f"{'yes' if met_mem else 'no'} |",
-        f"| /coils/currents received of rate_hz x duration | {r.currents} of "
-        f"{r.rate_hz * r.duration_s:.0f} ({_fmt(100 * r.currents_loss, ' %', 3)} short) | "
-        f"< 0.1 % | {'yes' if r.currents_loss < LOSS_TARGET else 'no'} |",
-        f"| requests no currents message reflects (nor a later request) | {r.unreflected} "
-        f"of {r.sent} ({_fmt(100 * r.request_loss, ' %', 3)}) | < 0.1 % | "
-        f"{'yes' if r.request_loss < LOSS_TARGET else 'no'} |",
+        f"| loss: requests no /coils/currents message carries (the driver publishes on "
+        f"each request) | {r.missing} of {r.sent} ({_fmt(100 * r.request_loss, ' %', 3)}) | "
+        f"< 0.1 % | {'yes' if met_loss else 'no'} |",
+        f"| requests not reflected at all (neither they nor a later one) | {r.unreflected} "
+        f"| - | n/a |",
+        f"| /coils/currents received | {r.currents} ({_fmt(r.currents_rate_hz, ' Hz', 0)}) "
+        f"| - | n/a |",
         f"| latency request -> currents, median of the windows / worst p95 / max | "
         f"{_fmt(lat_all['median_ms'], ' ms')} / {_fmt(lat_all['p95_ms'], ' ms')} / "
         f"{_fmt(lat_all['max_ms'], ' ms')} | - | n/a |",
         f"| latency drift (last window's median minus the first's after warm-up) | "
         f"{_fmt(r.drift_ms(), ' ms')} | - | n/a |",
         "",
-        f"| window ({r.window_s:g} s) from | requests | unreflected | median | p95 | p99 | max |",
+        f"| window ({r.window_s:.3g} s) from | requests | unreflected | median | p95 | p99 "
+        "| max |",
         "|---|---|---|---|---|---|---|",
     ]
     lines += [

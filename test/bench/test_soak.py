@@ -38,7 +38,8 @@ def test_growth_loss_and_drift_of_a_result() -> None:
         warmup_s=60.0,
         sent=200_000,
         currents=199_900,
-        unreflected=50,
+        unreflected=10,
+        missing=50,
         rss_mb=[(float(t), 100.0 + (0.5 if t >= 170 else 0.0)) for t in range(1, 201)],
         minutes=[
             {"t0_s": 0.0, "median_ms": 9.0},
@@ -47,7 +48,7 @@ def test_growth_loss_and_drift_of_a_result() -> None:
         ],
     )
     assert r.rss_growth_mb() == pytest.approx(0.5)
-    assert r.currents_loss == pytest.approx(0.0005)
+    assert r.currents_rate_hz == pytest.approx(999.5)
     assert r.request_loss == pytest.approx(0.00025)
     assert r.drift_ms() == pytest.approx(0.5)  # the warm-up minute is not the reference
     d = r.as_dict()
