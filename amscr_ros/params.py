@@ -54,6 +54,7 @@ __all__ = [
     "KINDS",
     "ParamSpec",
     "ParameterError",
+    "config_check",
     "markdown_table",
     "nearest_name",
     "replace_spec",
@@ -326,6 +327,29 @@ def replace_spec(specs: Sequence[ParamSpec], name: str, **changes: Any) -> tuple
     if name not in {s.name for s in specs}:
         raise KeyError(unknown_name_message(name, [s.name for s in specs]))
     return tuple(dataclasses.replace(s, **changes) if s.name == name else s for s in specs)
+
+
+def config_check(folder: str, what: str) -> Callable[[Any], str | None]:
+    """A :class:`ParamSpec` ``check``: the value names a configuration file.
+
+    By the one name-or-path rule of :func:`amscr_ros.config_paths.resolve_config` (a bare
+    name is ``config/<folder>/<name>.yaml``, anything else a path); an empty value passes
+    (it means "the default" where a spec allows it). So a node refuses a scene, robot or
+    experiment that does not exist at start, with the known names, even where the file
+    is only read later (the coil driver's scene, at configure).
+    """
+    from amscr_ros.config_paths import resolve_config
+
+    def check(value: Any) -> str | None:
+        if not value:
+            return None
+        try:
+            resolve_config(folder, value, what=what)
+        except InputError as err:
+            return f"names no {what}: {err}"
+        return None
+
+    return check
 
 
 # --------------------------------------------------------------------------- dataclasses

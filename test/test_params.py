@@ -169,3 +169,18 @@ def test_validate_positive_refuses_zero_subnormals_and_unmeaningful_values() -> 
     assert validate_positive("E (Pa)", SMALLEST_NORMAL) == SMALLEST_NORMAL
     with pytest.raises(InputError, match=r"must be in \[1e-06, inf\) mm, got 1e-300 mm"):
         validate_positive("thickness (mm)", 1e-300, low=1e-6, unit="mm")
+
+
+def test_config_check_refuses_a_name_that_names_no_file(tmp_path) -> None:
+    from amscr_ros.params import config_check
+
+    scene = ParamSpec("scene", "ideal", "scene", check=config_check("scenes", "scene"))
+    assert scene.validate("noisy_coils") == "noisy_coils"
+    with pytest.raises(ParameterError, match=r"parameter scene names no scene: scene 'nope' "):
+        scene.validate("nope")
+    (tmp_path / "mine.yaml").write_text("{}\n")
+    assert scene.validate(str(tmp_path / "mine.yaml"))
+    with pytest.raises(ParameterError, match="scene file not found"):
+        scene.validate(str(tmp_path / "missing.yaml"))
+    rig = ParamSpec("rig_config", "", "rig file", check=config_check("", "rig config"))
+    assert rig.validate("") == ""  # empty: the default file

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import signal
 import tempfile
 import time
@@ -35,7 +36,7 @@ BOUND_S = 30.0
 """Give up waiting for the end after this long (then the sample says so)."""
 READY_TIMEOUT_S = 120.0
 READY = {
-    "coil_driver": "coil driver on backend",
+    "coil_driver": "coil driver (",
     "rig_sim": "simulated rig:",
     "tracker": "tracker:",
     "predictor": "predicting",
@@ -79,7 +80,7 @@ def _one(
     try:
         if delay_s is None:
             try:
-                proc.wait_for_output(READY[node], timeout_s=READY_TIMEOUT_S)
+                proc.wait_for_output(re.escape(READY[node]), timeout_s=READY_TIMEOUT_S)
             except WaitTimeout:
                 when = "spinning (never logged it was up)"
         else:

@@ -86,7 +86,7 @@ from std_srvs.srv import Trigger
 from amscr_ros.bags import topics
 from amscr_ros.errors import AmscrError
 from amscr_ros.nodes import common, convert, params
-from amscr_ros.params import ParamSpec, replace_spec
+from amscr_ros.params import ParamSpec, config_check, replace_spec
 from amscr_ros.rig import (
     BACKENDS,
     CoilDriver,
@@ -105,6 +105,7 @@ RIG_CONFIG = ParamSpec(
     "rig_config",
     "",
     "rig calibration and limits (YAML); empty: the package's config/rig.yaml",
+    check=config_check("", "rig config"),
 )
 _RIG = RigConfig()
 _SCPI = ScpiSettings()
@@ -126,6 +127,7 @@ SPECS: tuple[ParamSpec, ...] = (
         "ideal",
         "simulated backend: scene of the simulated rig (name or YAML path)",
         nonempty=True,
+        check=config_check("scenes", "scene"),
     ),
     ParamSpec(
         "visa_library",

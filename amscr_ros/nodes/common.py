@@ -166,9 +166,9 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
         context = rclpy.get_default_context()
         node = factory()
+        stop.finish()  # from here on a signal is only recorded: callbacks and close() run whole
         executor = make_executor()
         executor.add_node(node)
-        stop.finish()  # from here on a signal is only recorded: callbacks and close() run whole
         _spin(node, executor, context, stop)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

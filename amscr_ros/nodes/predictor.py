@@ -53,7 +53,7 @@ from amscr_ros.errors import InputError
 from amscr_ros.model import branches
 from amscr_ros.model.errors import ModelInputError
 from amscr_ros.nodes import common, convert, params
-from amscr_ros.params import ParamSpec, replace_spec
+from amscr_ros.params import ParamSpec, config_check, replace_spec
 from amscr_ros.rig.robot_config import load_robot
 
 NODE_NAME = "predictor"
@@ -66,7 +66,11 @@ FIELD_TOPICS: dict[str, type] = {
 """Topics the predictor may follow, with their message types."""
 
 ROBOT = ParamSpec(
-    "robot", "conventional", "robot: a name in config/robots or a YAML path", nonempty=True
+    "robot",
+    "conventional",
+    "robot: a name in config/robots or a YAML path",
+    nonempty=True,
+    check=config_check("robots", "robot"),
 )
 SPECS: tuple[ParamSpec, ...] = (
     ROBOT,

@@ -72,7 +72,7 @@ from sensor_msgs.msg import CameraInfo, Image
 
 from amscr_ros.bags import topics
 from amscr_ros.nodes import common, convert, params
-from amscr_ros.params import ParameterError, ParamSpec, replace_spec
+from amscr_ros.params import ParameterError, ParamSpec, config_check, replace_spec
 from amscr_ros.rig import (
     DriverLink,
     PlantState,
@@ -95,15 +95,26 @@ CLOCK_TOPIC = "/clock"
 """Where ``use_sim_time`` nodes look for the time (global: not moved by a namespace)."""
 
 ROBOT = ParamSpec(
-    "robot", "conventional", "robot: a name in config/robots or a YAML path", nonempty=True
+    "robot",
+    "conventional",
+    "robot: a name in config/robots or a YAML path",
+    nonempty=True,
+    check=config_check("robots", "robot"),
 )
 SPECS: tuple[ParamSpec, ...] = (
     ROBOT,
-    ParamSpec("scene", "ideal", "scene of the simulated rig (name or YAML path)", nonempty=True),
+    ParamSpec(
+        "scene",
+        "ideal",
+        "scene of the simulated rig (name or YAML path)",
+        nonempty=True,
+        check=config_check("scenes", "scene"),
+    ),
     ParamSpec(
         "rig_config",
         "",
         "rig calibration (YAML) for the model K; empty: the package's config/rig.yaml",
+        check=config_check("", "rig config"),
     ),
     ParamSpec(
         "plant_rate_hz",

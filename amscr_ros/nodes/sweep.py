@@ -72,7 +72,7 @@ from std_srvs.srv import Trigger
 from amscr_ros.bags import topics
 from amscr_ros.errors import InputError
 from amscr_ros.nodes import common, convert, params
-from amscr_ros.params import ParamSpec
+from amscr_ros.params import ParamSpec, config_check
 from amscr_ros.rig.experiment import Experiment, Segment, load_experiment
 
 NODE_NAME = "sweep"
@@ -106,7 +106,10 @@ class SweepConfigError(InputError):
 
 SPECS: tuple[ParamSpec, ...] = (
     ParamSpec(
-        "experiment", "", "experiment: a name in config/experiments or a YAML path (required)"
+        "experiment",
+        "",
+        "experiment: a name in config/experiments or a YAML path (required)",
+        check=config_check("experiments", "experiment"),
     ),
     ParamSpec(
         "rate_hz",

@@ -149,36 +149,36 @@ class CameraSpec:
         validate_fields(self, error=CameraError)
         e = CameraError
         validate_scalar(
-            "CameraSpec.base_u_px",
+            "CameraSpec.base_u_px (inside the image)",
             self.base_u_px,
             low=0.0,
             high=self.width_px - 1.0,
-            unit="px (inside the image)",
+            unit="px",
             error=e,
         )
         validate_scalar(
-            "CameraSpec.base_v_px",
+            "CameraSpec.base_v_px (inside the image)",
             self.base_v_px,
             low=0.0,
             high=self.height_px - 1.0,
-            unit="px (inside the image)",
+            unit="px",
             error=e,
         )
         validate_scalar(
-            "CameraSpec.clamp_block_width_mm",
+            "CameraSpec.clamp_block_width_mm (wider than the robot)",
             self.clamp_block_width_mm,
             low=self.robot_width_mm,
             high=100.0,
             low_open=True,
-            unit="mm (wider than the robot)",
+            unit="mm",
             error=e,
         )
         validate_scalar(
-            "CameraSpec.clamp_length_mm",
+            "CameraSpec.clamp_length_mm (within the clamp block)",
             self.clamp_length_mm,
             low=0.0,
             high=self.clamp_block_length_mm,
-            unit="mm (within the clamp block)",
+            unit="mm",
             error=e,
         )
         if abs(self.robot_grey - self.background_grey) < 32:

@@ -143,7 +143,7 @@ CASES = [
         "field_topic_choice",
         "predictor",
         p("field_topic:=/camera/image_raw"),
-        ("parameter field_topic", "/field/applied"),
+        ("parameter field_topic", "field/applied"),
     ),
     Case(
         "table_magnitude_negative",
@@ -209,7 +209,7 @@ def test_an_int_for_a_float_and_an_infinite_watchdog_are_accepted(tmp_path: Path
         argv=(*node_head("coil_driver"), *p("rate_hz:=250", f"rig_config:={rig}")),
     )
     with NodeProcess(spec, env=ENV, log_path=tmp_path / "driver.log", cwd=tmp_path) as proc:
-        proc.wait_for_output("coil driver on backend", timeout_s=PROCESS_TIMEOUT_S)
+        proc.wait_for_output(r"coil driver \(", timeout_s=PROCESS_TIMEOUT_S)
         code = proc.stop()
     out = proc.output()
     assert "250 Hz" in out, out

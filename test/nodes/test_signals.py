@@ -15,6 +15,7 @@ checks the argument checks and the handler's two phases in-process.
 from __future__ import annotations
 
 import os
+import re
 import signal
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -35,7 +36,7 @@ READY_TIMEOUT_S = 120.0
 PARALLEL = 3
 NOISE = ("Traceback", "Failed to publish log message to rosout", "KeyboardInterrupt")
 READY = {
-    "coil_driver": "coil driver on backend",
+    "coil_driver": "coil driver (",
     "predictor": "predicting",
     "tracker": "tracker:",
     "sweep": "starting in",
@@ -76,7 +77,7 @@ def run_case(case: Case, folder: Path) -> Outcome:
     try:
         if case.when == "spin":
             try:
-                proc.wait_for_output(READY[case.node], timeout_s=READY_TIMEOUT_S)
+                proc.wait_for_output(re.escape(READY[case.node]), timeout_s=READY_TIMEOUT_S)
                 ready = True
             except WaitTimeout:
                 pass
