@@ -468,6 +468,8 @@ def stop_all(
     started = [p for p in processes if p.proc is not None]
     for p in processes:
         p.stopped = True
+    for p in started:
+        p.signal(signal.SIGCONT)  # a stopped (SIGSTOP) process could not handle SIGINT
     for sig, wait_s in ((signal.SIGINT, grace_s), (signal.SIGTERM, term_s)):
         running = [p for p in started if p.alive()]
         if not running:

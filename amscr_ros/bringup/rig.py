@@ -212,6 +212,8 @@ def run_rig(plan: RigPlan, *, say: Say | None = _stderr) -> dict[str, Any]:
             group.start(plan.spec(node))
         _activate_driver(monitor, group, tell)
         _wait_ready(monitor, group, tell)
+        # from here on only the driver's currents (liveness) and the diagnostics are watched
+        monitor.unwatch(*(t for t in READY_TOPICS if t != topics.COIL_CURRENTS))
         tell(f"rig: graph up after {time.monotonic() - t_start:.1f} s; starting the sweep")
         sweep = group.start(plan.spec("sweep"))
         _supervise(plan, monitor, group, tell, warnings, t_start)

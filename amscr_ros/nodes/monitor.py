@@ -96,6 +96,7 @@ class GraphMonitor:
         self._last: dict[str, float] = {}  # monotonic time of the last message
         self._rates: dict[tuple[str, str], RateWarning] = {}
         self._clients: dict[tuple[type, str], Any] = {}
+        self._subscriptions: dict[str, Any] = {}
         for topic in watch:
             self._watch(topic)
         if topics.DIAGNOSTICS not in watch:
@@ -117,7 +118,16 @@ class GraphMonitor:
             if topic == topics.DIAGNOSTICS:
                 self._on_diagnostics(msg)
 
-        self.node.create_subscription(msg_type, topic, received, common.subscription_qos(topic))
+        self._subscriptions[topic] = self.node.create_subscription(
+            msg_type, topic, received, common.subscription_qos(topic)
+        )
+
+    def unwatch(self, *watched: str) -> None:
+        """Stop counting these topics (their messages cost this process's CPU for nothing)."""
+        for topic in watched:
+            sub = self._subscriptions.pop(topic, None)
+            if sub is not None:
+                self.node.destroy_subscription(sub)
 
     def _spin(self) -> None:
         while not self._stop.is_set() and self.context.ok():

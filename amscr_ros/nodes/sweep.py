@@ -58,10 +58,8 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from types import FrameType
 from typing import Any
 
-import rclpy.signals
 from amscr_msgs.msg import CoilCurrents, ExperimentEvent, FieldRequest
 from lifecycle_msgs.msg import State
 from lifecycle_msgs.srv import GetState
@@ -637,7 +635,10 @@ class SweepNode(Node):
         """
         if self._state in TERMINAL_STATES:
             return
-        self.request_abort("interrupted")
+        from amscr_ros.nodes.entry import STOP
+
+        by = f" by {signal.Signals(STOP.requested).name}" if STOP.requested else ""
+        self.request_abort(f"interrupted{by}")
         spun_elsewhere = (
             self._tick_thread is not None
             and self._tick_thread != threading.get_ident()
@@ -689,43 +690,20 @@ def _shutdown_context(node: SweepNode) -> None:
     node.context.try_shutdown()
 
 
-class _Signals:
-    """SIGINT/SIGTERM: the first asks the running sweep to abort, the second interrupts."""
-
-    def __init__(self) -> None:
-        self.node: SweepNode | None = None
-        self.count = 0
-
-    def install(self) -> None:
-        # rclpy's handlers shut the context down on SIGINT/SIGTERM before any of our code
-        # runs, and then KIND_ABORT cannot be published: plain Python handlers instead.
-        rclpy.signals.uninstall_signal_handlers()
-        signal.signal(signal.SIGINT, self.handle)
-        signal.signal(signal.SIGTERM, self.handle)
-
-    def handle(self, signum: int, frame: FrameType | None) -> None:
-        self.count += 1
-        if self.node is None or self.count > 1:
-            raise KeyboardInterrupt
-        self.node.request_abort(f"interrupted by {signal.Signals(signum).name}")
-
-
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``ros2 run amscr_ros sweep``.
 
     Runs the experiment once; 0 when done or interrupted, 1 on a failure (one line on
     stderr), 2 on invalid parameters.
     """
-    signals = _Signals()
+    made: list[SweepNode] = []
 
-    def factory() -> SweepNode:
-        signals.install()
-        node = SweepNode()
-        signals.node = node
-        return node
+    def sweep() -> SweepNode:
+        made.append(SweepNode())
+        return made[-1]
 
-    status = common.run_node(factory, args)
-    node = signals.node
+    status = common.run_node(sweep, args)
+    node = made[0] if made else None
     if status == 0 and node is not None and node.failure:
         print(f"sweep: error: {node.failure}", file=sys.stderr, flush=True)
         return EXIT_FAILURE

@@ -53,7 +53,7 @@ def test_load_run_aligns_on_valid_measurements(
 ) -> None:
     run = load_run(synthetic_run_bag)
     magnitude, direction = toy.sweep_deg()
-    assert run.sample_source == T.TRACKER_TIP and run.field_source == T.FIELD_APPLIED
+    assert run.sample_source == T.TRACKER_TIP and run.field_source == "/" + T.FIELD_APPLIED
     assert run.n == magnitude.size  # one valid measurement per step; invalid ones dropped
     assert run.invalid_measurements == len(range(3, magnitude.size, 7))
     assert np.array_equal(run.t_ns, toy.t0_ns + np.arange(run.n) * toy.step_ns + 20_000_000)

@@ -40,7 +40,7 @@ def write_run(
     ``pred_until`` / ``meas_until``: the predictor / tracker dies at that step;
     ``truth_lag``: the true posture answers the field of that many steps before.
     """
-    names = {spec.name: prefix + spec.name for spec in T.DEFAULT_TOPICS}
+    names = {spec.name: f"{prefix}/{spec.name}" for spec in T.DEFAULT_TOPICS}
     with BagWriter(
         path, topics=[(names[s.name], s.msgtype, s.qos) for s in T.DEFAULT_TOPICS]
     ) as bag:

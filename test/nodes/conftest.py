@@ -166,16 +166,16 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture
-def start_node(tmp_path: Path) -> Iterator[Callable[[NodeSpec], NodeProcess]]:
-    """``start_node(spec)``: a node process in the session's domain, stopped after the test.
+def start_node(tmp_path: Path) -> Iterator[Callable[..., NodeProcess]]:
+    """``start_node(spec, cwd=REPO)``: a process in the session's domain, stopped after the test.
 
     Its output is in ``process.output()`` and in ``<tmp_path>/<name>.log``.
     """
     env = ros_environment(domain=int(os.environ["ROS_DOMAIN_ID"]))
     started: list[NodeProcess] = []
 
-    def start(spec: NodeSpec) -> NodeProcess:
-        proc = NodeProcess(spec, env=env, log_path=tmp_path / f"{spec.display}.log", cwd=REPO)
+    def start(spec: NodeSpec, cwd: Path = REPO) -> NodeProcess:
+        proc = NodeProcess(spec, env=env, log_path=tmp_path / f"{spec.display}.log", cwd=cwd)
         started.append(proc)
         return proc.start()
 

@@ -142,8 +142,8 @@ CASES = [
     Case(
         "field_topic_choice",
         "predictor",
-        p("field_topic:=/camera/image_raw"),
-        ("parameter field_topic", "/field/applied"),
+        p("field_topic:=camera/image_raw"),
+        ("parameter field_topic", "field/applied"),
     ),
     Case(
         "table_magnitude_negative",
