@@ -295,20 +295,27 @@ DIAGNOSTICS_PERIOD_S = 1.0
 class RateMeter:
     """Counts events (messages published, steps done) and gives the rate between two reports.
 
-    ``configured_hz`` is what the node was configured for; ``expected`` says whether the
-    rate should be there now (a sweep publishes only while it runs): an unexpected rate is
-    reported but never judged.
+    ``configured_hz`` is what the node was configured for; ``expected`` (a bool, or a
+    callable giving one) says whether the rate should be there now (a sweep publishes only
+    while it runs): a rate is judged only over a window at whose start and end it was
+    expected; otherwise it is reported but never judged.
     """
 
-    def __init__(self, what: str, configured_hz: float, *, expected: bool = True) -> None:
+    def __init__(
+        self, what: str, configured_hz: float, *, expected: bool | Callable[[], bool] = True
+    ) -> None:
         self.what = what
         self.configured_hz = float(configured_hz)
         self.expected = expected
         self.total = 0
         self._count = 0
         self._since_ns: int | None = None
+        self._expected_since = False
         self.achieved_hz = float("nan")
         self.below = False
+
+    def _expected_now(self) -> bool:
+        return bool(self.expected() if callable(self.expected) else self.expected)
 
     def tick(self, n: int = 1) -> None:
         """``n`` more events (called from the node's callbacks)."""
@@ -317,9 +324,11 @@ class RateMeter:
 
     def sample(self, now_ns: int) -> float:
         """The rate since the previous sample (node clock), Hz; NaN at the first sample."""
+        expected = self._expected_now()
         if self._since_ns is None or now_ns <= self._since_ns:
             self._since_ns = now_ns
             self._count = 0
+            self._expected_since = expected
             self.achieved_hz = float("nan")
             self.below = False
             return self.achieved_hz
@@ -327,10 +336,12 @@ class RateMeter:
         self._since_ns = now_ns
         self._count = 0
         self.below = bool(
-            self.expected
+            expected
+            and self._expected_since
             and self.configured_hz > 0
             and self.achieved_hz < RATE_TOLERANCE * self.configured_hz
         )
+        self._expected_since = expected
         return self.achieved_hz
 
 
@@ -387,7 +398,9 @@ class Diagnostics:
         self._timer = node.create_timer(period_s, self.report)
         self.last: Any = None  # the last DiagnosticStatus published (for tests)
 
-    def rate(self, what: str, configured_hz: float, *, expected: bool = True) -> RateMeter:
+    def rate(
+        self, what: str, configured_hz: float, *, expected: bool | Callable[[], bool] = True
+    ) -> RateMeter:
         """A :class:`RateMeter` reported under ``what`` (call its ``tick()``)."""
         meter = RateMeter(what, configured_hz, expected=expected)
         self._rates[what] = meter

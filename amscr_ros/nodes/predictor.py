@@ -21,6 +21,12 @@ Topics
 - publishes ``predictor/marker`` (visualization_msgs/Marker): the centreline as a
   LINE_STRIP in frame ``rig``, m, 1 mm wide; green, orange on a posture that snapped.
 
+- publishes ``diagnostics`` every second (:class:`amscr_ros.nodes.common.Diagnostics`,
+  status ``predictor: prediction``): postures per second, fields handled, fields
+  dropped (invalid), snaps, the updates computed by live continuation (count, total
+  time, share of all updates: the rest are table lookups), the median compute time,
+  where the branch table came from.
+
 Each snap is logged at INFO (field direction, tip angle before and after). Nothing else
 is logged per message; the compute time per message is summarized at shutdown.
 
@@ -158,7 +164,18 @@ class PredictorNode(Node):
         self._snaps = 0
         self._rejected = 0
         self._compute_ns = np.zeros(_TIMING_WINDOW, dtype=np.int64)
+        self._continuation_count = 0  # updates computed by live continuation (not the table)
+        self._continuation_ns = 0
         self._marker: Marker | None = None
+        self._diag = common.Diagnostics(self, name="prediction", hardware_id=self.robot.name)
+        self._postures = self._diag.rate("postures", 0.0, expected=False)  # as fields come
+        self._diag.value("fields", lambda: self._count)
+        self._diag.value("snaps", lambda: self._snaps)
+        self._diag.value("continuation updates", lambda: self._continuation_count)
+        self._diag.value("continuation time (s)", lambda: self._continuation_ns * 1e-9)
+        self._diag.value("continuation share", self._continuation_share)
+        self._diag.value("compute median (us)", self._median_compute_us)
+        self._diag.value("table", lambda: cached.describe())
 
         self._pub_posture = self.create_publisher(
             Posture, topics.PREDICTED_POSTURE, common.publisher_qos(topics.PREDICTED_POSTURE)
@@ -182,11 +199,16 @@ class PredictorNode(Node):
                 pred = self.predictor.update(direction, magnitude)
             except ModelInputError as err:
                 self._rejected += 1
+                self._diag.dropped("fields")
                 self.get_logger().warning(f"field ignored: {err}", throttle_duration_sec=1.0)
                 return
             margin = self.predictor.margin() if self._publish_margin else math.nan
-            self._compute_ns[self._count % _TIMING_WINDOW] = time.perf_counter_ns() - t0
+            took = time.perf_counter_ns() - t0
+            self._compute_ns[self._count % _TIMING_WINDOW] = took
             self._count += 1
+            if pred.source == "continuation":
+                self._continuation_count += 1
+                self._continuation_ns += took
             snapped = False
             for snap in pred.snaps:
                 if snap.kind == "snap":
@@ -214,7 +236,8 @@ class PredictorNode(Node):
             snapped=snapped,
             frame_id=FRAME_ID,
         )
-        common.publish(self, self._pub_posture, posture)
+        if common.publish(self, self._pub_posture, posture):
+            self._postures.tick()
         # one Marker reused (publish serializes it at once; the subscription's callback
         # group is mutually exclusive, so this never runs twice at a time)
         self._marker = convert.line_strip_marker(
@@ -240,6 +263,14 @@ class PredictorNode(Node):
             k = min(self._count, _TIMING_WINDOW)
             return self._compute_ns[:k].astype(np.float64) * 1e-3
 
+    def _continuation_share(self) -> float:
+        """Fraction of the field updates computed by live continuation (0 before the first)."""
+        return self._continuation_count / self._count if self._count else 0.0
+
+    def _median_compute_us(self) -> float:
+        times = self.compute_times_us()
+        return float(np.median(times)) if times.size else math.nan
+
     def close(self) -> None:
         """Stop handling fields and log a summary. Safe to call twice."""
         with self._lock:
@@ -254,7 +285,8 @@ class PredictorNode(Node):
         )
         self.get_logger().info(
             f"predictor shut down: {self._count} fields, {self._snaps} snaps, "
-            f"{self._rejected} rejected{timing}"
+            f"{self._rejected} rejected{timing}; live continuation "
+            f"{self._continuation_count} updates, {self._continuation_ns * 1e-9:.3f} s"
         )
 
 

@@ -286,6 +286,18 @@ class SweepNode(Node):
         self._last_tick_ns = 0
         self.summary: SweepSummary | None = None
         self.finished = threading.Event()
+        self._diag = common.Diagnostics(self, name="experiment")
+        # the request rate is judged only while the plan runs
+        self._requests_rate = self._diag.rate(
+            "requests", self._rate_hz, expected=lambda: self._state == "run"
+        )
+        self._diag.value("experiment", lambda: self.experiment.name)
+        self._diag.value("state", lambda: self._state)
+        self._diag.value("phases done", lambda: self._next_segment)
+        self._diag.value("phases", lambda: len(self.segments))
+        self._diag.value("requests", lambda: self._requests)
+        self._diag.value("recording", lambda: self._recording_note)
+        self._diag.check(self._verdict)
 
         self._pub_request = self.create_publisher(
             FieldRequest, topics.FIELD_REQUEST, common.publisher_qos(topics.FIELD_REQUEST)
@@ -594,9 +606,18 @@ class SweepNode(Node):
         self.finished.set()
 
     # -- publishing -------------------------------------------------------------------
+    def _verdict(self) -> tuple[int, str] | None:
+        """The diagnostics' judgement: ERROR on a failure, WARN while aborting."""
+        if self.failure:
+            return common.Diagnostics.ERROR, f"failed: {self.failure}"
+        if self._state in ("aborting", "aborted"):
+            return common.Diagnostics.WARN, f"aborted: {self._abort_reason or 'interrupted'}"
+        return None
+
     def _request(self, magnitude: float, direction: float) -> None:
         msg = convert.field_request(magnitude, direction, self.get_clock().now().to_msg())
         if common.publish(self, self._pub_request, msg):
+            self._requests_rate.tick()
             self._requests += 1
             self._last_field = (float(magnitude), float(direction))
 
