@@ -58,10 +58,8 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from types import FrameType
 from typing import Any
 
-import rclpy.signals
 from amscr_msgs.msg import CoilCurrents, ExperimentEvent, FieldRequest
 from lifecycle_msgs.msg import State
 from lifecycle_msgs.srv import GetState
@@ -291,6 +289,18 @@ class SweepNode(Node):
         self._last_tick_ns = 0
         self.summary: SweepSummary | None = None
         self.finished = threading.Event()
+        self._diag = common.Diagnostics(self, name="experiment")
+        # the request rate is judged only while the plan runs
+        self._requests_rate = self._diag.rate(
+            "requests", self._rate_hz, expected=lambda: self._state == "run"
+        )
+        self._diag.value("experiment", lambda: self.experiment.name)
+        self._diag.value("state", lambda: self._state)
+        self._diag.value("phases done", lambda: self._next_segment)
+        self._diag.value("phases", lambda: len(self.segments))
+        self._diag.value("requests", lambda: self._requests)
+        self._diag.value("recording", lambda: self._recording_note)
+        self._diag.check(self._verdict)
 
         self._pub_request = self.create_publisher(
             FieldRequest, topics.FIELD_REQUEST, common.publisher_qos(topics.FIELD_REQUEST)
@@ -599,9 +609,18 @@ class SweepNode(Node):
         self.finished.set()
 
     # -- publishing -------------------------------------------------------------------
+    def _verdict(self) -> tuple[int, str] | None:
+        """The diagnostics' judgement: ERROR on a failure, WARN while aborting."""
+        if self.failure:
+            return common.Diagnostics.ERROR, f"failed: {self.failure}"
+        if self._state in ("aborting", "aborted"):
+            return common.Diagnostics.WARN, f"aborted: {self._abort_reason or 'interrupted'}"
+        return None
+
     def _request(self, magnitude: float, direction: float) -> None:
         msg = convert.field_request(magnitude, direction, self.get_clock().now().to_msg())
         if common.publish(self, self._pub_request, msg):
+            self._requests_rate.tick()
             self._requests += 1
             self._last_field = (float(magnitude), float(direction))
 
@@ -640,7 +659,10 @@ class SweepNode(Node):
         """
         if self._state in TERMINAL_STATES:
             return
-        self.request_abort("interrupted")
+        from amscr_ros.nodes.entry import STOP
+
+        by = f" by {signal.Signals(STOP.requested).name}" if STOP.requested else ""
+        self.request_abort(f"interrupted{by}")
         spun_elsewhere = (
             self._tick_thread is not None
             and self._tick_thread != threading.get_ident()
@@ -692,43 +714,20 @@ def _shutdown_context(node: SweepNode) -> None:
     node.context.try_shutdown()
 
 
-class _Signals:
-    """SIGINT/SIGTERM: the first asks the running sweep to abort, the second interrupts."""
-
-    def __init__(self) -> None:
-        self.node: SweepNode | None = None
-        self.count = 0
-
-    def install(self) -> None:
-        # rclpy's handlers shut the context down on SIGINT/SIGTERM before any of our code
-        # runs, and then KIND_ABORT cannot be published: plain Python handlers instead.
-        rclpy.signals.uninstall_signal_handlers()
-        signal.signal(signal.SIGINT, self.handle)
-        signal.signal(signal.SIGTERM, self.handle)
-
-    def handle(self, signum: int, frame: FrameType | None) -> None:
-        self.count += 1
-        if self.node is None or self.count > 1:
-            raise KeyboardInterrupt
-        self.node.request_abort(f"interrupted by {signal.Signals(signum).name}")
-
-
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``ros2 run amscr_ros sweep``.
 
     Runs the experiment once; 0 when done or interrupted, 1 on a failure (one line on
     stderr), 2 on invalid parameters.
     """
-    signals = _Signals()
+    made: list[SweepNode] = []
 
-    def factory() -> SweepNode:
-        signals.install()
-        node = SweepNode()
-        signals.node = node
-        return node
+    def sweep() -> SweepNode:
+        made.append(SweepNode())
+        return made[-1]
 
-    status = common.run_node(factory, args)
-    node = signals.node
+    status = common.run_node(sweep, args)
+    node = made[0] if made else None
     if status == 0 and node is not None and node.failure:
         print(f"sweep: error: {node.failure}", file=sys.stderr, flush=True)
         return EXIT_FAILURE

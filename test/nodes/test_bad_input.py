@@ -142,7 +142,7 @@ CASES = [
     Case(
         "field_topic_choice",
         "predictor",
-        p("field_topic:=/camera/image_raw"),
+        p("field_topic:=camera/image_raw"),
         ("parameter field_topic", "field/applied"),
     ),
     Case(
