@@ -698,7 +698,14 @@ class Rod:
         check_number(self, "height_mm", low=0.0, high=20.0, low_open=True, unit="mm")
 
 
-BACKGROUND_KINDS: tuple[str, ...] = ("plain", "paper", "graph_paper", "cutting_mat", "cloth")
+BACKGROUND_KINDS: tuple[str, ...] = (
+    "plain",
+    "paper",
+    "graph_paper",
+    "cutting_mat",
+    "cloth",
+    "checkerboard",
+)
 """The backgrounds :class:`Background` draws."""
 
 
@@ -711,7 +718,9 @@ class Background:
     texture; ``graph_paper``: paper with thin lines every ``pitch_mm`` and thicker ones
     every 10 pitches; ``cutting_mat``: a green self-healing mat with light lines every
     10 mm, thin ones every 5 mm and its grain; ``cloth``: a dark fabric with a coarse
-    weave. Under a backlight the sheet is a diffuser: its lines block light.
+    weave; ``checkerboard``: a calibration board (``board_cols`` x ``board_rows`` inner
+    corners, squares ``pitch_mm`` wide) printed on paper, centred at the offset. Under a
+    backlight the sheet is a diffuser: its lines block light.
 
     Parameters
     ----------
@@ -734,6 +743,8 @@ class Background:
         Position of the sheet (its line grid), mm, in [-1000, 1000].
     seed : int
         Seed of the grain, 0..2**32-1.
+    board_cols, board_rows : int
+        Inner corners of a checkerboard, 2..50.
     """
 
     kind: str = "paper"
@@ -746,11 +757,25 @@ class Background:
     offset_x_mm: float = 0.0
     offset_y_mm: float = 0.0
     seed: int = 0
+    board_cols: int = 9
+    board_rows: int = 6
 
     def __post_init__(self) -> None:
         check_parameter(
             self, "kind", self.kind in BACKGROUND_KINDS, "one of " + ", ".join(BACKGROUND_KINDS)
         )
+        for name in ("board_cols", "board_rows"):
+            value = getattr(self, name)
+            check_parameter(
+                self,
+                name,
+                bool(
+                    isinstance(value, (int, np.integer))
+                    and not isinstance(value, bool)
+                    and 2 <= value <= 50
+                ),
+                "a whole number in [2, 50]",
+            )
         _check_colour(self, "colour", optional=True)
         check_number(self, "texture", low=0.0, high=0.5)
         check_number(self, "pitch_mm", low=0.5, high=50.0, unit="mm")

@@ -103,6 +103,7 @@ _SHEET_COLOUR: dict[str, tuple[float, float, float]] = {
     "graph_paper": (0.88, 0.91, 0.92),
     "cutting_mat": (0.22, 0.42, 0.16),
     "cloth": (0.05, 0.05, 0.06),
+    "checkerboard": (0.88, 0.91, 0.92),
 }
 _LINE_COLOUR: dict[str, tuple[float, float, float]] = {
     "graph_paper": (0.55, 0.75, 0.45),  # the usual green-blue print: less red
@@ -301,6 +302,8 @@ def _sheet(
         grain += 1.5 * (weave - 0.5)
     out *= np.clip(1.0 + bg.texture * grain, 0.0, None)[..., None]
     ang, ox, oy = bg.angle_deg, bg.offset_x_mm, bg.offset_y_mm
+    if kind == "checkerboard":
+        out *= _checkerboard(bg, xy, jac)[..., None]
     if kind in ("graph_paper", "cutting_mat"):
         if kind == "graph_paper":
             p, w = bg.pitch_mm, bg.line_width_mm
@@ -317,6 +320,30 @@ def _sheet(
         line = np.array(_LINE_COLOUR[kind])
         mix = bg.line_strength * cover[..., None] if kind == "graph_paper" else cover[..., None]
         out = out * (1.0 - mix) + line * out.mean(axis=-1, keepdims=True) / base.mean() * mix
+    return out
+
+
+def _checkerboard(
+    bg: Background, xy: NDArray[np.float64], jac: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Reflectance factor (H, W) of a printed checkerboard: black squares on the paper.
+
+    16 samples per pixel (the N-rooks pattern through the pixel's footprint).
+    """
+    a = math.radians(bg.angle_deg)
+    ex = np.array([math.cos(a), math.sin(a)])  # the board's columns run along the lines
+    ey = np.array([-math.sin(a), math.cos(a)])
+    size = np.array([(bg.board_cols + 1) * bg.pitch_mm, (bg.board_rows + 1) * bg.pitch_mm])
+    origin = np.array([bg.offset_x_mm, bg.offset_y_mm]) - 0.5 * (size[0] * ex + size[1] * ey)
+    out = np.empty(xy.shape[:-1])
+    for r0 in range(0, xy.shape[0], 32):  # in blocks of rows: 16 samples a pixel is a lot
+        q = xy[r0 : r0 + 32, :, None, :] + np.einsum("hwij,sj->hwsi", jac[r0 : r0 + 32], _ROOKS)
+        rel = q - origin
+        i = np.floor((rel @ ex) / bg.pitch_mm)
+        j = np.floor((rel @ ey) / bg.pitch_mm)
+        on_board = (i >= 0) & (i <= bg.board_cols) & (j >= 0) & (j <= bg.board_rows)
+        black = on_board & (((i + j) % 2) == 0)
+        out[r0 : r0 + 32] = 1.0 - 0.93 * black.mean(axis=-1)
     return out
 
 

@@ -14,6 +14,7 @@ from amscr_ros.vision.frame import CameraGeometry
 from amscr_ros.vision.options import TrackerOptions
 from amscr_ros.vision.result import Invalid, TipResult
 from amscr_ros.vision.tip import DEFAULT_STAGES, Stages, measure_tip
+from amscr_ros.vision.tracker import Tracker
 
 __all__ = [
     "DEFAULT_STAGES",
@@ -22,6 +23,7 @@ __all__ = [
     "Stages",
     "TipResult",
     "TrackerOptions",
+    "Tracker",
     "TrackerOptionsError",
     "VisionError",
     "measure_tip",

@@ -3,8 +3,8 @@
 Past the last centre of the march, the foreground is sampled along the extrapolated
 centreline and along four parallel lines (at 0.3 and 0.6 of the robot's half width on
 either side). On each line the end of the outline is where the foreground first falls
-below half the robot's level, refined by the area of the step there (the level beyond
-it may be a shadow, not the sheet). The five end points tell the end's shape:
+below :data:`END_LEVEL` of the robot's level, refined by the area of the step there
+(the level beyond it may be a shadow, not the sheet). The five end points tell the end's shape:
 
 - a round end (a half disc beyond the centreline's end): ``a(l) = c + sqrt(r^2 - l^2)``;
 - a cut end (flat, or oblique by hand): ``a(l) = c + m l`` (m: the cut's slope).
@@ -37,6 +37,13 @@ END_SAMPLE_PX = 0.25
 
 LINES = (-0.6, -0.3, 0.0, 0.3, 0.6)
 """Lateral offsets of the end's sample lines, in half widths of the robot."""
+
+END_LEVEL = 0.7
+"""The outline ends where the foreground first falls below this fraction of the robot's
+(a shadow beyond the end is darker than the sheet but not as dark as the robot)."""
+
+END_WINDOW_PX = 3.0
+"""Half-width of the window whose area places the end's step, px."""
 
 THIN_RADIUS_PX = 2.5
 """Below this half width (px) the end points cannot tell a round end from a cut one."""
@@ -87,7 +94,7 @@ def find_end(frame: Frame, march: March, options: TrackerOptions) -> End | Inval
     h, w_px, s, r = march.step_px, frame.robot_width_px, frame.px_per_mm, frame.radius_px
     theta, kappa = march.theta, march.kappa
     last_u, last_v = march.points[-1]
-    level = 0.5 * float(np.mean(march.peaks[-2:]))
+    level = END_LEVEL * float(np.mean(march.peaks[-2:]))
     th_end = theta + 0.5 * kappa * h
     # the lines start a step back (the last centre may already lie on the end's face)
     back = min(h, march.length_px)
@@ -132,9 +139,9 @@ def find_end(frame: Frame, march: March, options: TrackerOptions) -> End | Inval
 def _end_on_line(row: NDArray[np.float32], level: float) -> float:
     """Where the outline ends on one line (px from its start), or NaN.
 
-    The first fall below ``level`` (half the robot's level), refined by the area of the
-    step within 2 px of it between the level before (the robot) and after (the sheet
-    or a shadow); the crossing itself if the step is too small to say.
+    The first fall below ``level``, refined by the area of the step within
+    :data:`END_WINDOW_PX` of it between the level before (the robot) and after (the
+    sheet or a shadow); the crossing itself if the step is too small to say.
     """
     below = np.flatnonzero(row < level)
     if below.size == 0:
@@ -144,7 +151,7 @@ def _end_on_line(row: NDArray[np.float32], level: float) -> float:
         return 0.0
     p0, p1 = float(row[i - 1]), float(row[i])
     cross = (i - 1) + (p0 - level) / (p0 - p1) if p0 != p1 else float(i)
-    half = int(round(2.0 / END_SAMPLE_PX))
+    half = int(round(END_WINDOW_PX / END_SAMPLE_PX))
     lo, hi = int(round(cross)) - half, int(round(cross)) + half
     if lo < 0 or hi >= row.size:
         return cross * END_SAMPLE_PX

@@ -19,3 +19,11 @@ class TrackerOptionsError(VisionError, InputError):
 
     The message names it and the allowed range.
     """
+
+
+class CalibrationError(VisionError, InputError):
+    """A frame, board image or calibration file that cannot be used; the message says why."""
+
+
+class SourceError(VisionError, InputError):
+    """A frame source (device, video, folder, image) that cannot be opened or read."""

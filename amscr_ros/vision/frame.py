@@ -49,7 +49,14 @@ from amscr_ros.vision.geometry import RigView
 from amscr_ros.vision.options import TrackerOptions
 from amscr_ros.vision.result import Invalid
 
-__all__ = ["CameraGeometry", "Frame", "check_geometry", "prepare_frame", "sample"]
+__all__ = [
+    "CameraGeometry",
+    "Frame",
+    "check_geometry",
+    "foreground_map",
+    "prepare_frame",
+    "sample",
+]
 
 MIN_FRAME_GREY = 16.0
 """A frame whose brightest 1 % is darker than this (grey levels) has no light."""
@@ -234,7 +241,7 @@ def prepare_frame(image: object, spec: CameraGeometry, options: TrackerOptions) 
             f"x the noise; needs {options.min_contrast:g} and {MIN_SNR:g} x)"
         )
     ratio = img.ndim == 2 and polarity == "dark"
-    fg = _foreground(chan, w_px, contrast if ratio else delta, ratio=ratio)
+    fg = foreground_map(chan, w_px, contrast if ratio else delta, ratio=ratio)
     if options.line_filter > 0.0:
         k = int(options.line_filter * w_px) | 1
         if k >= 3:
@@ -338,7 +345,7 @@ def _noise_sigma(img: NDArray[np.uint8]) -> float:
     return max(mad / 0.6745 / math.sqrt(2.0), 0.5)
 
 
-def _foreground(
+def foreground_map(
     chan: NDArray[np.float32], robot_width_px: float, scale: float, *, ratio: bool
 ) -> NDArray[np.float32]:
     """``(chan - sheet) / scale`` (the robot brighter in ``chan``), float32 (H, W).

@@ -83,7 +83,7 @@ class TrackerOptions:
         read_only=False,
     )
     fit_window_mm: float = spec_field(
-        4.0,
+        6.0,
         "length of the tip end over which the tip angle is fitted",
         unit="mm",
         low=0.5,

@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 import pytest
 
+from amscr_ros.bench.common import BenchInputError
 from amscr_ros.bench.tracker import bench_tracker
 from amscr_ros.rig.camera import (
     DEFAULT_CAMERA,
@@ -450,5 +451,5 @@ def test_bench_tracker_reports_timing_without_asserting_it():
         assert math.isfinite(report[key]) and report[key] > 0.0
     assert report["valid_fraction"] == 1.0
     assert report["max_angle_error_deg"] < IDEAL_ANGLE_DEG
-    with pytest.raises(TrackerOptionsError, match="n_frames"):
+    with pytest.raises(BenchInputError, match="n_frames"):
         bench_tracker(n_frames=0)
