@@ -789,13 +789,21 @@ static double max_abs(Py_ssize_t n, const double *a)
 
 /* Plain Newton on the gradient from th (in place): solver.newton_correct for one member.
  * 1: converged (last step <= xtol at a positive-definite Hessian). */
+/* solver.effective_xtol: xtol, or the round-off floor of an n-segment rod */
+static double effective_xtol(double xtol, Py_ssize_t n)
+{
+    double floor_ = 100.0 * 2.220446049250313e-16 * (double)n;
+    return xtol > floor_ ? xtol : floor_;
+}
+
 static int rod_newton(rod_t *R, double *th, double phi, double lam, int max_iter, double xtol,
                       double max_step)
 {
     const Py_ssize_t n = R->n;
+    xtol = effective_xtol(xtol, n);
     for (int it = 0; it < max_iter; it++) {
         R->newton_iterations++;
-        if (it == 0) rod_phase(R, th, phi); /* later: carried by the exact rotation below */
+        rod_phase(R, th, phi);
         rod_grad_hess(R, th, lam);
         int pd = ldl(n, R->h, R->d);
         for (Py_ssize_t i = 0; i < n; i++) R->p[i] = -R->g[i];
@@ -803,32 +811,11 @@ static int rod_newton(rod_t *R, double *th, double phi, double lam, int max_iter
         double big = max_abs(n, R->p);
         double scale = big > max_step ? max_step / big : 1.0;
         if (!(big == big)) return 0;
-        for (Py_ssize_t i = 0; i < n; i++) {
-            double x = scale * R->p[i];
-            th[i] += x;
-            if (x <= PIO4 && x >= -PIO4) {
-                double S = ksin(x), C = kcos(x), s0 = R->sn[i], c0 = R->cs[i];
-                R->sn[i] = s0 * C - c0 * S;
-                R->cs[i] = c0 * C + s0 * S;
-            } else {
-                double a = phi - R->psi[i] - th[i];
-                R->sn[i] = sin(a);
-                R->cs[i] = cos(a);
-            }
-        }
+        for (Py_ssize_t i = 0; i < n; i++) th[i] += scale * R->p[i];
         if (pd && scale * big <= xtol) return 1;
         if (!pd) return 0;
     }
     return 0;
-}
-
-/* rod_tangent at the state a converged rod_newton left (same phi and Lambda): its phase
- * and pivots are those of the last iterate, within xtol of th: good enough to predict. */
-static void rod_tangent_reuse(rod_t *R, double lam, double dphi, double dlam, double *tau)
-{
-    for (Py_ssize_t i = 0; i < R->n; i++)
-        tau[i] = lam * R->wn[i] * R->cs[i] * dphi + R->wn[i] * R->sn[i] * dlam;
-    ldl_solve(R->n, R->d, tau, R->y, tau);
 }
 
 enum { MIN_CONVERGED = 0, MIN_MAX_ITER = 1, MIN_LINE_SEARCH = 2 };
@@ -841,6 +828,7 @@ static int rod_minimize(rod_t *R, double *th, double phi, double lam, double xto
                         double max_step, double newton_region, int *stable)
 {
     const Py_ssize_t n = R->n;
+    xtol = effective_xtol(xtol, n);
     double *p = R->p, *trial = R->f, *v = R->v;
     for (int it = 0; it < max_iter; it++) {
         rod_phase(R, th, phi);
@@ -1275,15 +1263,11 @@ static march_t rod_march(rod_t *R, double *th, const double *phis, const double 
         if (out != NULL && t0 == 0.0) memcpy(out + seg0 * n, th, sizeof(double) * (size_t)n);
     }
     double t = t0;
-    int reuse = 0;
     for (Py_ssize_t i = seg0; i + 1 < K; i++) {
         seg_t S = {phis[i], lams[i], phis[i + 1] - phis[i], lams[i + 1] - lams[i]};
         int direct = 0;
         if (t == 0.0) {
-            if (reuse)
-                rod_tangent_reuse(R, S.lam0, S.dphi, S.dlam, R->tau);
-            else
-                rod_tangent(R, th, S.phi0, S.lam0, S.dphi, S.dlam, R->tau);
+            rod_tangent(R, th, S.phi0, S.lam0, S.dphi, S.dlam, R->tau);
             for (Py_ssize_t j = 0; j < n; j++) R->th1[j] = th[j] + R->tau[j];
             int conv = rod_newton(R, R->th1, phis[i + 1], lams[i + 1], o->waypoint_iter, o->xtol,
                                   o->newton_max_step);
@@ -1292,8 +1276,6 @@ static march_t rod_march(rod_t *R, double *th, const double *phis, const double 
                 direct = 1;
             }
         }
-        /* the next tangent may reuse this step's last factorization (same phi, Lambda) */
-        reuse = direct;
         while (!direct) {
             double tf = INFINITY;
             int st = rod_advance(R, th, &S, &t, &tf, o);

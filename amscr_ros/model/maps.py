@@ -30,7 +30,7 @@ from amscr_ros.model.budget import check_budget, estimate_seconds
 from amscr_ros.model.errors import ModelInputError, validate_finite
 from amscr_ros.model.linalg import factor_and_solve
 from amscr_ros.model.robot import Robot
-from amscr_ros.model.solver import minimize, newton_columns
+from amscr_ros.model.solver import effective_xtol, minimize, newton_columns
 
 Array = NDArray[np.float64]
 
@@ -209,8 +209,12 @@ PERIOD_TOL_RAD = 1e-12
 """Columns whose field directions differ by whole turns to within this (rad) are one column:
 the energy depends on phi only through cos(phi - psi - theta)."""
 
-_C_ROWS_PER_CALL = 64
-"""Rows per call of the compiled kernel (progress granularity; sin/cos resync period)."""
+_C_ROWS_PER_CALL = 256
+"""Rows per call of the compiled kernel (progress granularity; each call is one parallel
+region: fewer calls, fewer barriers)."""
+
+_MAP_RESYNC = 64
+"""Rows after which the compiled kernel recomputes sin and cos instead of rotating them."""
 
 
 def periodic_columns(phis: Array) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -270,6 +274,7 @@ def _map_c(
     d2th = np.zeros_like(theta)
     pos = np.zeros(ncols, dtype=np.int64)
     threads = default_threads()
+    xtol = effective_xtol(_MAP_XTOL, n - 1)  # the numpy path's criterion (newton_columns)
     done_rows = 0
 
     def settle(part: NDArray[np.int64]) -> None:
@@ -301,7 +306,7 @@ def _map_c(
                 early = ck.map_rows(
                     theta, dth, d2th, alpha, mu_c, np.ascontiguousarray(tips[part]), part,
                     total, elastic, magnetic, stable, col_ptr, col_idx, pos,
-                    _MAP_XTOL, _MAP_MAX_STEP, _MAP_MAX_ITER, _C_ROWS_PER_CALL, threads,
+                    xtol, _MAP_MAX_STEP, _MAP_MAX_ITER, _MAP_RESYNC, threads,
                 )  # fmt: skip
                 if not early:
                     break

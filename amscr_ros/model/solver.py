@@ -38,6 +38,15 @@ _COLUMN_BATCH = 64
 DEFAULT_XTOL = 1e-10
 """Convergence: the last Newton step is below this in every angle (rad)."""
 
+ROUND_OFF_PER_SEGMENT = 100.0 * float(np.finfo(np.float64).eps)
+"""A rod of n segments fixes its angles to about this times n (rad) in double precision
+(its stiffness' condition grows as n^2); above n = 45000 that is more than DEFAULT_XTOL."""
+
+
+def effective_xtol(xtol: float, n: int) -> float:
+    """``xtol``, or the round-off floor of an n-segment rod where that is larger (rad)."""
+    return max(float(xtol), ROUND_OFF_PER_SEGMENT * n)
+
 
 @dataclass(frozen=True)
 class SolveResult:
@@ -99,6 +108,7 @@ def newton_correct(
     """
     theta = np.array(theta0, dtype=np.float64, copy=True)
     bsz, n = theta.shape
+    xtol = effective_xtol(xtol, n)
     if bsz >= _COLUMN_BATCH and n >= 2:
         cols = newton_columns(
             theta.T,
@@ -184,6 +194,7 @@ def minimize(
     theta = np.array(theta0, dtype=np.float64, copy=True)
     bsz, n = theta.shape
     k = n if n_free is None else int(n_free)
+    xtol = effective_xtol(xtol, k)
     alpha = _bcast(alpha, (bsz, n))
     mu = _bcast(mu, (bsz, n))
     converged = np.zeros(bsz, dtype=bool)
@@ -363,6 +374,7 @@ def newton_columns(
     tt_all = np.array(theta_t, dtype=np.float64, order="C", copy=True)
     n, bsz = tt_all.shape
     k = n if n_free is None else int(n_free)
+    xtol = effective_xtol(xtol, k)
     at_all = np.ascontiguousarray(np.broadcast_to(np.asarray(alpha_t, dtype=np.float64), (n, bsz)))
     mu_in = np.asarray(mu_t, dtype=np.float64)
     mu_all = (

@@ -332,8 +332,13 @@ def test_workspace_kernel_equals_the_numpy_path(robot_: Robot, tol) -> None:
     for key, value in ref.items():
         if value is None:
             assert fast[key] is None, key
-        else:
-            assert fast[key] == pytest.approx(value, abs=np.degrees(tol.engines_state)), key
+            continue
+        gap = fast[key] - value
+        if key.startswith("phi_at_max") and ref["snap_plus_phi_deg"] is None:
+            # a branch that never ends is periodic: its extreme recurs every turn, and
+            # which turn's sample is largest is decided by round-off
+            gap = (gap + 180.0) % 360.0 - 180.0
+        assert abs(gap) <= np.degrees(tol.engines_state), key
 
 
 @needs_c
