@@ -25,13 +25,22 @@ class BuildKernels(build_ext):
     """build_ext that adds OpenMP when the compiler has it (else one thread, with a note)."""
 
     def build_extensions(self) -> None:
-        omp = self._compiles_with(["-fopenmp"])
+        import os
+
+        # AMSCR_NO_OPENMP=1 builds the one-thread kernels on purpose (to test that path)
+        omp = not os.environ.get("AMSCR_NO_OPENMP") and self._compiles_with(
+            ["-fopenmp"], "#include <omp.h>\nint main(void) { return omp_get_num_procs() < 1; }\n"
+        )
+        # without the runtime, the SIMD pragmas alone where the compiler has them
+        simd = not omp and self._compiles_with(["-fopenmp-simd"], "int main(void) { return 0; }\n")
         for ext in self.extensions:
             if omp:
                 ext.extra_compile_args = [*ext.extra_compile_args, "-fopenmp"]
                 ext.extra_link_args = [*ext.extra_link_args, "-fopenmp"]
             else:
                 ext.define_macros = [*ext.define_macros, ("AMSCR_NO_OPENMP", "1")]
+                if simd:
+                    ext.extra_compile_args = [*ext.extra_compile_args, "-fopenmp-simd"]
         if not omp:
             print(
                 "note: the compiler has no OpenMP (-fopenmp); the compiled kernels of "
@@ -39,22 +48,20 @@ class BuildKernels(build_ext):
             )
         super().build_extensions()
 
-    def _compiles_with(self, flags: list[str]) -> bool:
-        """Whether a small OpenMP program compiles and links with ``flags``."""
+    def _compiles_with(self, flags: list[str], source: str) -> bool:
+        """Whether ``source`` (a C program) compiles and links with ``flags``."""
         import os
         import tempfile
 
         from setuptools.errors import CompileError, LinkError
 
         with tempfile.TemporaryDirectory() as tmp:
-            src = os.path.join(tmp, "omp_probe.c")
+            src = os.path.join(tmp, "probe.c")
             with open(src, "w") as f:
-                f.write("#include <omp.h>\nint main(void) { return omp_get_num_procs() < 1; }\n")
+                f.write(source)
             try:
                 objs = self.compiler.compile([src], output_dir=tmp, extra_postargs=flags)
-                self.compiler.link_executable(
-                    objs, "omp_probe", output_dir=tmp, extra_postargs=flags
-                )
+                self.compiler.link_executable(objs, "probe", output_dir=tmp, extra_postargs=flags)
             except (CompileError, LinkError):
                 return False
         return True

@@ -392,3 +392,35 @@ def test_fold_is_exact_above_n_48(n: int, discretization: str, engine: str, tol,
     assert resid < tol.fold_residual
     assert ws.snap_plus_tip == pytest.approx(theta_f[-1], abs=tol.exact_fold_tip)
     assert ws.snap_plus_phi == pytest.approx(phi_f, abs=tol.fold_phi)
+
+
+@needs_c
+@pytest.mark.slow  # a compile (three SIMD versions) of about a minute on a loaded machine
+def test_a_build_without_openmp_runs_on_one_thread(tmp_path, monkeypatch, tol) -> None:  # type: ignore[no-untyped-def]
+    """setup.py's fallback when the compiler has no OpenMP (forced: AMSCR_NO_OPENMP=1)."""
+    import importlib.util
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[2]
+    env = dict(os.environ, AMSCR_NO_OPENMP="1")
+    out = subprocess.run(
+        [sys.executable, "setup.py", "-q", "build_ext", "--build-lib", str(tmp_path),
+         "--build-temp", str(tmp_path / "tmp")],
+        cwd=repo, env=env, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert "run on one thread" in out.stdout
+    (so,) = (tmp_path / "amscr_ros" / "model").glob("_ckernels*.so")
+    spec = importlib.util.spec_from_file_location("amscr_ros.model._ckernels", so)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert module.info()["openmp"] is False
+    monkeypatch.setattr(accel, "_CK", accel.check_module(module)[0])
+    monkeypatch.setattr("amscr_ros.model.maps.compiled", accel.compiled)
+    grid = grid_deg(-360.0, 360.0, 10.0, "grid")
+    one = energy_map(Robot(), grid, grid, engine="c")
+    ref = energy_map(Robot(), grid, grid, engine="numpy")
+    np.testing.assert_allclose(one.total, ref.total, rtol=0, atol=tol.engines_energy)
