@@ -29,7 +29,11 @@ discretization with n = 10 gives theta_max = 123 deg for the uniform pattern at 
 (model.md). Reproduce with ``amscr calibrate --target-deg 123``; test/model/test_design.py
 checks it."""
 
-MAX_SEGMENTS = 100_000
+MAX_SEGMENTS = 20_000
+"""Most segments of a rod. Beyond about this, double precision no longer carries the
+continuation: the stiffness' condition grows as n^2 and the energy released along a snap's
+first steps falls to round-off (measured: spurious branch changes at n = 100000, none at
+40000). The discretizations have converged long before (5e-5 deg at n = 640)."""
 
 MAX_LAMBDA = 1e6
 """Largest magneto-elastic number accepted (the solvers are tested to 1e7: the rod then
@@ -207,7 +211,7 @@ class Robot:
     pattern : Pattern
         Magnetization pattern psi(s).
     n : int
-        Number of segments (1 .. 100000).
+        Number of segments (1 .. 20000, :data:`MAX_SEGMENTS`).
     discretization : str
         ``paper`` or ``trapezoid`` (see :mod:`amscr_ros.model.discretization`).
     name : str

@@ -49,10 +49,11 @@ def test_negative_values_are_values(capsys: pytest.CaptureFixture[str]) -> None:
 @pytest.mark.parametrize(
     ("argv", "needle"),
     [
-        (["map", "--n", "100000", "--no-plot"], "needs about"),
-        (["design", "--n", "100000", "--no-plot"], "would take about"),
+        (["map", "--n", "100000", "--no-plot"], "n (segments) must be in [1, 20000]"),
+        (["map", "--n", "10000", "--no-plot"], "would take about"),
+        (["design", "--n", "20000", "--no-plot"], "would take about"),
         (["design", "--tip-step-deg", "1e-9", "--no-plot"], "at most 100000"),
-        (["calibrate", "--n", "100000", "--target-deg", "123"], "would take about"),
+        (["calibrate", "--n", "20000", "--target-deg", "123", "--engine", "numpy"], "would take"),
     ],
 )
 def test_oversized_computations_are_refused_up_front(

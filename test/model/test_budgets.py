@@ -80,17 +80,19 @@ def test_an_unmagnetized_rod_stays_straight_everywhere() -> None:
 
 def test_map_memory_is_estimated_before_allocation() -> None:
     grid = grid_deg(-360.0, 360.0, 0.5, "grid")
-    with pytest.raises(ModelInputError, match="energy map of 1441 x 1441 points at n = 100000 "
+    with pytest.raises(ModelInputError, match="energy map of 1441 x 1441 points at n = 20000 "
                        "needs about .* GB of memory, above the budget"):  # fmt: skip
-        energy_map(Robot(n=100_000), grid, grid)
+        energy_map(Robot(n=20_000), grid, np.linspace(-np.pi, np.pi, 1441), engine="numpy")
 
 
 def test_time_is_estimated_before_starting() -> None:
     tips = np.radians(np.arange(0.0, 180.05, 0.1))
     with pytest.raises(ModelInputError, match="psi_tip scan of 1801 workspaces .* would take"):
-        scan_tip_angle(Robot(n=100_000), tips)
-    with pytest.raises(ModelInputError, match="calibration at n = 100000 .* would take"):
-        calibrate(Robot(n=100_000), np.radians(123.0))
+        scan_tip_angle(Robot(n=20_000), tips)
+    with pytest.raises(ModelInputError, match="calibration at n = 20000 .* would take"):
+        calibrate(Robot(n=20_000), np.radians(123.0), engine="numpy")
+    with pytest.raises(ModelInputError, match="energy map of 1441 x 1441 points .* would take"):
+        energy_map(Robot(n=10_000), grid_deg(-360, 360, 0.5, "g"), grid_deg(-360, 360, 0.5, "g"))
 
 
 def test_budgets_come_from_the_environment(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -61,7 +61,7 @@ def test_negative_magnitude_message_gives_the_value(robot: Robot) -> None:
         respond(robot, [0.0], -5.0)
 
 
-@pytest.mark.parametrize("n", [0, -3, 100_001, 2.5, "10", True])
+@pytest.mark.parametrize("n", [0, -3, 20_001, 100_000, 2.5, "10", True])
 def test_bad_number_of_segments(n: object) -> None:
     with pytest.raises(ModelInputError, match=r"n \(segments\)"):
         Robot(n=n)  # type: ignore[arg-type]
