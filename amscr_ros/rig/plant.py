@@ -187,7 +187,7 @@ class TrueDiscretization:
     Parameters
     ----------
     n_true : int
-        Number of segments of the true robot, in [1, 100000].
+        Number of segments of the true robot, in [1, MAX_SEGMENTS] (20000).
     discretization : str
         Discretization of the true robot (``paper`` or ``trapezoid``; the second-order
         ``trapezoid`` is closer to the continuum).
