@@ -751,8 +751,7 @@ def _bench_recorder(b: _Bench, quick: bool, compression: str) -> list[Row]:
     from amscr_msgs.msg import CoilCurrents, FieldState
     from rclpy.serialization import serialize_message
 
-    from amscr_ros.bags import topics
-    from amscr_ros.bags.reader import open_bag
+    from amscr_ros.bags import open_bag, topics
     from amscr_ros.nodes.common import SENSOR_QOS, qos_for
     from amscr_ros.nodes.convert import field_state
 

@@ -82,7 +82,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     failed, an unexpected error): one line too, the traceback only with ``AMSCR_DEBUG=1``;
     130 interrupted (Ctrl-C).
     """
-    from amscr_ros.bags.errors import BagReadError
+    from amscr_ros.bags import BagReadError
 
     parser, handlers = build_parser()
     try:

@@ -116,7 +116,7 @@ def cmd_replay(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def cmd_salvage(args: argparse.Namespace) -> dict[str, Any]:
-    from amscr_ros.bags.salvage import salvage_bag
+    from amscr_ros.bags import salvage_bag
 
     bag = Path(args.bag)
     if not bag.exists():

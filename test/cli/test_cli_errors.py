@@ -13,7 +13,7 @@ import argparse
 
 import pytest
 
-from amscr_ros.bags.errors import BagReadError, BagWriteError
+from amscr_ros.bags import BagReadError, BagWriteError
 from amscr_ros.cli import build_parser, main
 from amscr_ros.errors import EXIT_FAILURE, EXIT_INPUT, AmscrError, InputError, exit_status
 

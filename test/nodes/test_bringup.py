@@ -15,8 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from amscr_ros.bags import topics
-from amscr_ros.bags.reader import open_bag
+from amscr_ros.bags import open_bag, topics
 from amscr_ros.cli import main
 
 PLAN = """\

@@ -17,7 +17,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from amscr_ros.bags.reader import open_bag  # noqa: E402
+from amscr_ros.bags import open_bag  # noqa: E402
 from amscr_ros.bringup import NODES, NodeSpec  # noqa: E402
 
 pytestmark = pytest.mark.ros

@@ -19,8 +19,7 @@ from amscr_msgs.msg import CoilCurrents, ExperimentEvent, FieldRequest  # noqa: 
 from rclpy.lifecycle import LifecycleNode  # noqa: E402
 from rclpy.parameter import Parameter, parameter_dict_from_yaml_file  # noqa: E402
 
-from amscr_ros.bags import topics  # noqa: E402
-from amscr_ros.bags.reader import open_bag  # noqa: E402
+from amscr_ros.bags import open_bag, topics  # noqa: E402
 from amscr_ros.bringup import NodeSpec  # noqa: E402
 from amscr_ros.config_paths import config_path  # noqa: E402
 from amscr_ros.nodes import common  # noqa: E402
