@@ -29,8 +29,9 @@ start finds every complete chunk.
 The mcap package's ``Writer`` does most of this, but keeps its state private: after a
 failed write there is no way to know what reached the file or to write a summary for it.
 The records themselves are encoded with the mcap package's record classes
-(``mcap.records``), except Message records, which are packed here directly (one
-``struct.pack`` each: the recorder writes thousands a second).
+(``mcap.records``), except Message and Chunk records, which are packed here directly
+(one ``struct.pack`` per message: the recorder writes thousands a second; a chunk's data
+goes to the file without being copied into a record first).
 """
 
 from __future__ import annotations
@@ -46,7 +47,6 @@ from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import (
     Channel,
-    Chunk,
     ChunkIndex,
     DataEnd,
     Footer,
@@ -72,6 +72,9 @@ ZSTD_LEVEL: Final = 3
 
 _MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, times
 _MESSAGE_FIXED = 2 + 4 + 8 + 8
+# opcode, record length, start and end time, uncompressed size and CRC, compression length
+_CHUNK_HEAD = struct.Struct("<BQQQQII")
+_CHUNK_FIXED = 8 + 8 + 8 + 4 + 4 + 8  # the record's fields but the two strings' contents
 
 
 class McapWriteFailed(OSError):
@@ -430,20 +433,23 @@ class McapFileWriter:
 
     def _write_chunk(self) -> None:
         chunk = self._pending
-        raw = bytes(chunk.records)
+        raw = chunk.records  # no copy: the CRC, the compressor and the file read it as it is
         data = self._compress(raw)
-        chunk_record = _encode(
-            Chunk(
-                message_start_time=chunk.start,
-                message_end_time=chunk.end,
-                uncompressed_size=len(raw),
-                uncompressed_crc=zlib.crc32(raw),
-                compression=self._compression,
-                data=data,
-            )
+        compression = self._compression.encode()
+        # the Chunk record: opcode, length, the header fields, then the data itself
+        head = _CHUNK_HEAD.pack(
+            Opcode.CHUNK,
+            _CHUNK_FIXED + len(compression) + len(data),
+            chunk.start,
+            chunk.end,
+            len(raw),
+            zlib.crc32(raw),
+            len(compression),
         )
+        head += compression + struct.pack("<Q", len(data))
         chunk_start = self._offset
-        index_start = chunk_start + len(chunk_record)
+        chunk_length = len(head) + len(data)
+        index_start = chunk_start + chunk_length
         builder = RecordBuilder()
         offsets: dict[int, int] = {}
         for cid in sorted(chunk.index):
@@ -453,7 +459,9 @@ class McapFileWriter:
         self._pending = _Pending()
         try:
             # the messages leave the pending chunk now: lost if this write fails
-            self._emit(chunk_record + indexes, mark=False)
+            self._emit(head, mark=False)
+            self._emit(data, mark=False)
+            self._emit(indexes, mark=False)
         except OSError:
             self._lost += chunk.count
             raise
@@ -462,7 +470,7 @@ class McapFileWriter:
                 message_start_time=chunk.start,
                 message_end_time=chunk.end,
                 chunk_start_offset=chunk_start,
-                chunk_length=len(chunk_record),
+                chunk_length=chunk_length,
                 message_index_offsets=offsets,
                 message_index_length=len(indexes),
                 compression=self._compression,
@@ -559,4 +567,4 @@ def _compressor(compression: str) -> Any:
         import zstandard
 
         return zstandard.ZstdCompressor(level=ZSTD_LEVEL).compress
-    return bytes
+    return lambda raw: raw
