@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import statistics
+import sys
 import tempfile
 import time
 from dataclasses import dataclass
@@ -42,6 +43,7 @@ def _sim(
     bag: Path | None = None,
     configured: Any = None,
     roll_deg: float = 0.0,
+    fps: float = 30.0,
 ) -> Any:
     from amscr_ros.fit import SimOptions, simulate_run
     from amscr_ros.rig.experiment import load_experiment
@@ -51,6 +53,7 @@ def _sim(
         noise_deg=0.3,
         seed=seed,
         camera_roll_rad=math.radians(roll_deg),
+        fps=fps,
     )
     run = simulate_run(
         robot,
@@ -359,6 +362,10 @@ class CoverageErrors:
 
 
 COVERAGE_ERRORS = CoverageErrors()
+COVERAGE_FPS = 25.0
+"""Camera rate of the coverage study: its frames fall on the plant's 100 Hz updates, so the
+true delay is a constant 0 (at 30 fps a frame shows an update 0 to 10 ms old, a lag that
+varies frame to frame and that a constant delay describes only on average)."""
 
 
 def coverage_scene(seed: int) -> Any:
@@ -435,6 +442,7 @@ def coverage_runs(
             measurement="tracker",
             scene=scene,
             roll_deg=COVERAGE_ERRORS.camera_roll_deg,
+            fps=COVERAGE_FPS,
         )
         t_sim += time.perf_counter() - t0
         t0 = time.perf_counter()
@@ -451,6 +459,15 @@ def coverage_runs(
             row[name] = {"value": e.value, "low": e.low, "high": e.high, "truth": truth[name]}
         lam_err.append(result.estimates["lambda"].value / truth["lambda"] - 1.0)
         per_run.append(row)
+        missed = [
+            name for name in free if not row[name]["low"] <= truth[name] <= row[name]["high"]
+        ]
+        print(
+            f"fit-coverage: {robot_name} n={configured.n} seed {seed}: Lambda "
+            f"{lam_err[-1] * 100:+.3f} %, missed: {', '.join(missed) or 'none'}",
+            file=sys.stderr,
+            flush=True,
+        )
     return {
         "robot": robot_name,
         "n": configured.n,
@@ -468,7 +485,7 @@ def section_fit_coverage(options: BenchOptions) -> SectionResult:
     """Issue 10's targets on 20 simulated runs (3 with --quick)."""
     seeds = int(options.extra.get("fit_seeds", 3 if options.quick else 20))
     configs = [
-        ("linear_optimal", 40, "trapezoid"),
+        ("linear_optimal", 20, "trapezoid"),
         ("linear_optimal", None, None),
     ]
     studies = [coverage_runs(name, seeds=seeds, n=n, discretization=d) for name, n, d in configs]
@@ -476,7 +493,8 @@ def section_fit_coverage(options: BenchOptions) -> SectionResult:
         "## fit-coverage: do the intervals hold the truth?",
         "",
         f"{seeds} runs of the identification sweep (config/experiments/identification.yaml) "
-        "on the simulated rig, measured by the tracker from rendered frames, with the "
+        f"on the simulated rig, measured by the tracker from rendered frames "
+        f"({COVERAGE_FPS:g} fps), with the "
         "realistic scene's noise (coil response, current noise, 16-bit DAC, 5 ms latency; "
         "sensor noise, defocus, uneven light, 2 % dropped frames) and known errors: Lambda "
         f"+{(COVERAGE_ERRORS.lambda_factor - 1) * 100:.0f} %, psi_tip "
