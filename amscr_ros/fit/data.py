@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from amscr_ros.bags import topics as T
 from amscr_ros.errors import AmscrError
 from amscr_ros.fit.errors import FitInputError
 from amscr_ros.model import Robot
@@ -321,9 +322,9 @@ def prepare_run(
         No tip measurements, no field, or fewer than :data:`MIN_SAMPLES` usable samples.
     """
     name = Path(run.path).name
-    if not run.has_measurement or run.sample_source != "/tracker/tip":
+    if not run.has_measurement or run.sample_source != T.TRACKER_TIP:
         raise FitInputError(
-            f"bag {run.path} has no tip measurements (no valid /tracker/tip messages"
+            f"bag {run.path} has no tip measurements (no valid {T.TRACKER_TIP} messages"
             + (f"; {run.invalid_measurements} invalid ones" if run.invalid_measurements else "")
             + "): nothing to fit"
         )

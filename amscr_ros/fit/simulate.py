@@ -173,7 +173,7 @@ def simulate_run(
     Run
         As :func:`amscr_ros.bags.replay.load_run` returns for a recorded bag.
     """
-    from amscr_ros.rig.backend import SimulatedCoilBackend
+    from amscr_ros.rig import SimulatedCoilBackend
     from amscr_ros.rig.camera import DEFAULT_CAMERA, render_robot
     from amscr_ros.rig.camera_effects import apply_camera_effects, distortion_coefficients
     from amscr_ros.rig.coils import field_magnitude_direction, load_rig_config
