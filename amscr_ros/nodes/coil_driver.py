@@ -56,11 +56,13 @@ current_limit_a (an override may only lower rig.yaml's), rig_config, backend, sc
 visa_timeout_s, supply_dialect, supply_compliance_v, supply_watchdog_s,
 supply_poll_period_s, supply_update_period_s.
 
-Stopping: SIGINT and SIGTERM end ``spin`` with the context still up (``main`` replaces
-rclpy's handlers, which would shut the context down first); :meth:`CoilDriverNode.close`
-then ramps to 0 A, publishes the zero state and closes the backend before the context
-goes. A SIGKILL cannot be caught: the supplies' own watchdog switches them off (armed by
-the scpi backend; modelled by rig_sim for the simulated rig).
+Stopping: SIGINT and SIGTERM are recorded by the shared stop handler
+(:data:`amscr_ros.nodes.entry.STOP`; rclpy's handlers, which would shut the context down
+first, are not installed) and end the spin at the next poll, never inside a callback or
+inside rclpy; :meth:`CoilDriverNode.close` then ramps to 0 A, publishes the zero state
+and closes the backend before the context goes. A SIGKILL cannot be caught: the
+supplies' own watchdog switches them off (armed by the scpi backend; modelled by rig_sim
+for the simulated rig).
 
 Time: the node clock (sim time with ``use_sim_time``), in seconds since the node started,
 never going back.
@@ -74,10 +76,8 @@ import signal
 import threading
 import time
 from collections.abc import Callable, Sequence
-from types import FrameType
 from typing import Any
 
-import rclpy.signals
 from amscr_msgs.msg import CoilCurrents, FieldRequest, FieldState
 from rclpy.duration import Duration
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
@@ -672,27 +672,10 @@ class _signals_held:  # noqa: N801 - used as a context manager
             signal.signal(sig, handler)
 
 
-def _interrupt(signum: int, frame: FrameType | None) -> None:
-    raise KeyboardInterrupt
-
-
-def install_signal_handlers() -> None:
-    """SIGINT and SIGTERM end ``spin`` as KeyboardInterrupt, the context still up.
-
-    rclpy's handlers shut the context down on the signal before any of our code runs, and
-    then the zero state could not be published; plain Python handlers instead (called
-    after ``rclpy.init``, which installs rclpy's).
-    """
-    rclpy.signals.uninstall_signal_handlers()
-    signal.signal(signal.SIGINT, _interrupt)
-    signal.signal(signal.SIGTERM, _interrupt)
-
-
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``ros2 run amscr_ros coil_driver``."""
 
     def factory() -> CoilDriverNode:
-        install_signal_handlers()
         node = CoilDriverNode()
         node.exit_on_shutdown = True
         return node

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from amscr_ros.bags import topics as T
 from amscr_ros.fit import FitInputError, prepare_run
 from amscr_ros.fit.data import block_index, detect_measured_snaps
 
@@ -27,7 +28,7 @@ def _fake_run(
         path=Path("fake_bag"),
         t_ns=t_ns,
         measured=np.asarray(tip, dtype=float),
-        sample_source="/tracker/tip",
+        sample_source=T.TRACKER_TIP,
         has_measurement=bool(np.isfinite(tip).any()),
         invalid_measurements=0,
         field_t_ns=(np.asarray(field_t_s) * 1e9).astype(np.int64) + 10**9,

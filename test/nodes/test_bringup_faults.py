@@ -41,10 +41,13 @@ def node_of(rig: NodeProcess, node: str) -> psutil.Process:
     """The process of ``node`` among those ``amscr rig`` started."""
     for child in psutil.Process(rig.pid).children(recursive=True):
         try:
-            if f"amscr_ros.nodes.{node} import" in " ".join(child.cmdline()):
-                return child
+            cmd = child.cmdline()
         except psutil.NoSuchProcess:
             continue
+        # python -m amscr_ros.nodes <node> --ros-args ... (amscr_ros.bringup.node_command)
+        for i in range(len(cmd) - 2):
+            if cmd[i : i + 3] == ["-m", "amscr_ros.nodes", node]:
+                return child
     raise LookupError(f"no {node} process under amscr rig")
 
 

@@ -16,6 +16,7 @@ import pytest
 pytest.importorskip("rclpy")
 
 from amscr_msgs.msg import CoilCurrents, FieldRequest, Posture  # noqa: E402
+from rclpy.lifecycle import TransitionCallbackReturn  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import Image  # noqa: E402
@@ -72,6 +73,10 @@ def test_two_namespaced_rigs_side_by_side_without_cross_talk(graph) -> None:
             ),
             "estop": probe.node.create_client(Trigger, f"{ns}/coil_driver/emergency_stop"),
         }
+    # a lifecycle driver starts unconfigured: configure and activate it (in this process)
+    for ns in RIGS:
+        assert rigs[ns]["driver"].trigger_configure() == TransitionCallbackReturn.SUCCESS
+        assert rigs[ns]["driver"].trigger_activate() == TransitionCallbackReturn.SUCCESS
     graph.start()
     for ns in RIGS:
         graph.wait_matched(rigs[ns]["request"], count=2)  # its driver and the probe

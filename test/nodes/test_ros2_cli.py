@@ -19,6 +19,7 @@ pytest.importorskip("rclpy")
 
 from amscr_ros.bags import open_bag  # noqa: E402
 from amscr_ros.bringup import NODES, NodeSpec  # noqa: E402
+from amscr_ros.config_paths import known_configs  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -98,5 +99,6 @@ def test_ros2_launch_with_an_unknown_experiment_fails_visibly(start_node, tmp_pa
     rc = proc.wait_exit(timeout_s=240.0)
     out = proc.output()
     assert rc != 0, out
-    assert "experiment 'nope' not found; known: reference_sweep, short_sweep" in out, out
+    known = ", ".join(known_configs("experiments"))
+    assert f"experiment 'nope' not found; known: {known}" in out, out
     assert "the sweep failed (exit status 2)" in out, out
