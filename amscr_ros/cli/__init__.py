@@ -35,12 +35,14 @@ COMMAND_MODULES: tuple[str, ...] = ("engine", "rig", "coils", "bags", "fit", "be
 
 def build_parser() -> tuple[argparse.ArgumentParser, dict[str, Handler]]:
     """The ``amscr`` parser and the handler of each subcommand."""
-    parser = Parser(prog="amscr", description=__doc__.splitlines()[0] if __doc__ else None)
+    summary = __doc__.splitlines()[0].replace("``", "") if __doc__ else None
+    parser = Parser(prog="amscr", description=summary)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     sub.required = True
 
     def add(name: str, help_text: str, robot: bool = True) -> argparse.ArgumentParser:
-        p = sub.add_parser(name, help=help_text, description=help_text)
+        # argparse %-formats help strings ("95 %" would break `amscr --help`)
+        p = sub.add_parser(name, help=help_text.replace("%", "%%"), description=help_text)
         p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
         if robot:
             add_robot_options(p)

@@ -228,3 +228,23 @@ def test_design_report(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> No
         assert (tmp_path / png).is_file() and f"({png})" in md
     assert (tmp_path / "mold_optimal.svg").is_file() and (tmp_path / "mold_optimal.csv").is_file()
     assert f"{d['optimal_tip_deg']:.1f} deg" in md
+
+
+def test_help_of_amscr_and_of_every_command(capsys: pytest.CaptureFixture[str]) -> None:
+    """`amscr --help` lists every command, and each command's --help works.
+
+    argparse %-formats help strings: a "95 %" in one of them once broke `amscr --help`.
+    """
+    from amscr_ros.cli import build_parser
+
+    _, handlers = build_parser()
+    with pytest.raises(SystemExit) as done:
+        main(["--help"])
+    assert done.value.code == 0
+    out = capsys.readouterr().out
+    assert all(name in out for name in handlers), out
+    for name in handlers:
+        with pytest.raises(SystemExit) as done:
+            main([name, "--help"])
+        assert done.value.code == 0, name
+        assert f"usage: amscr {name}" in capsys.readouterr().out
