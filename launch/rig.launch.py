@@ -7,8 +7,9 @@
 Starts coil_driver, rig_sim, tracker, predictor, recorder (only with ``record:=true``)
 and sweep, each with its parameters file from the package's share directory
 (``share/amscr_ros/config/nodes/<node>.yaml``) and the launch arguments on top. The coil
-driver is a managed node that starts unconfigured at 0 A: the launch configures it,
-activates it once it is inactive, and starts the sweep once it is active. The sweep
+driver is a managed node that starts unconfigured at 0 A: the launch configures and
+activates it (``python -m amscr_ros.nodes.lifecycle_up coil_driver``, which retries what
+DDS loses right after discovery) and starts the sweep once it is active. The sweep
 starts and stops the recording itself (the recorder is started with ``autostart:
 false``). When the sweep exits, the launch shuts everything down (the recorder finishes
 its bag and the coil driver ramps to 0 A on the SIGINT that launch sends); when the
@@ -25,24 +26,23 @@ use_sim_time (false), log_level (info).
 from __future__ import annotations
 
 import os
+import sys
 from typing import Any
 
 from ament_index_python.packages import get_package_share_directory
 from launch.actions import (
     DeclareLaunchArgument,
     EmitEvent,
+    ExecuteProcess,
     LogInfo,
     RegisterEventHandler,
 )
 from launch.conditions import IfCondition
 from launch.event_handlers import OnProcessExit
-from launch.events import Shutdown, matches_action
+from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import LifecycleNode, Node
-from launch_ros.event_handlers import OnStateTransition
-from launch_ros.events.lifecycle import ChangeState
 from launch_ros.parameter_descriptions import ParameterValue
-from lifecycle_msgs.msg import Transition
 
 from launch import LaunchDescription
 
@@ -106,13 +106,6 @@ def rig_node(
     )
 
 
-def change_state(node: LifecycleNode, transition: int) -> EmitEvent:
-    """Ask the managed ``node`` for a lifecycle transition."""
-    return EmitEvent(
-        event=ChangeState(lifecycle_node_matcher=matches_action(node), transition_id=transition)
-    )
-
-
 def sweep_exited(event: Any, context: Any) -> list:
     """The sweep ended: shut down; a failed sweep makes the launch fail (exit status 1)."""
     if event.returncode != 0:
@@ -157,26 +150,35 @@ def generate_launch_description() -> LaunchDescription:
             },
         ),
     }
-    driver, sweep = nodes["coil_driver"], nodes["sweep"]
+    sweep = nodes["sweep"]
+    # configure, then activate the driver (retrying what DDS loses right after
+    # discovery), then start the sweep: see amscr_ros/nodes/lifecycle_up.py
+    driver_up = ExecuteProcess(
+        cmd=[
+            sys.executable,
+            "-m",
+            "amscr_ros.nodes.lifecycle_up",
+            "coil_driver",
+            "--namespace",
+            LaunchConfiguration("namespace"),
+        ],
+        name="lifecycle_up",
+        output="screen",
+    )
+
+    def driver_up_exited(event: Any, context: Any) -> list:
+        if context.is_shutdown:
+            return []
+        if event.returncode != 0:
+            raise RigFailed(
+                f"the coil driver could not be brought up (exit status {event.returncode}); "
+                "its error is above; shutting the rig down"
+            )
+        return [LogInfo(msg="coil driver active: starting the sweep"), sweep]
+
     lifecycle = [
-        # configure at once, activate once inactive, then start the sweep once active
-        RegisterEventHandler(
-            OnStateTransition(
-                target_lifecycle_node=driver,
-                start_state="configuring",
-                goal_state="inactive",
-                entities=[change_state(driver, Transition.TRANSITION_ACTIVATE)],
-            )
-        ),
-        RegisterEventHandler(
-            OnStateTransition(
-                target_lifecycle_node=driver,
-                start_state="activating",
-                goal_state="active",
-                entities=[LogInfo(msg="coil driver active: starting the sweep"), sweep],
-            )
-        ),
-        change_state(driver, Transition.TRANSITION_CONFIGURE),
+        driver_up,
+        RegisterEventHandler(OnProcessExit(target_action=driver_up, on_exit=driver_up_exited)),
     ]
     watchers = [
         RegisterEventHandler(OnProcessExit(target_action=node, on_exit=node_exited))

@@ -241,30 +241,16 @@ def run_rig(plan: RigPlan, *, say: Say | None = _stderr) -> dict[str, Any]:
 
 
 def _activate_driver(monitor: Any, group: NodeGroup, tell: Say) -> None:
-    """Configure, then activate the managed coil driver (each must succeed)."""
+    """Configure, then activate the managed coil driver (:meth:`GraphMonitor.bring_up`)."""
+    from amscr_ros.nodes.monitor import LifecycleError
+
     try:
-        wait_until(
-            lambda: monitor.lifecycle_state(DRIVER, timeout_s=1.0) is not None,
-            timeout_s=READY_TIMEOUT_S,
-            what=f"{DRIVER}/get_state",
-            poll_s=0.05,
-            abort=group.died,
-        )
-    except BringupError as err:
-        raise BringupError(f"{err}; see the {DRIVER} log") from None
-    for transition, goal in (("configure", "inactive"), ("activate", "active")):
-        deadline = time.monotonic() + READY_TIMEOUT_S
-        while True:
-            ok, after = monitor.change_state(DRIVER, transition, timeout_s=5.0)
-            if ok:
-                break
-            # a first call right after discovery can lose its answer (the server has not
-            # seen the client's reply reader yet): the state says whether it happened
-            if monitor.lifecycle_state(DRIVER, timeout_s=5.0) == goal:
-                break
-            if "did not answer" not in after or time.monotonic() > deadline:
-                raise group[DRIVER].failure(f"{DRIVER} could not {transition}: {after}")
-            group.check()
+        monitor.bring_up(DRIVER, timeout_s=READY_TIMEOUT_S, abort=group.died)
+    except LifecycleError as err:
+        died = group.died()
+        if died:  # a node's process ended meanwhile: that is the news
+            raise BringupError(died) from None
+        raise group[DRIVER].failure(str(err)) from None
     tell(f"rig: {DRIVER} configured and active")
 
 

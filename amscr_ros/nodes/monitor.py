@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -35,6 +35,7 @@ from rclpy.node import Node
 from std_srvs.srv import Trigger
 
 from amscr_ros.bags import topics
+from amscr_ros.errors import AmscrError
 from amscr_ros.nodes import common
 
 MONITOR_NODE = "amscr_bringup"
@@ -55,6 +56,10 @@ STATE_LABELS = {
     State.PRIMARY_STATE_ACTIVE: "active",
     State.PRIMARY_STATE_FINALIZED: "finalized",
 }
+
+
+class LifecycleError(AmscrError):
+    """A managed node could not be brought up (the message says why, in one line)."""
 
 
 @dataclass(frozen=True)
@@ -201,6 +206,49 @@ class GraphMonitor:
         if not response.success:
             return False, f"{node} refused to {transition} (state: {after})"
         return True, after
+
+    def bring_up(
+        self,
+        node: str,
+        *,
+        timeout_s: float,
+        abort: Callable[[], str | None] | None = None,
+    ) -> None:
+        """Configure, then activate managed node ``node``; each must succeed.
+
+        Waits for ``<node>/get_state`` first. A first call right after discovery can lose
+        its request or its answer (the server has not matched the client's writer or
+        reply reader yet): then the node's state says whether the transition happened,
+        and if not it is asked again, until ``timeout_s`` (per transition). ``abort()``
+        returning a reason (the node's process died, ...) gives up at once.
+
+        Raises
+        ------
+        LifecycleError
+            The node is not there, refused a transition, or never reached the state.
+        """
+        deadline = time.monotonic() + timeout_s
+        while self.lifecycle_state(node, timeout_s=1.0) is None:
+            self._give_up_if(abort, deadline, f"{node}/get_state did not answer", timeout_s)
+        for transition, goal in (("configure", "inactive"), ("activate", "active")):
+            deadline = time.monotonic() + timeout_s
+            while True:
+                ok, after = self.change_state(node, transition, timeout_s=5.0)
+                if ok or self.lifecycle_state(node, timeout_s=5.0) == goal:
+                    break
+                if "did not answer" not in after:
+                    raise LifecycleError(f"{node} could not {transition}: {after}")
+                self._give_up_if(abort, deadline, f"{node} could not {transition}: {after}", 0)
+
+    @staticmethod
+    def _give_up_if(
+        abort: Callable[[], str | None] | None, deadline: float, why: str, timeout_s: float
+    ) -> None:
+        reason = abort() if abort is not None else None
+        if reason:
+            raise LifecycleError(reason)
+        if time.monotonic() > deadline:
+            raise LifecycleError(f"{why} within {timeout_s:g} s" if timeout_s else why)
 
     # -- diagnostics ------------------------------------------------------------------
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
