@@ -53,7 +53,9 @@ class Parser(argparse.ArgumentParser):
         self._negative_number_matcher = NUMBER_LIST
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        raise CliError(f"{self.prog}: {message}")
+        # main() prints "amscr: error: ..."; name the subcommand, not the program again
+        command = self.prog.split(" ", 1)[1] if " " in self.prog else ""
+        raise CliError(f"{command}: {message}" if command else message)
 
 
 # --- robot options -----------------------------------------------------------------
