@@ -26,4 +26,12 @@ class CalibrationError(VisionError, InputError):
 
 
 class SourceError(VisionError, InputError):
-    """A frame source (device, video, folder, image) that cannot be opened or read."""
+    """A frame source (device, video, folder, image) that cannot be opened or read.
+
+    Bad input: a missing file, a video OpenCV cannot decode, an empty folder, a path of
+    an unknown kind, a device that cannot be opened; the message names it.
+    """
+
+
+class SourceLost(VisionError):
+    """A device or stream that was open and stopped delivering frames (a runtime failure)."""
