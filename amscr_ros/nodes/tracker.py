@@ -1,6 +1,21 @@
 """Node ``tracker``: camera frames -> tip measurements.
 
-A thin adapter around :func:`amscr_ros.vision.tip.measure_tip`.
+A thin adapter around :class:`amscr_ros.vision.tracker.Tracker` (the code path of
+``amscr track`` and of the tracker benchmark: a frame gives the same measurement live
+and offline).
+
+Camera geometry: which wins
+---------------------------
+- ``calibration_file`` given (a file of ``amscr camera-calibrate``,
+  :func:`amscr_ros.vision.calibration.load_calibration`): the calibration is the camera.
+  Its image size, intrinsics K, distortion D, clamp exit, roll and px/mm are used, and
+  neither camera_info nor the camera parameters below change them (a camera_info whose
+  size or focal length differ is reported once as a warning and otherwise ignored). The
+  calibration also gives ``expected_length_mm`` (its free length, unless the parameter is
+  0: no length check) and, with ``tip_cap`` ``auto``, the rod end it saw
+  (:func:`amscr_ros.vision.tracker.options_for`).
+- no calibration (``""``, the default): the camera parameters below, with the size,
+  focal length and distortion of camera_info when ``use_camera_info`` is true.
 
 Topics
 ------
@@ -9,10 +24,10 @@ Topics
 - if ``compressed`` is true, also subscribes ``/camera/image_raw/compressed``
   (sensor_msgs/CompressedImage, sensor-data QoS, decoded with ``cv2.imdecode``; e.g. a
   replayed bag of compressed frames). Every frame received on either topic is measured.
-- if ``use_camera_info`` is true, subscribes ``camera/camera_info`` and takes the image
-  size, the focal length (K[0]) and the lens distortion D from it (the tip is then
-  undistorted); the scale and the clamp pose come from the parameters, which must match
-  the camera's (rig_sim's parameters of the same names).
+- if ``use_camera_info`` is true, subscribes ``camera/camera_info``; without a
+  calibration it takes the image size, the focal length (K[0]) and the lens distortion D
+  from it (the tip is then undistorted); the scale and the clamp pose come from the
+  parameters, which must match the camera's (rig_sim's parameters of the same names).
 - publishes ``tracker/tip`` (amscr_msgs/TipMeasurement, reliable), one per frame, with
   the frame's header (so its stamp is the camera's). A frame that cannot be used (unknown
   encoding, wrong size, empty, undecodable, no robot found...) gives ``valid = false``
@@ -20,7 +35,8 @@ Topics
 
 Parameters
 ----------
-Declared from :data:`SPECS` (see docs/parameters.md). Read-only: the camera geometry
+Declared from :data:`SPECS` (see docs/parameters.md). Read-only: calibration_file ("":
+none), the camera geometry
 (width_px, height_px, px_per_mm, base_u_px, base_v_px, focal_px, robot_width_mm,
 clamp_length_mm, clamp_block_width_mm, clamp_block_length_mm, grey levels; the fields,
 defaults and ranges of :class:`amscr_ros.rig.camera.CameraSpec`), use_camera_info
@@ -35,6 +51,7 @@ TrackerOptions.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -48,7 +65,10 @@ from amscr_ros.bags import topics
 from amscr_ros.errors import AmscrError
 from amscr_ros.nodes import common, convert, params
 from amscr_ros.params import ParamSpec, replace_spec, specs_of
-from amscr_ros.vision.tip import TipResult, TrackerOptions, measure_tip
+from amscr_ros.vision.calibration import CameraCalibration, load_calibration
+from amscr_ros.vision.options import TrackerOptions
+from amscr_ros.vision.result import TipResult
+from amscr_ros.vision.tracker import Tracker
 
 NODE_NAME = "tracker"
 COMPRESSED_IMAGE = topics.CAMERA_IMAGE + "/compressed"
@@ -59,7 +79,14 @@ OPTION_SPECS: tuple[ParamSpec, ...] = specs_of(TrackerOptions)
 """The tracker options as parameters (may change at run time): TrackerOptions' own specs,
 so the node and :class:`~amscr_ros.vision.tip.TrackerOptions` share one set of ranges.
 ``expected_length_mm`` 0 means no length check."""
+CALIBRATION_FILE = ParamSpec(
+    "calibration_file",
+    "",
+    "camera calibration (YAML of amscr camera-calibrate): it wins over camera_info and the "
+    "camera parameters; empty: none",
+)
 SPECS: tuple[ParamSpec, ...] = (
+    CALIBRATION_FILE,
     ParamSpec(
         "use_camera_info",
         True,
@@ -73,8 +100,8 @@ SPECS: tuple[ParamSpec, ...] = (
         )
     ),
 )
-"""The node's parameters: the camera geometry (CameraSpec's, read-only), the camera-info
-and compressed switches (read-only) and the tracker options."""
+"""The node's parameters: the calibration file, the camera geometry (CameraSpec's,
+read-only), the camera-info and compressed switches (read-only) and the tracker options."""
 
 
 class TrackerNode(Node):
@@ -91,16 +118,20 @@ class TrackerNode(Node):
     def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         values = params.declare_parameters(self, SPECS)
-        self._base_camera = common.camera_from(values)
-        self.camera = self._base_camera
+        path = values["calibration_file"]
+        # CalibrationError (bad input: one line, exit 2) for a missing or broken file
+        self.calibration: CameraCalibration | None = load_calibration(path) if path else None
+        self._base_camera: Any = (
+            self.calibration if self.calibration is not None else common.camera_from(values)
+        )
         use_info, compressed = values["use_camera_info"], values["compressed"]
         self._option_values = {spec.name: values[spec.name] for spec in OPTION_SPECS}
         self._distortion: tuple[float, ...] | None = None
-        self.options = self._make_options(self._option_values)  # TrackerOptionsError if invalid
-        self._previous_tip: float | None = None
+        # TrackerOptionsError if invalid
+        self.tracker = Tracker(self._base_camera, self._make_options(self._option_values))
         self._info_key: tuple[Any, ...] | None = None
-        self.frames = 0
-        self.invalid = 0
+        self._frames = 0
+        self._invalid = 0
 
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._on_parameters_set)
@@ -128,12 +159,43 @@ class TrackerNode(Node):
                 self._on_camera_info,
                 common.subscription_qos(topics.CAMERA_INFO),
             )
+        cal = self.calibration
         self.get_logger().info(
             f"tracker: {self.camera.width_px} x {self.camera.height_px} px "
             f"at {self.camera.px_per_mm:g} px/mm"
-            f"{', camera_info' if use_info else ''}"
-            f"{', compressed frames too' if compressed else ''}"
+            + (
+                f", calibration {path} (roll {cal.roll_deg:+.3f} deg; it wins over camera_info)"
+                if cal is not None
+                else (", camera_info" if use_info else "")
+            )
+            + (", compressed frames too" if compressed else "")
         )
+
+    @property
+    def camera(self) -> Any:
+        """The camera the frames are measured with (a calibration or a CameraSpec)."""
+        return self.tracker.camera
+
+    @property
+    def options(self) -> TrackerOptions:
+        """The options in use (completed by the calibration, if any)."""
+        return self.tracker.options
+
+    @property
+    def frames(self) -> int:
+        """Frames received (measured or not)."""
+        return self._frames
+
+    @property
+    def invalid(self) -> int:
+        """Frames that gave no valid measurement."""
+        return self._invalid
+
+    def _retrack(self, camera: Any, options: TrackerOptions) -> None:
+        """A tracker of ``camera`` with ``options`` that keeps what earlier frames told it."""
+        tracker = Tracker(camera, options)
+        tracker.previous_tip_angle_rad = self.tracker.previous_tip_angle_rad
+        self.tracker = tracker
 
     # -- options ----------------------------------------------------------------------
     def _make_options(self, values: dict[str, Any]) -> TrackerOptions:
@@ -157,7 +219,7 @@ class TrackerNode(Node):
                 self._option_values[p.name] = p.value
                 changed = True
         if changed:
-            self.options = self._make_options(self._option_values)
+            self._retrack(self.camera, self._make_options(self._option_values))
 
     # -- callbacks --------------------------------------------------------------------
     def _on_camera_info(self, msg: CameraInfo) -> None:
@@ -166,6 +228,9 @@ class TrackerNode(Node):
         if key == self._info_key:
             return
         self._info_key = key
+        if self.calibration is not None:
+            self._check_info_against_calibration(key)
+            return
         try:
             camera = dataclasses.replace(
                 self._base_camera, width_px=key[0], height_px=key[1], focal_px=key[2]
@@ -173,16 +238,29 @@ class TrackerNode(Node):
             distortion = d[:5] if len(d) >= 4 and any(d) else None
             self._distortion = distortion
             options = self._make_options(self._option_values)
+            self._retrack(camera, options)
         except (AmscrError, TypeError, ValueError) as err:
             self._distortion = self.options.distortion
             self.get_logger().warning(
                 f"ignoring camera_info ({key[0]} x {key[1]} px, f {key[2]:g} px, D {d}): {err}"
             )
             return
-        self.camera, self.options = camera, options
         self.get_logger().info(
             f"camera_info: {camera.width_px} x {camera.height_px} px, f = {camera.focal_px:g} px, "
             f"distortion {distortion if distortion else 'none'}"
+        )
+
+    def _check_info_against_calibration(self, key: tuple[Any, ...]) -> None:
+        """Warn when camera_info disagrees with the calibration (which still wins)."""
+        cal = self.calibration
+        assert cal is not None
+        same_size = (key[0], key[1]) == (cal.width_px, cal.height_px)
+        if same_size and math.isclose(key[2], cal.focal_px, rel_tol=1e-3):
+            return
+        self.get_logger().warning(
+            f"camera_info ({key[0]} x {key[1]} px, f {key[2]:g} px) differs from the "
+            f"calibration ({cal.width_px} x {cal.height_px} px, f {cal.focal_px:g} px): "
+            "using the calibration"
         )
 
     def _on_image(self, msg: Image) -> None:
@@ -194,23 +272,16 @@ class TrackerNode(Node):
         self._measure(image, why, msg.header)
 
     def _measure(self, image: np.ndarray | None, why: str, header: Any) -> None:
-        self.frames += 1
+        self._frames += 1
         if image is None:
             result = TipResult(False, why)
         else:
             try:
-                result = measure_tip(
-                    image,
-                    self.camera,
-                    previous_tip_angle_rad=self._previous_tip,
-                    options=self.options,
-                )
+                result = self.tracker.measure(image)
             except Exception as err:  # noqa: BLE001 - a frame must never stop the tracker
                 result = TipResult(False, f"tracker error: {type(err).__name__}: {err}")
-        if result.valid:
-            self._previous_tip = float(result.tip_angle_rad)
-        else:
-            self.invalid += 1
+        if not result.valid:
+            self._invalid += 1
             self.get_logger().warning(f"invalid frame: {result.reason}", throttle_duration_sec=2.0)
         common.publish(self, self._pub, convert.tip_measurement(result, header))
 
@@ -220,7 +291,7 @@ def main(args: Sequence[str] | None = None) -> int:
     return common.run_node(TrackerNode, args)
 
 
-__all__ = ["COMPRESSED_IMAGE", "OPTION_SPECS", "SPECS", "TrackerNode", "main"]
+__all__ = ["CALIBRATION_FILE", "COMPRESSED_IMAGE", "OPTION_SPECS", "SPECS", "TrackerNode", "main"]
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -12,6 +12,10 @@ tracker:
     fit_window_mm: 3.0        # in [0.5, 20] mm
     step_mm: 1.0              # in [0.1, 5] mm
     # read-only (set at start only)
+    # camera calibration of amscr camera-calibrate (a YAML path); "" = none: the camera is
+    # the geometry below, with camera_info's size, focal length and distortion. A
+    # calibration wins over both (and gives expected_length_mm, unless that is 0).
+    calibration_file: ""
     use_camera_info: true     # size, focal length and distortion from /camera/camera_info
     compressed: false         # also measure /camera/image_raw/compressed
     width_px: 640             # in [16, 10000] px
