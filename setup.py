@@ -9,7 +9,7 @@ from setuptools import Extension, find_packages, setup
 from setuptools.command.build_ext import build_ext
 
 PACKAGE = "amscr_ros"
-NODES = ("coil_driver", "rig_sim", "tracker", "predictor", "recorder", "sweep")
+NODES = ("coil_driver", "rig_sim", "camera", "tracker", "predictor", "recorder", "sweep")
 
 
 KERNELS = Extension(

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-NODE_SCRIPTS = ("coil_driver", "rig_sim", "tracker", "predictor", "recorder", "sweep")
+NODE_SCRIPTS = ("coil_driver", "rig_sim", "camera", "tracker", "predictor", "recorder", "sweep")
 # The layers below nodes/ and cli (architecture.md): none of them may import rclpy.
 CORE_MODULES = ("amscr_ros.model", "amscr_ros.rig", "amscr_ros.vision", "amscr_ros.bags")
 RECEIVE_TIMEOUT_S = 20.0

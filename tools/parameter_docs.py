@@ -19,7 +19,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 PAGE = REPO / "docs" / "parameters.md"
 TOOL = "tools/parameter_docs.py"
-NODES = ("coil_driver", "rig_sim", "tracker", "predictor", "recorder", "sweep")
+NODES = ("coil_driver", "rig_sim", "camera", "tracker", "predictor", "recorder", "sweep")
 
 
 def render(node: str) -> str:

@@ -187,7 +187,7 @@ cp "$REPO/tools/venv_env.py" "$SITE/_amscr_venv_env.py"
 # editable finder's and the bootstrapper's): it holds back Ctrl-C until a node handles it
 rm -f "$SITE/amscr_venv_env.pth"
 echo "import _amscr_venv_env" > "$SITE/00_amscr_venv_env.pth"
-# Editable: the console scripts (amscr, coil_driver, rig_sim, tracker, predictor,
+# Editable: the console scripts (amscr, coil_driver, rig_sim, camera, tracker, predictor,
 # recorder, sweep) import from the working tree, so modules added later just work.
 pip_run install --quiet --no-build-isolation --no-deps -e "$REPO"
 # An editable install does not copy setup.py's data_files; link them so that
@@ -203,7 +203,7 @@ done
 # script_dir in a colcon install); the editable install put the console scripts in
 # .venv/bin, so link them there.
 mkdir -p "$VENV/lib/amscr_ros"
-for node in coil_driver rig_sim tracker predictor recorder sweep; do
+for node in coil_driver rig_sim camera tracker predictor recorder sweep; do
     ln -sfn "../../bin/$node" "$VENV/lib/amscr_ros/$node"
 done
 if [ "$MODE" = distro ] && ! grep -q 'amscr_ros: ROS environment' "$VENV/bin/activate"; then
@@ -252,14 +252,14 @@ check() {
 }
 check "$VPY" -c "$IMPORTS; import amscr_msgs.msg as m; m.FieldRequest(); print('imports ok')" \
     || die "the venv's Python cannot import the ROS packages"
-for script in amscr coil_driver rig_sim tracker predictor recorder sweep; do
+for script in amscr coil_driver rig_sim camera tracker predictor recorder sweep; do
     [ -x "$VENV/bin/$script" ] || die ".venv/bin/$script was not installed (see setup.py)"
 done
-echo "console scripts ok: .venv/bin/{amscr,coil_driver,rig_sim,tracker,predictor,recorder,sweep}"
+echo "console scripts ok: .venv/bin/{amscr,coil_driver,rig_sim,camera,tracker,predictor,recorder,sweep}"
 if [ -x "$VENV/bin/ros2" ]; then
     check "$VENV/bin/ros2" pkg executables amscr_ros > "$VENV/ros2-executables.txt" \
         || die "'ros2 pkg executables amscr_ros' failed"
-    [ "$(wc -l < "$VENV/ros2-executables.txt")" -eq 6 ] || die "ros2 does not find the six \
+    [ "$(wc -l < "$VENV/ros2-executables.txt")" -eq 7 ] || die "ros2 does not find the seven \
 nodes of amscr_ros: $(tr '\n' ' ' < "$VENV/ros2-executables.txt")"
     rm -f "$VENV/ros2-executables.txt"
     echo "ros2 finds amscr_ros: ros2 run amscr_ros <node>, ros2 launch amscr_ros rig.launch.py"

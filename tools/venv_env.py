@@ -35,7 +35,7 @@ def _apply() -> None:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 
-_NODES = ("coil_driver", "rig_sim", "tracker", "predictor", "recorder", "sweep")
+_NODES = ("coil_driver", "rig_sim", "camera", "tracker", "predictor", "recorder", "sweep")
 
 
 def _is_node_program(argv: list[str]) -> bool:

@@ -355,15 +355,33 @@ def image_mono8(new: Factory, stamp: Stamp, pixels: ArrayLike, *, frame_id: str 
             f"pixels must be a 2-D uint8 array (mono8), got shape {image.shape} "
             f"dtype {image.dtype}"
         )
-    height, width = image.shape
+    return _image(new, stamp, image, "mono8", frame_id)
+
+
+def image_bgr8(new: Factory, stamp: Stamp, pixels: ArrayLike, *, frame_id: str = "camera") -> Any:
+    """``sensor_msgs/msg/Image`` (bgr8) from a uint8 array of shape (height, width, 3), BGR."""
+    image = np.asarray(pixels)
+    if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
+        raise BagInputError(
+            f"pixels must be a (height, width, 3) uint8 array (bgr8), got shape {image.shape} "
+            f"dtype {image.dtype}"
+        )
+    return _image(new, stamp, image, "bgr8", frame_id)
+
+
+def _image(
+    new: Factory, stamp: Stamp, image: NDArray[np.uint8], encoding: str, frame_id: str
+) -> Any:
+    height, width = image.shape[:2]
+    channels = 1 if image.ndim == 2 else int(image.shape[2])
     return new(
         "sensor_msgs/msg/Image",
         header=_header(stamp, frame_id),
         height=int(height),
         width=int(width),
-        encoding="mono8",
+        encoding=encoding,
         is_bigendian=0,
-        step=int(width),
+        step=int(width) * channels,
         data=np.ascontiguousarray(image).reshape(-1),
     )
 

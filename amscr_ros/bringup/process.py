@@ -41,7 +41,15 @@ from amscr_ros.bringup.wait import POLL_S, wait_until
 
 T = TypeVar("T")
 
-NODES: tuple[str, ...] = ("coil_driver", "rig_sim", "tracker", "predictor", "recorder", "sweep")
+NODES: tuple[str, ...] = (
+    "coil_driver",
+    "rig_sim",
+    "camera",
+    "tracker",
+    "predictor",
+    "recorder",
+    "sweep",
+)
 """The nodes of the package (console scripts of setup.py, modules of amscr_ros.nodes)."""
 LOG_LEVELS = ("debug", "info", "warn", "error", "fatal")
 STOP_GRACE_S = 10.0

@@ -3,7 +3,8 @@
 The public surface; import from here (``from amscr_ros.nodes import CoilDriverNode,
 run_node, declare_parameters``), not from the modules below:
 
-- the nodes: :class:`CoilDriverNode`, :class:`RigSimNode`, :class:`TrackerNode`,
+- the nodes: :class:`CoilDriverNode`, :class:`RigSimNode`, :class:`CameraNode`,
+  :class:`TrackerNode`,
   :class:`PredictorNode`, :class:`RecorderNode`, :class:`SweepNode`, and each node
   module's parameter specs (``amscr_ros.nodes.coil_driver.SPECS``...);
 - running a node: :func:`run_node` (``main()`` of every node: exit codes, signals,
@@ -22,6 +23,7 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from amscr_ros.nodes.camera import CameraNode
     from amscr_ros.nodes.coil_driver import CoilDriverNode
     from amscr_ros.nodes.common import run_node
     from amscr_ros.nodes.entry import NODES, ArgumentError, check_arguments
@@ -35,6 +37,7 @@ if TYPE_CHECKING:
 _EXPORTS: dict[str, str] = {
     "CoilDriverNode": "coil_driver",
     "RigSimNode": "rig_sim",
+    "CameraNode": "camera",
     "TrackerNode": "tracker",
     "PredictorNode": "predictor",
     "RecorderNode": "recorder",
@@ -52,6 +55,7 @@ _EXPORTS: dict[str, str] = {
 __all__ = [
     "NODES",
     "ArgumentError",
+    "CameraNode",
     "CoilDriverNode",
     "PredictorNode",
     "RecorderNode",

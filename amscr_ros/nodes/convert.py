@@ -270,6 +270,14 @@ def image_mono8(image: NDArray[np.uint8], stamp: Time, frame_id: str = "camera")
     return B.image_mono8(rclpy_message, stamp, image, frame_id=frame_id)
 
 
+def image_bgr8(image: NDArray[np.uint8], stamp: Time, frame_id: str = "camera") -> Any:
+    """sensor_msgs/Image (bgr8) from a (H, W, 3) uint8 BGR frame."""
+    return B.image_bgr8(rclpy_message, stamp, image, frame_id=frame_id)
+
+
+IMAGE_BUILDERS = {"mono8": image_mono8, "bgr8": image_bgr8}
+"""The Image builders by encoding (what a camera node publishes)."""
+
 image_array = B.image_array
 
 

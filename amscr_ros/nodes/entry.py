@@ -54,7 +54,15 @@ __all__ = [
     "run_by_name",
 ]
 
-NODES: tuple[str, ...] = ("coil_driver", "rig_sim", "tracker", "predictor", "recorder", "sweep")
+NODES: tuple[str, ...] = (
+    "coil_driver",
+    "rig_sim",
+    "camera",
+    "tracker",
+    "predictor",
+    "recorder",
+    "sweep",
+)
 """The node executables (console scripts, ``python -m amscr_ros.nodes NAME``)."""
 
 SPIN_POLL_S = 0.1
@@ -234,6 +242,7 @@ def _console_script(name: str) -> Callable[[], int]:
 
 coil_driver = _console_script("coil_driver")
 rig_sim = _console_script("rig_sim")
+camera = _console_script("camera")
 tracker = _console_script("tracker")
 predictor = _console_script("predictor")
 recorder = _console_script("recorder")

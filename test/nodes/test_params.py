@@ -28,7 +28,7 @@ from amscr_ros.params import ParameterError, ParamSpec  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
-NODES = ("coil_driver", "rig_sim", "tracker", "predictor", "recorder", "sweep")
+NODES = ("coil_driver", "rig_sim", "camera", "tracker", "predictor", "recorder", "sweep")
 SPECS = (
     ParamSpec("rate_hz", 200.0, "step rate", unit="Hz", low=1.0, high=2000.0, read_only=False),
     ParamSpec("timeout_s", 0.5, "watchdog", unit="s", low=0.0, low_open=True, allow_inf=True),

@@ -41,6 +41,17 @@ steps:
 """
 
 
+def one_frame_folder(tmp_path: Path) -> Path:
+    """A folder holding one image, for the camera node."""
+    import cv2
+    import numpy as np
+
+    folder = tmp_path / "frames"
+    folder.mkdir(exist_ok=True)
+    cv2.imwrite(str(folder / "frame.png"), np.full((48, 64), 200, np.uint8))
+    return folder
+
+
 def node_names(graph) -> set[str]:
     return {name for name, _ in graph.probe.node.get_node_names_and_namespaces()}
 
@@ -52,6 +63,8 @@ def test_ros2_run_starts_each_node_and_ctrl_c_ends_it(
     graph, start_node, tmp_path: Path, node: str
 ) -> None:
     overrides: dict[str, object] = {
+        # the lab camera replays a folder of one image (the machine has no camera)
+        "camera": {"source": str(one_frame_folder(tmp_path)), "loop": True},
         "recorder": {"autostart": False, "output_dir": str(tmp_path)},
         "sweep": {
             "experiment": str(tmp_path / "long.yaml"),
