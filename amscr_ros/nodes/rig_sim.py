@@ -1,8 +1,9 @@
 """Node ``rig_sim``: the simulated rig: coil currents -> field -> robot -> camera frames.
 
 A thin adapter around :class:`amscr_ros.rig.plant.RobotPlant` and the camera renderer
-(:func:`amscr_ros.rig.camera.render_robot` plus the scene's camera effects,
-:func:`amscr_ros.rig.camera_effects.apply_camera_effects`).
+(:func:`amscr_ros.rig.camera_scene.render_frame`: :func:`amscr_ros.rig.camera.render_robot`
+plus the scene's camera effects, or, with the lab's render-stage effects (camera_pose,
+rod, background, lighting; e.g. the scene ``lab_camera``), the jig drawn through them).
 
 Data path
 ---------
@@ -78,13 +79,12 @@ from amscr_ros.rig import (
     PlantState,
     RobotPlant,
     SimulatedCoilBackend,
-    apply_camera_effects,
     camera_info,
     distortion_coefficients,
     load_rig_config,
     load_robot,
     load_scene,
-    render_robot,
+    render_frame,
 )
 
 NODE_NAME = "rig_sim"
@@ -367,13 +367,8 @@ class RigSimNode(Node):
         # not the polyline of n straight segments that /rig/true_posture carries
         shape = self.plant.rod.smooth_shape(self.plant.state.theta)
         try:
-            ideal = render_robot(shape, self.camera)
-            frame = apply_camera_effects(
-                ideal,
-                self._camera_effects,
-                self._camera_rng,
-                self._t(now_ns),
-                camera=self.camera,
+            frame = render_frame(
+                shape, self.camera, self._camera_effects, self._camera_rng, self._t(now_ns)
             )
         except Exception as err:  # noqa: BLE001 - a failed frame must not stop the simulated rig
             self.get_logger().error(

@@ -85,6 +85,7 @@ _LAZY: dict[str, str] = {
     "render_robot": "camera",
     "apply_camera_effects": "camera_effects",
     "distortion_coefficients": "camera_effects",
+    "render_frame": "camera_scene",
 }
 
 __all__ = [
@@ -134,6 +135,7 @@ __all__ = [
     "load_scene",
     "make_backend",
     "register_effect",
+    "render_frame",
     "render_robot",
     "rig_config_from_dict",
 ]
@@ -168,6 +170,7 @@ if TYPE_CHECKING:  # the names for type checkers and IDEs (loaded lazily at run 
         render_robot,
     )
     from amscr_ros.rig.camera_effects import apply_camera_effects, distortion_coefficients
+    from amscr_ros.rig.camera_scene import render_frame
     from amscr_ros.rig.coils import (
         CoilCalibration,
         LimitedCurrents,
