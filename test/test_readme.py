@@ -58,3 +58,29 @@ def test_the_check_fails_on_a_drifted_figure(tool: ModuleType, tmp_path: Path) -
     assert tool.main(["--check", *only]) == 1
     assert tool.main(only) == 0  # regenerates it
     assert tool.main(["--check", *only]) == 0
+
+
+def test_the_shipped_replay_table_is_what_replay_prints_now(tmp_path: Path) -> None:
+    """docs/replay/replay_table.txt (quoted by the README) is ``amscr replay``'s own output.
+
+    Regenerate with ``.venv/bin/amscr replay bags/reference_short_sweep_conventional
+    --out docs/replay`` when the replay changes.
+    """
+    import contextlib
+    import io
+
+    from amscr_ros.cli import main
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        status = main(
+            [
+                "replay",
+                str(REPO / "bags" / "reference_short_sweep_conventional"),
+                "--out",
+                str(tmp_path),
+            ]
+        )
+    assert status == 0
+    now = (tmp_path / "replay_table.txt").read_text(encoding="utf-8")
+    shipped = (REPO / "docs" / "replay" / "replay_table.txt").read_text(encoding="utf-8")
+    assert shipped == now, "docs/replay/replay_table.txt is stale: regenerate it (docstring)"

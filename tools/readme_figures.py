@@ -134,8 +134,19 @@ def block_convexity() -> list[str]:
     ]
 
 
+def block_replay() -> list[str]:
+    """The comparison table of the shipped bag, as ``amscr replay`` prints it."""
+    import tempfile
+
+    bag = REPO / "bags" / "reference_short_sweep_conventional"
+    with tempfile.TemporaryDirectory() as out:
+        result = amscr_json("replay", str(bag), "--out", out)
+    return ["```", *str(result["table"]).splitlines(), "```"]
+
+
 BLOCKS: dict[str, Callable[[], list[str]]] = {
     "physics": block_physics,
+    "replay": block_replay,
     "accuracy": block_accuracy,
     "convexity": block_convexity,
 }

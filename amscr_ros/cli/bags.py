@@ -26,7 +26,7 @@ def replay_bag(
     allow_partial: bool = True,
     namespace: str | None = None,
 ) -> dict[str, Any]:
-    """Replay a bag against predictions; print the table; write the hysteresis PNG.
+    """Replay a bag against predictions; print the table; write it and the hysteresis PNG.
 
     ``recompute``: the predictions of ``robot_name`` (a name under config/robots or a
     robot file; default the conventional robot) from the recorded field, instead of the
@@ -58,9 +58,11 @@ def replay_bag(
         folder / "replay_hysteresis.png",
         title=f"{Path(bag).name}" + (f" vs {comp.robot or robot_name}" if robot_name else ""),
     )
+    table_file = folder / "replay_table.txt"
+    table_file.write_text(table + "\n", encoding="utf-8")
     if echo:
         print(table)
-        print(f"  wrote {png}")
+        print(f"  wrote {png} and {table_file}")
 
     def snap_dict(s: Any) -> dict[str, float]:
         return {
@@ -97,6 +99,7 @@ def replay_bag(
         "jumps_not_snaps": [snap_dict(s) for s in comp.jumps],
         "notes": list(comp.notes),
         "plot": str(png),
+        "table_file": str(table_file),
         "table": table,
     }
 
