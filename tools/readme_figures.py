@@ -141,7 +141,13 @@ def block_replay() -> list[str]:
     bag = REPO / "bags" / "reference_short_sweep_conventional"
     with tempfile.TemporaryDirectory() as out:
         result = amscr_json("replay", str(bag), "--out", out)
-    return ["```", *str(result["table"]).splitlines(), "```"]
+    return [
+        "`amscr replay bags/reference_short_sweep_conventional` prints:",
+        "",
+        "```",
+        *str(result["table"]).splitlines(),
+        "```",
+    ]
 
 
 BLOCKS: dict[str, Callable[[], list[str]]] = {
