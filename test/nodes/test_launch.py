@@ -60,18 +60,16 @@ def stand_ins(share: Path) -> dict[str, types.ModuleType]:
         "launch.actions": [
             "DeclareLaunchArgument",
             "EmitEvent",
+            "ExecuteProcess",
             "LogInfo",
             "RegisterEventHandler",
         ],
         "launch.conditions": ["IfCondition"],
         "launch.event_handlers": ["OnProcessExit"],
-        "launch.events": ["Shutdown", "matches_action"],
+        "launch.events": ["Shutdown"],
         "launch.substitutions": ["LaunchConfiguration"],
         "launch_ros": [],
         "launch_ros.actions": ["Node", "LifecycleNode"],
-        "launch_ros.event_handlers": ["OnStateTransition"],
-        "launch_ros.events": [],
-        "launch_ros.events.lifecycle": ["ChangeState"],
         "launch_ros.parameter_descriptions": ["ParameterValue"],
     }
     for name, classes in layout.items():
@@ -107,31 +105,30 @@ def test_launch_description_structure(monkeypatch: pytest.MonkeyPatch) -> None:
     assert declared == ARGUMENTS
 
     handlers = [e.args[0] for e in entities if type(e).__name__ == "RegisterEventHandler"]
-    on_state = [h for h in handlers if type(h).__name__ == "OnStateTransition"]
-    started_later = [a for h in on_state for a in h.kwargs["entities"]]
+    exits = [h for h in handlers if type(h).__name__ == "OnProcessExit"]
+    assert len(exits) == len(handlers)
+    # the coil driver is managed: lifecycle_up configures and activates it (with
+    # retries), and the sweep starts only when that exited 0
+    (driver_up,) = [e for e in entities if type(e).__name__ == "ExecuteProcess"]
+    cmd = driver_up.kwargs["cmd"]
+    assert cmd[1:4] == ["-m", "amscr_ros.nodes.lifecycle_up", "coil_driver"]
+    assert cmd[4] == "--namespace" and cmd[5].args[0] == "namespace"
+    (on_up,) = [h for h in exits if h.kwargs["target_action"] is driver_up]
+    running = types.SimpleNamespace(is_shutdown=False)
+    started_later = on_up.kwargs["on_exit"](Exited(0, "lifecycle_up-6"), running)
+    assert [type(a).__name__ for a in started_later] == ["LogInfo", "Node"]
+    module = sys.modules["rig_launch_under_test"]
+    with pytest.raises(module.RigFailed, match="could not be brought up"):
+        on_up.kwargs["on_exit"](Exited(1, "lifecycle_up-6"), running)
+    assert on_up.kwargs["on_exit"](Exited(1), types.SimpleNamespace(is_shutdown=True)) == []
     nodes = {
         e.kwargs["executable"]: e
         for e in (*entities, *started_later)
         if type(e).__name__ in ("Node", "LifecycleNode")
     }
     assert set(nodes) == set(NODES)
-    # the coil driver is managed: configured at start, activated once inactive (after
-    # configuring, not after a deactivate), and the sweep starts only once it is active
-    driver = nodes["coil_driver"]
-    assert type(driver).__name__ == "LifecycleNode"
-    emitted = [
-        e.kwargs["event"]
-        for e in entities
-        if type(e).__name__ == "EmitEvent" and type(e.kwargs["event"]).__name__ == "ChangeState"
-    ]
-    assert [e.kwargs["transition_id"] for e in emitted] == [1]  # configure
-    by_goal = {h.kwargs["goal_state"]: h for h in on_state}
-    assert set(by_goal) == {"inactive", "active"}
-    assert all(h.kwargs["target_lifecycle_node"] is driver for h in on_state)
-    assert by_goal["inactive"].kwargs["start_state"] == "configuring"
-    (activate,) = by_goal["inactive"].kwargs["entities"]
-    assert activate.kwargs["event"].kwargs["transition_id"] == 3  # activate
-    assert nodes["sweep"] in by_goal["active"].kwargs["entities"]
+    assert type(nodes["coil_driver"]).__name__ == "LifecycleNode"
+    assert nodes["sweep"] is started_later[1]
     assert "require_active_driver" not in nodes["sweep"].kwargs["parameters"][2]
     for exe, node in nodes.items():
         assert node.kwargs["package"] == "amscr_ros" and node.kwargs["name"] == exe
@@ -170,11 +167,8 @@ def test_launch_description_structure(monkeypatch: pytest.MonkeyPatch) -> None:
     condition = nodes["recorder"].kwargs["condition"]
     assert type(condition).__name__ == "IfCondition" and condition.args[0].args[0] == "record"
 
-    exits = [h for h in handlers if type(h).__name__ == "OnProcessExit"]
-    assert len(exits) + len(on_state) == len(handlers)
-    watched = {h.kwargs["target_action"].kwargs["executable"]: h for h in exits}
+    watched = {h.kwargs["target_action"].kwargs["executable"]: h for h in exits if h is not on_up}
     assert set(watched) == set(NODES)  # every node's exit is handled
-    module = sys.modules["rig_launch_under_test"]
     assert watched["sweep"].kwargs["on_exit"] is module.sweep_exited
     assert all(watched[n].kwargs["on_exit"] is module.node_exited for n in NODES if n != "sweep")
 
