@@ -29,7 +29,7 @@ from amscr_ros.validation import validate_scalar
 
 EXIT_ERROR = EXIT_INPUT  # the name earlier versions exported
 
-COMMAND_MODULES: tuple[str, ...] = ("engine", "rig", "coils", "bags", "fit", "bench")
+COMMAND_MODULES: tuple[str, ...] = ("engine", "rig", "coils", "vision", "bags", "fit", "bench")
 """The command groups, in the order ``amscr --help`` lists them (modules of this package)."""
 
 

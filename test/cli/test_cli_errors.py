@@ -70,7 +70,7 @@ CASES = _cases()
 
 
 def test_every_subcommand_is_covered() -> None:
-    names = {case[0].split("-")[0] for case in CASES}
+    names = {case[1][0] for case in CASES}  # argv[0]: the subcommand (names may have "-")
     assert names == set(_subcommands())
     assert len(CASES) > 100  # the typed options of the engine commands, times three
 
