@@ -7,8 +7,10 @@ camera is the calibration file's (:func:`~amscr_ros.vision.calibration.load_cali
 or, without one, the simulated rig's default camera
 (:data:`~amscr_ros.rig.camera.DEFAULT_CAMERA`); every tracker option is a flag
 (``--tip-cap``, ``--polarity``, ``--fit-window-mm`` ...; defaults of
-:class:`~amscr_ros.vision.options.TrackerOptions`). The tracker's memory (the last
-valid tip angle) is reset at the start of each FILE. ``--json`` prints
+:class:`~amscr_ros.vision.options.TrackerOptions`, completed by the calibration as
+:func:`~amscr_ros.vision.tracker.options_for` says, except that an
+``--expected-length-mm`` given wins over the calibrated free length). The tracker's
+memory (the last valid tip angle) is reset at the start of each FILE. ``--json`` prints
 ``{"frames": [{"source", "index", "valid", "tip_deg", "confidence", "reason", "t_s",
 ...}], "summary": {...}, "calibration": path or null}``.
 
@@ -18,7 +20,7 @@ checkerboard images (:func:`~amscr_ros.vision.calibration.calibrate_intrinsics`)
 frame on the image (clamp exit, roll, px/mm) from one frame of the straight robot at zero
 field (:func:`~amscr_ros.vision.calibration.calibrate_zero_field`), optionally the jig
 plane from a board lying on it (:func:`~amscr_ros.vision.calibration.refine_with_board`);
-it writes the YAML file ``amscr track --calibration`` and the tracker node read.
+it writes the YAML file that ``amscr track --calibration`` reads.
 
 A missing file, a video that does not decode, a file that is not a calibration or a frame
 that cannot be calibrated from is one line on stderr and exit status 2.
@@ -28,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import math
 import re
 from pathlib import Path
@@ -134,6 +137,11 @@ def run_track(args: argparse.Namespace) -> dict[str, Any]:
     options = _tracker_options(args)
     camera: Any = load_calibration(args.calibration) if args.calibration else DEFAULT_CAMERA
     tracker = Tracker(camera, options)
+    if args.expected_length_mm is not None and options.expected_length_mm is not None:
+        # given on the command line: it wins over the calibration's free length
+        tracker.options = dataclasses.replace(
+            tracker.options, expected_length_mm=options.expected_length_mm
+        )
     records: list[dict[str, Any]] = []
     with contextlib.ExitStack() as stack:
         # every FILE opened first: a bad one is refused before any frame is measured

@@ -214,6 +214,19 @@ def test_camera_calibrate_recovers_roll_and_scale_then_track(tmp_path, capsys):
     f = track["frames"][0]
     assert f["valid"], f["reason"]
     assert f["tip_deg"] == pytest.approx(true_tip_deg(bent(70.0)), abs=CALIBRATED_TOL_DEG)
+    assert track["options"]["expected_length_mm"] == pytest.approx(25.0)
+    # an --expected-length-mm given wins over the calibration's free length
+    code, longer, err = run(
+        capsys,
+        "track",
+        str(frame),
+        "--calibration",
+        str(out_file),
+        "--expected-length-mm",
+        "40",
+    )
+    assert longer is not None and longer["options"]["expected_length_mm"] == 40.0
+    assert not longer["frames"][0]["valid"] and "40" in longer["frames"][0]["reason"]
     # without the calibration the roll (and the other scale) is not taken out
     code, plain, err = run(capsys, "track", str(frame))
     assert plain is not None
