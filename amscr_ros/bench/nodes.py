@@ -667,8 +667,8 @@ def _bench_coil_driver(b: _Bench, quick: bool) -> list[Row]:
             "coil driver latency request -> /coils/currents reflecting it, median "
             "(requests at 1 kHz, rate_hz 1000)",
             _ms(lat["median_ms"]),
-            "<= 2 ms at 1 kHz",
-            lat["median_ms"] <= 2.0 and unreflected == 0,
+            "<= 1 ms at 1 kHz",
+            lat["median_ms"] <= 1.0 and unreflected == 0,
         ),
         row(
             "coil driver latency, p95",
