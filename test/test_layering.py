@@ -21,6 +21,7 @@ SHARED = {
     "amscr_ros.validation",
     "amscr_ros.config_paths",
     "amscr_ros.params",
+    "amscr_ros.lazy",
 }
 ALLOWED = {
     "model": set(),

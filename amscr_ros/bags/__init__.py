@@ -16,8 +16,7 @@ stays free of numpy, rosbags and mcap.
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from amscr_ros.bags.errors import (
     BagError,
@@ -26,6 +25,7 @@ from amscr_ros.bags.errors import (
     BagTypeError,
     BagWriteError,
 )
+from amscr_ros.lazy import lazy_exports
 
 if TYPE_CHECKING:
     from amscr_ros.bags.reader import Bag, BagMessage, BagRecord, BagTopic, DamageReport, open_bag
@@ -167,15 +167,4 @@ __all__ = [
     "zoh",
 ]
 
-
-def __getattr__(name: str) -> Any:
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals(), __all__)

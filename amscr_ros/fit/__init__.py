@@ -21,8 +21,9 @@ Example
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from amscr_ros.lazy import lazy_exports
 
 if TYPE_CHECKING:  # the names below, imported on first use (``amscr --help`` stays fast)
     from amscr_ros.fit.data import (
@@ -89,16 +90,6 @@ _HOME = {
 }
 
 
-def __getattr__(name: str) -> Any:
-    """The public names, from their modules on first use (PEP 562)."""
-    module = _HOME.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
-    globals()[name] = value
-    return value
-
-
 __all__ = [
     "DEFAULT_FREE",
     "DataOptions",
@@ -131,3 +122,5 @@ __all__ = [
     "write_rig_suggestion",
     "write_robot_file",
 ]
+
+__getattr__, __dir__ = lazy_exports(__name__, _HOME, globals(), __all__)

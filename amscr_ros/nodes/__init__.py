@@ -19,8 +19,9 @@ handle Ctrl-C before the heavy imports (:mod:`amscr_ros.nodes.entry`).
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from amscr_ros.lazy import lazy_exports
 
 if TYPE_CHECKING:
     from amscr_ros.nodes.camera import CameraNode
@@ -69,15 +70,4 @@ __all__ = [
     "run_node",
 ]
 
-
-def __getattr__(name: str) -> Any:
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals(), __all__)

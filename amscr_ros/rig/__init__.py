@@ -23,9 +23,9 @@ OpenCV or the energy model: a coil driver starts without them.
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
+from amscr_ros.lazy import lazy_exports
 from amscr_ros.rig.errors import (
     BackendError,
     CoilError,
@@ -141,19 +141,6 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str) -> Any:
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
-
-
 if TYPE_CHECKING:  # the names for type checkers and IDEs (loaded lazily at run time)
     from amscr_ros.rig.backends import (
         BACKENDS,
@@ -189,3 +176,5 @@ if TYPE_CHECKING:  # the names for type checkers and IDEs (loaded lazily at run 
     from amscr_ros.rig.plant import PlantState, RobotPlant
     from amscr_ros.rig.robot_config import known_robots, load_robot
     from amscr_ros.rig.scene import Scene, known_effects, load_scene, register_effect
+
+__getattr__, __dir__ = lazy_exports(__name__, _LAZY, globals(), __all__)
