@@ -15,5 +15,8 @@ ramp_tau_s: 0.05                  # first-order ramp of the commanded currents, 
 command_timeout_s: 0.5            # watchdog: no request for this long -> the safe ramp to 0 A, s (.inf: off)
 safe_ramp_s: 0.1                  # the safe ramp (watchdog, disable, clean stop): a line to exactly 0 A, s, <= 0.2
 overcurrent_margin_a: 0.2         # trip when a measured current exceeds current_limit_a + this, A (sensor noise)
+tracking_tolerance_a: 0.5         # trip when a settled coil's measured current is off the commanded one by more than
+tracking_tolerance_rel: 0.05      #   this + this x |commanded| (0.5 A + 5 %: a supply off or at its voltage limit), A, >= margin
+tracking_settle_s: 0.1            # ... once its command moved slower than tolerance / this for this long, s (ramp, L/R lag)
 temperature_limit_c: 70.0         # driver faults above this coil temperature, degC
 power_limit_w: 1500.0             # driver faults above this total coil power (sum R I^2), W

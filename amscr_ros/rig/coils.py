@@ -371,6 +371,18 @@ class RigConfig:
         The driver trips (latched) when a *measured* current exceeds
         ``current_limit_a + overcurrent_margin_a``; the margin covers the current
         sensors' noise, A, in [0.001, 0.1 current_limit_a].
+    tracking_tolerance_a, tracking_tolerance_rel : float
+        The driver trips (latched) when a *measured* current differs from the commanded
+        one by more than ``tracking_tolerance_a + tracking_tolerance_rel |commanded|``
+        (a supply that switched itself off or runs into its voltage limit), A in
+        [``overcurrent_margin_a``, 1e4] (at least the margin, so that the scene check of
+        the sensors' noise against the margin covers this check too) and a fraction in
+        [0, 0.5].
+    tracking_settle_s : float
+        Settling allowance of the tracking check, s, in [0.001, 10]: a coil is checked
+        once its commanded current has moved slower than ``tolerance / tracking_settle_s``
+        for this long (the ramp, the coil's L/R lag, the supply's latency; a backend adds
+        its own read-back lag, ``measurement_lag_s``).
     temperature_limit_c : float
         The driver faults above this coil temperature, deg C.
     power_limit_w : float
@@ -385,6 +397,9 @@ class RigConfig:
     command_timeout_s: float = 0.5
     safe_ramp_s: float = 0.1
     overcurrent_margin_a: float = 0.2
+    tracking_tolerance_a: float = 0.5
+    tracking_tolerance_rel: float = 0.05
+    tracking_settle_s: float = 0.1
     temperature_limit_c: float = 70.0
     power_limit_w: float = 1500.0
 
@@ -440,6 +455,20 @@ class RigConfig:
             error=e,
         )
         validate_scalar(
+            "tracking_tolerance_a",
+            self.tracking_tolerance_a,
+            low=float(self.overcurrent_margin_a),
+            high=1e4,
+            unit="A",
+            error=e,
+        )
+        validate_scalar(
+            "tracking_tolerance_rel", self.tracking_tolerance_rel, low=0.0, high=0.5, error=e
+        )
+        validate_scalar(
+            "tracking_settle_s", self.tracking_settle_s, low=1e-3, high=10.0, unit="s", error=e
+        )
+        validate_scalar(
             "temperature_limit_c",
             self.temperature_limit_c,
             low=-50.0,
@@ -470,6 +499,9 @@ class RigConfig:
             "command_timeout_s",
             "safe_ramp_s",
             "overcurrent_margin_a",
+            "tracking_tolerance_a",
+            "tracking_tolerance_rel",
+            "tracking_settle_s",
             "temperature_limit_c",
             "power_limit_w",
         ):

@@ -31,8 +31,14 @@ error, time-out, lost connection, thermal trip, the supply's watchdog), a coil
 temperature above ``temperature_limit_c``, a coil power above ``power_limit_w``, and an
 over-current: a *measured* current above ``current_limit_a + overcurrent_margin_a`` (the
 margin covers the current sensors' noise; measured currents are reported as measured,
-never clipped). Every command sent passes a final per-coil clip to the current limit:
-no input can make the driver command more.
+never clipped), and a tracking fault: a measured current that differs from the
+commanded one by more than ``tracking_tolerance_a + tracking_tolerance_rel |commanded|``
+once the coil has settled (its commanded current has moved slower than that tolerance
+per ``tracking_settle_s`` for ``tracking_settle_s``, plus the backend's
+``measurement_lag_s``): a supply that
+switched itself off (its watchdog, an interlock) or runs into its voltage limit. Every
+command sent passes a final per-coil clip to the current limit: no input can make the
+driver command more.
 """
 
 from __future__ import annotations
@@ -192,6 +198,15 @@ class CoilDriver:
         # the safe ramp: from these currents at this time to 0 A in safe_ramp_s
         self._stop_from: FloatArray | None = None
         self._stop_t0: float | None = None
+        # the tracking check: per coil, when its commanded current last moved fast (the
+        # commanded currents and the time of the last check)
+        self._moved_t: list[float | None] = [None, None, None]
+        self._prev_commanded = [0.0, 0.0, 0.0]
+        self._prev_t: float | None = None
+        lag = getattr(self.backend, "measurement_lag_s", 0.0)
+        self._settle_s = self.config.tracking_settle_s + (
+            float(lag) if isinstance(lag, (int, float)) and math.isfinite(lag) else 0.0
+        )
 
     # -- properties --------------------------------------------------------------------
     @property
@@ -272,6 +287,7 @@ class CoilDriver:
         self._last_request_t = None
         self._saturated, self._scale = False, 1.0
         self._stop_from = self._stop_t0 = None
+        self._moved_t = [None, None, None]  # the tracking check settles afresh
         self._zero_now()
         return Transition(True, "reset; disabled", self._mode)
 
@@ -508,10 +524,42 @@ class CoilDriver:
             )
         elif status.power_w is not None and status.power_w > cfg.power_limit_w:
             reason = f"over-power: {status.power_w:.0f} W > limit {cfg.power_limit_w:g} W"
+        else:
+            reason = self._check_tracking(values)
         if reason is None:
             return False
         self._latch(reason)
         return True
+
+    def _check_tracking(self, measured: list[float]) -> str | None:
+        """A reason if a settled coil's measured current is off its commanded one.
+
+        A coil whose commanded current moves faster than ``tolerance / settle`` (A/s) is
+        settling (the lag of the coil and the supply makes the measured one trail by
+        rate x lag); it is checked once it has moved slower than that for ``settle``.
+        """
+        t = self._t
+        if t is None:
+            return None
+        cfg = self.config
+        settle = self._settle_s
+        commanded = self._commanded.tolist()
+        prev, prev_t = self._prev_commanded, self._prev_t
+        self._prev_commanded, self._prev_t = commanded, t
+        dt = 0.0 if prev_t is None else t - prev_t
+        reason = None
+        for k in range(3):
+            c = commanded[k]
+            tol = cfg.tracking_tolerance_a + cfg.tracking_tolerance_rel * abs(c)
+            moved = self._moved_t[k]
+            if moved is None or abs(c - prev[k]) > tol * dt / settle:
+                self._moved_t[k] = t
+            elif reason is None and t - moved >= settle and abs(measured[k] - c) > tol:
+                reason = (
+                    f"coil {AXES[k]}: measured {measured[k]:.4g} A, commanded {c:.4g} A "
+                    "(supply output off or limited?)"
+                )
+        return reason
 
     def _latch(self, reason: str | None) -> None:
         self._mode = DriverMode.ESTOP

@@ -184,6 +184,92 @@ def test_overcurrent_on_measured_latches() -> None:
     assert s.state is DriverMode.ESTOP and "not finite" in s.fault
 
 
+class SwitchesOff(SimulatedCoilBackend):
+    """A supply that switches its outputs off by itself (an interlock), without a word."""
+
+    off_at: float = math.inf
+
+    def measured_currents(self, t: float) -> np.ndarray:
+        return np.zeros(3) if t >= self.off_at else super().measured_currents(t)
+
+
+def test_a_supply_that_switches_itself_off_latches_a_tracking_fault() -> None:
+    cfg = dataclasses.replace(RigConfig(), ramp_tau_s=0.0, command_timeout_s=math.inf)
+    backend = SwitchesOff(calibration=cfg.calibration)
+    d = CoilDriver(backend, config=cfg)
+    d.enable()
+    s = run(d, 0.0, 0.5, request=(30_000.0, 0.0))  # 12 A in coil y, tracked
+    assert s.state is DriverMode.ENABLED and s.fault is None
+    backend.off_at = 0.6
+    s = run(d, 0.501, 0.6 - DT, request=(30_000.0, 0.0))
+    assert s.state is DriverMode.ENABLED
+    s = d.step(0.6)  # settled long ago: at once
+    assert s.state is DriverMode.ESTOP
+    assert s.fault == "coil y: measured 0 A, commanded 12 A (supply output off or limited?)"
+    assert s.at_zero and not s.output_on and not backend.output_on
+    assert not d.enable().ok  # latched
+
+
+def test_a_supply_at_its_voltage_limit_trips_once_settled_not_during_the_ramp() -> None:
+    # 10 V on 2 ohm: at most 5 A flows; a 12 A request is "limited" by the supply
+    d = driver_on(
+        {"coil_response": CoilResponse(resistance_ohm=2.0, supply_voltage_v=10.0)},
+        ramp_tau_s=0.0,
+        command_timeout_s=math.inf,
+    )
+    d.enable()
+    settle = d.config.tracking_settle_s
+    s = run(d, 0.0, settle - 2 * DT, request=(30_000.0, 0.0))
+    assert s.state is DriverMode.ENABLED  # the step just happened: L/R lag allowed
+    s = run(d, settle - DT, settle + 2 * DT, request=(30_000.0, 0.0))
+    assert s.state is DriverMode.ESTOP
+    assert "coil y: measured 4.9" in s.fault and "commanded 12 A" in s.fault
+
+
+def test_the_tracking_tolerance_is_absolute_plus_relative() -> None:
+    class Offset(SimulatedCoilBackend):
+        offset = 0.0
+
+        def measured_currents(self, t: float) -> np.ndarray:
+            return super().measured_currents(t) + np.array([0.0, self.offset, 0.0])
+
+    cfg = dataclasses.replace(RigConfig(), ramp_tau_s=0.0, command_timeout_s=math.inf)
+    backend = Offset(calibration=cfg.calibration)
+    d = CoilDriver(backend, config=cfg)
+    d.enable()
+    allowed = cfg.tracking_tolerance_a + cfg.tracking_tolerance_rel * 12.0  # 1.1 A at 12 A
+    backend.offset = -(allowed - 0.01)
+    s = run(d, 0.0, 0.5, request=(30_000.0, 0.0))
+    assert s.state is DriverMode.ENABLED
+    backend.offset = -(allowed + 0.01)
+    s = d.step(0.501)
+    assert s.state is DriverMode.ESTOP and "(supply output off or limited?)" in s.fault
+
+
+@pytest.mark.parametrize("scene", ["realistic", "noisy_coils"])
+def test_the_tracking_check_stays_quiet_on_the_shipped_coil_scenes(scene: str) -> None:
+    from amscr_ros.rig.scene import load_scene
+
+    cfg = RigConfig()
+    backend = SimulatedCoilBackend.from_config(cfg, scene=load_scene(scene))
+    d = CoilDriver(backend, config=cfg)
+    d.enable()
+    t = 0.0
+    # steps at full scale, direction jumps, a slow sweep and the safe ramp down
+    for mag, phi, dur in ((50_000.0, 0.0, 0.3), (50_000.0, math.pi, 0.3), (30_000.0, 2.0, 0.3)):
+        s = run(d, t, t + dur, request=(mag, phi))
+        t = s.t + DT
+        assert s.state is DriverMode.ENABLED, s.fault
+    for phi in np.linspace(0.0, 2 * math.pi, 400):
+        d.request_field(30_000.0, float(phi), t)
+        s = d.step(t)
+        t += DT
+    assert s.state is DriverMode.ENABLED, s.fault
+    d.disable()
+    s = run(d, t, t + 0.3)
+    assert s.state is DriverMode.DISABLED and s.fault is None and s.at_zero
+
+
 def test_estop_latches_and_zeroes_until_reset() -> None:
     d = driver(ramp_tau_s=0.0)
     d.enable()

@@ -264,6 +264,50 @@ def test_an_output_that_does_not_switch_on_is_a_fault(library: str, spy: Spy) ->
     d.shutdown()
 
 
+def test_an_output_the_supply_switches_off_by_itself_is_a_fault(library: str, spy: Spy) -> None:
+    b = backend(library)
+    d = driver_on(b)
+    d.enable()
+    s = run(d, DT, 0.1, request=(30_000.0, 0.7))
+    assert s.state is DriverMode.ENABLED and [o for _, o in spy.outputs((ONE,))] == [1, 1, 1]
+    front = spy.session(ONE)  # an interlock opens coil y's output (the setpoint stays)
+    front.write("INST:NSEL 2")
+    front.write("OUTP 0")
+    front.write(f"INST:NSEL {b._selected[0]}")  # leave the selection as the backend has it
+    s = run(d, s.t + DT, s.t + 0.05, request=(30_000.0, 0.7))
+    assert s.state is DriverMode.ESTOP, s.fault
+    assert "coil y: output off while enabled" in s.fault and "switched it off" in s.fault
+    assert spy.outputs((ONE,)) == [(0.0, 0), (0.0, 0), (0.0, 0)]
+    d.shutdown()
+
+
+class Limited(Recording):
+    """A supply that delivers at most ``cap`` A whatever it is told (its voltage limit)."""
+
+    cap = 5.0
+
+    def query(self, command: str) -> Any:
+        reply = super().query(command)
+        if command == "MEAS:CURR?":
+            return f"{max(-self.cap, min(self.cap, float(reply))):+.6E}"
+        return reply
+
+
+def test_a_supply_that_delivers_less_than_commanded_latches_once_settled(library: str) -> None:
+    b = backend(library)
+    assert b.measurement_lag_s == pytest.approx(0.02 + 0.005)  # poll + update periods
+    b._instruments = [Limited(i, []) for i in b._instruments]
+    d = driver_on(b)
+    d.enable()
+    settle = RigConfig().tracking_settle_s + b.measurement_lag_s
+    s = run(d, DT, settle - DT, request=(30_000.0, 0.0))  # 12 A asked of coil y
+    assert s.state is DriverMode.ENABLED  # still within the settling allowance
+    s = run(d, settle, settle + 0.01, request=(30_000.0, 0.0))
+    assert s.state is DriverMode.ESTOP
+    assert s.fault == "coil y: measured 5 A, commanded 12 A (supply output off or limited?)"
+    d.shutdown()
+
+
 # ------------------------------------------------------------------------------ refused at open
 def test_a_supply_that_cannot_reach_the_limit_is_refused(library: str, spy: Spy) -> None:
     with pytest.raises(BackendError, match=r"-10.2 to 10.2 A, which does not cover .* \+-20 A"):

@@ -19,8 +19,11 @@ The contract every backend keeps (the driver relies on it):
   driver then latches its e-stop);
 - :meth:`CoilBackend.close` leaves every output off at 0 A and is safe to call twice.
 
-The driver limits what it commands before a backend sees it. To add a backend, see
-docs/hardware.md.
+Optionally a backend has ``measurement_lag_s`` (float, s): how far its measured currents
+can trail a command beyond the coils' own response (a read-back polled every so often);
+the driver adds it to the settling allowance of its check of measured against commanded
+current. The driver limits what it commands before a backend sees it. To add a backend,
+see docs/hardware.md.
 """
 
 from __future__ import annotations

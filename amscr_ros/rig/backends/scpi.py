@@ -17,8 +17,10 @@ refuses anything beyond ``current_limit_a`` as a programming error):
   must be empty;
 - setpoints when they change, at most every ``supply_update_period_s`` (0 A at once);
 - ``OUTP 1``/``OUTP 0`` on :meth:`ScpiCoilBackend.set_output`, read back;
-- read-back of every output current and one ``SYST:ERR?`` per instrument every
-  ``supply_poll_period_s`` (this traffic also keeps the supply's watchdog fed);
+- read-back of every output current, of every output's state while the outputs are on
+  (``OUTP?``, where the dialect has it: an output the supply switched off by itself is
+  a fault), and one ``SYST:ERR?`` per instrument every ``supply_poll_period_s`` (this
+  traffic also keeps the supply's watchdog fed);
 - at close: 0 A, outputs off, the watchdog disarmed, the sessions closed.
 
 Any instrument error (a non-empty error queue), time-out, lost connection, unreadable
@@ -95,8 +97,11 @@ class ScpiDialect:
         Program the selected output's current (A) and voltage compliance (V).
     output : str
         Switch the selected output (``{state}`` 1 or 0).
-    output_query : str
-        Read back the selected output's state (answers 1/0 or ON/OFF).
+    output_query : str or None
+        Read back the selected output's state (answers 1/0 or ON/OFF): after every
+        switch, and at every poll while the outputs are on (an output the supply switched
+        off by itself, its watchdog or an interlock, is a fault). None where the family
+        cannot tell.
     measure_current : str
         Read back the selected output's current, A.
     current_max, current_min, voltage_max : str
@@ -116,7 +121,7 @@ class ScpiDialect:
     set_current: str = "CURR {value:.6f}"
     set_voltage: str = "VOLT {value:.6f}"
     output: str = "OUTP {state:d}"
-    output_query: str = "OUTP?"
+    output_query: str | None = "OUTP?"
     measure_current: str = "MEAS:CURR?"
     current_max: str = "CURR? MAX"
     current_min: str = "CURR? MIN"
@@ -553,6 +558,8 @@ class ScpiCoilBackend:
             def switch(k: int = k, ch: int = ch, axis: int = axis) -> None:
                 self._select(k, ch)
                 self._instruments[k].write(d.output.format(state=int(bool(on))))
+                if d.output_query is None:
+                    return
                 state = _truthy(str(self._instruments[k].query(d.output_query)).strip())
                 if state != bool(on):
                     raise _Refused(
@@ -612,6 +619,21 @@ class ScpiCoilBackend:
                 self._measured = np.full(3, np.nan)
                 return
         self._measured = measured
+        if self._output_on and d.output_query is not None:
+            query = d.output_query
+            for axis, (k, ch) in enumerate(self._channels):
+
+                def output_state(k: int = k, ch: int = ch, query: str = query) -> None:
+                    self._select(k, ch)
+                    if not _truthy(str(self._instruments[k].query(query)).strip()):
+                        why = self._first_error(k) or "no error queued"
+                        raise _Refused(
+                            "the supply switched it off by itself (its watchdog, an "
+                            f"interlock, a protection?; {why})"
+                        )
+
+                if not self._guarded(f"coil {AXES[axis]}: output off while enabled", output_state):
+                    return
         for k, name in enumerate(self.settings.visa_resources):
             first: list[str] = []
 
@@ -653,6 +675,14 @@ class ScpiCoilBackend:
     def closed(self) -> bool:
         """True after :meth:`close`."""
         return self._closed
+
+    @property
+    def measurement_lag_s(self) -> float:
+        """How old a read-back can be behind a command, s: one poll and one update period.
+
+        The driver adds it to the settling allowance of its tracking check.
+        """
+        return self.settings.supply_poll_period_s + self.settings.supply_update_period_s
 
     @property
     def fault(self) -> str | None:
