@@ -54,7 +54,9 @@ ramp_tau_s and command_timeout_s can be changed at run time; the rest is read-on
 current_limit_a (an override may only lower rig.yaml's), rig_config, backend, scene
 (simulated backend), and the scpi backend's visa_library, visa_resources,
 visa_timeout_s, supply_dialect, supply_compliance_v, supply_watchdog_s,
-supply_poll_period_s, supply_update_period_s.
+supply_poll_period_s, supply_update_period_s. With the scpi backend's watchdog armed, a
+rate_hz whose period times 2 exceeds supply_watchdog_s is refused at configure and at run
+time (the steps are what feeds the supplies' watchdog).
 
 Stopping: SIGINT and SIGTERM are recorded by the shared stop handler
 (:data:`amscr_ros.nodes.entry.STOP`; rclpy's handlers, which would shut the context down
@@ -79,6 +81,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from amscr_msgs.msg import CoilCurrents, FieldRequest, FieldState
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.duration import Duration
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from std_srvs.srv import Trigger
@@ -97,7 +100,12 @@ from amscr_ros.rig import (
     load_rig_config,
     make_backend,
 )
-from amscr_ros.rig.backends.scpi import DEFAULT_RESOURCES, DIALECTS, ScpiSettings
+from amscr_ros.rig.backends.scpi import (
+    DEFAULT_RESOURCES,
+    DIALECTS,
+    ScpiSettings,
+    step_rate_problem,
+)
 
 NODE_NAME = "coil_driver"
 
@@ -293,6 +301,7 @@ class CoilDriverNode(LifecycleNode):
         """After a lifecycle shutdown, shut the context down too (``main`` sets it: the
         process then exits with status 0; in a shared context nothing else stops)."""
 
+        self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._on_parameters_set)
         self._pub_currents = self.create_publisher(
             CoilCurrents, topics.COIL_CURRENTS, common.publisher_qos(topics.COIL_CURRENTS)
@@ -350,6 +359,10 @@ class CoilDriverNode(LifecycleNode):
         """Open the backend (outputs off, 0 A): inactive, disabled."""
         with self._lock:
             if self._closed:
+                return TransitionCallbackReturn.FAILURE
+            why = self._step_rate_problem(self._rate_hz)
+            if why is not None:
+                self.get_logger().error(f"configure failed: {why}")
                 return TransitionCallbackReturn.FAILURE
             try:
                 backend = make_backend(
@@ -531,6 +544,22 @@ class CoilDriverNode(LifecycleNode):
             return response
 
         return handle
+
+    def _step_rate_problem(self, rate_hz: float) -> str | None:
+        """Why ``rate_hz`` cannot feed the supplies' watchdog (scpi backend), or None."""
+        watchdog = self._backend_options.get("supply_watchdog_s")
+        if not isinstance(watchdog, (int, float)):
+            return None
+        return step_rate_problem(float(rate_hz), float(watchdog))
+
+    def _check_parameters(self, changed: Sequence[Any]) -> SetParametersResult:
+        """Refuse a ``rate_hz`` too slow for the supplies' watchdog (ranges: params.py)."""
+        for p in changed:
+            if p.name == "rate_hz" and isinstance(p.value, (int, float)):
+                why = self._step_rate_problem(float(p.value))
+                if why is not None:
+                    return SetParametersResult(successful=False, reason=why)
+        return SetParametersResult(successful=True)
 
     def _on_parameters_set(self, changed: Sequence[Any]) -> None:
         updates: dict[str, float] = {}

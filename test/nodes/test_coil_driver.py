@@ -387,3 +387,18 @@ def test_a_backend_that_cannot_open_fails_configure(graph) -> None:
     )
     assert not change_state(graph, node, Transition.TRANSITION_CONFIGURE)
     assert lifecycle_state(graph, node) == "unconfigured" and node.driver is None
+
+
+def test_a_step_rate_too_slow_for_the_supply_watchdog_is_refused(graph) -> None:
+    # supply_watchdog_s 0.5 s: 2 x the step period must not exceed it (4 Hz at least)
+    node = start_driver(graph, activate=False, backend="scpi", rate_hz=3.0)
+    assert not change_state(graph, node, Transition.TRANSITION_CONFIGURE)
+    assert lifecycle_state(graph, node) == "unconfigured" and node.driver is None
+    assert node.set_parameters(params(rate_hz=200.0))[0].successful
+    assert change_state(graph, node, Transition.TRANSITION_CONFIGURE)
+    result = node.set_parameters(params(rate_hz=3.0))[0]
+    assert not result.successful
+    assert "rate_hz=3 Hz" in result.reason and "supply_watchdog_s=0.5 s" in result.reason
+    assert node.get_parameter("rate_hz").value == 200.0
+    assert node.set_parameters(params(rate_hz=4.0))[0].successful  # exactly 2 x 0.25 s
+    node.close()

@@ -344,3 +344,13 @@ def test_invalid_settings(options: dict[str, Any], match: str) -> None:
 def test_unknown_option_names_the_known_ones() -> None:
     with pytest.raises(BackendError, match="unknown option 'visa_resource'; known options: visa"):
         make_backend("scpi", config=RigConfig(), visa_resource=ONE)
+
+
+def test_the_step_rate_must_feed_the_supply_watchdog() -> None:
+    from amscr_ros.rig.backends.scpi import step_rate_problem
+
+    why = step_rate_problem(3.0, 0.5)
+    assert why is not None and "rate_hz=3 Hz" in why and "supply_watchdog_s=0.5 s" in why
+    assert "at least 4 Hz" in why and "\n" not in why
+    assert step_rate_problem(4.0, 0.5) is None  # 2 x 0.25 s = 0.5 s
+    assert step_rate_problem(1.0, 0.0) is None  # not armed

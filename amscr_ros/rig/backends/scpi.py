@@ -63,6 +63,10 @@ SIMULATED_INSTRUMENTS = "instruments/bench_supply.yaml"
 DEFAULT_RESOURCES: tuple[str, ...] = ("TCPIP0::coil-supply.sim::inst0::INSTR",)
 """The three-channel supply of the simulated definitions."""
 
+WATCHDOG_SAFETY_FACTOR = 2.0
+"""The driver's step period times this must not exceed ``supply_watchdog_s``: the
+supply's watchdog is fed only by the traffic of the driver's steps."""
+
 MAX_ERRORS_READ = 10
 """Entries read from an error queue per poll (the first one is the fault's reason)."""
 
@@ -73,6 +77,7 @@ __all__ = [
     "ScpiDialect",
     "ScpiSettings",
     "default_visa_library",
+    "step_rate_problem",
 ]
 
 
@@ -153,6 +158,26 @@ DIALECTS: dict[str, ScpiDialect] = {
     ),
 }
 """SCPI dialects by name."""
+
+
+def step_rate_problem(rate_hz: float, supply_watchdog_s: float) -> str | None:
+    """Why the driver's step rate cannot feed the supply's watchdog, or None if it can.
+
+    The scpi backend talks to the supplies only when the driver steps, so the step period
+    ``1 / rate_hz`` (s) times :data:`WATCHDOG_SAFETY_FACTOR` must not exceed
+    ``supply_watchdog_s`` (s; 0: not armed, anything goes).
+    """
+    if supply_watchdog_s <= 0.0 or not rate_hz > 0.0:
+        return None
+    period = 1.0 / rate_hz
+    if WATCHDOG_SAFETY_FACTOR * period <= supply_watchdog_s:
+        return None
+    return (
+        f"rate_hz={rate_hz:g} Hz steps every {period:g} s, too slow for supply_watchdog_s="
+        f"{supply_watchdog_s:g} s (the steps feed the supplies' watchdog: "
+        f"{WATCHDOG_SAFETY_FACTOR:g} x the period must not exceed it); raise rate_hz to at "
+        f"least {WATCHDOG_SAFETY_FACTOR / supply_watchdog_s:g} Hz or supply_watchdog_s"
+    )
 
 
 def default_visa_library() -> str:
