@@ -239,6 +239,41 @@ def test_a_time_out_latches_with_every_output_off(library: str, spy: Spy) -> Non
     d.shutdown()
 
 
+def test_after_a_time_out_the_silent_instrument_is_not_asked_again(library: str) -> None:
+    b = backend(library, TIMEOUT, visa_timeout_s=0.05)
+    log: list[str] = []
+    b._instruments = [Recording(i, log) for i in b._instruments]
+    d = driver_on(b)
+    d.enable()
+    s = d.step(DT)  # the first read-back times out: latched
+    assert s.state is DriverMode.ESTOP and "time-out" in s.fault
+    assert "OUTP 0" in log  # it was told to switch off all the same
+    asked = len(log)
+    for k in range(2, 400):  # 2 s of steps (the e-stop service waits for each of them)
+        s = d.step(k * DT)
+        assert np.all(np.isnan(s.measured_a))  # never a stale value
+    assert len(log) == asked, log[asked:]  # not one more ask of the silent supply
+    d.shutdown()
+
+
+def test_after_a_fault_the_instruments_that_answer_are_polled_slowly(library: str) -> None:
+    b = backend(library, *THREE)
+    log: list[str] = []
+    b._instruments = [Recording(i, log) for i in b._instruments]
+    d = driver_on(b)
+    d.enable()
+    s = run(d, DT, 0.05, request=(30_000.0, 0.7))
+    b._instruments[1].close()  # coil y's link goes away
+    s = run(d, s.t + DT, s.t + 0.05, request=(30_000.0, 0.7))
+    assert s.state is DriverMode.ESTOP and "lost connection" in s.fault
+    log.clear()
+    s = run(d, s.t + DT, s.t + 2.0)  # 2 s at 200 Hz
+    reads = log.count("MEAS:CURR?")
+    assert 2 <= reads <= 2 * 3  # x and z, about once a second: not 2 x 400
+    assert math.isnan(s.measured_a[1]) and s.measured_a[0] == 0.0 and s.measured_a[2] == 0.0
+    d.shutdown()
+
+
 def test_a_lost_connection_latches_and_switches_the_others_off(library: str, spy: Spy) -> None:
     b = backend(library, *THREE)
     d = driver_on(b)

@@ -27,7 +27,10 @@ Any instrument error (a non-empty error queue), time-out, lost connection, unrea
 answer or an output that does not switch as told becomes a latched fault: every output
 this backend can still reach gets 0 A and is switched off, and
 :meth:`ScpiCoilBackend.status` reports the reason until the backend is closed (the
-driver latches its e-stop; cleanup + configure opens the instruments again).
+driver latches its e-stop; cleanup + configure opens the instruments again). Once
+faulted, an instrument that timed out or lost its link is not asked again (each ask
+would stall the driver's step for ``visa_timeout_s``; its currents read NaN), and the
+others are read back every :data:`FAULTED_POLL_PERIOD_S` only.
 
 The SCPI commands come from a :class:`ScpiDialect` (:data:`DIALECTS`), so another family
 of supplies is a new entry, not new code. PyVISA is imported when a backend opens; the
@@ -66,6 +69,11 @@ DEFAULT_RESOURCES: tuple[str, ...] = ("TCPIP0::coil-supply.sim::inst0::INSTR",)
 WATCHDOG_SAFETY_FACTOR = 2.0
 """The driver's step period times this must not exceed ``supply_watchdog_s``: the
 supply's watchdog is fed only by the traffic of the driver's steps."""
+
+FAULTED_POLL_PERIOD_S = 1.0
+"""After a fault, the outputs that still answer are read back at most this often, s (the
+ones that timed out or lost their link are not asked again until the backend reopens:
+each ask would stall the driver for ``visa_timeout_s``)."""
 
 MAX_ERRORS_READ = 10
 """Entries read from an error queue per poll (the first one is the fault's reason)."""
@@ -344,6 +352,7 @@ class ScpiCoilBackend:
         self._last_write_t: float | None = None
         self._last_poll_t: float | None = None
         self._measured = np.zeros(3)
+        self._unreachable: set[int] = set()  # instruments that timed out or went away
         try:
             self._open()
         except BaseException:
@@ -492,28 +501,45 @@ class ScpiCoilBackend:
         self._all_off()
         self._last_poll_t = None  # read back what still answers at the next call
 
-    def _all_off(self) -> None:
-        """0 A and output off on every output that still answers (errors ignored)."""
+    def _all_off(self, *, retry_unreachable: bool = False) -> None:
+        """0 A and output off on every output that still answers (errors ignored).
+
+        Instruments that timed out or lost their link are skipped, unless
+        ``retry_unreachable`` (at close: one last try).
+        """
         d = self._dialect
         for k, ch in self._channels:
+            if k in self._unreachable and not retry_unreachable:
+                continue
             try:
                 self._selected[k] = None
                 self._select(k, ch)
                 self._instruments[k].write(d.set_current.format(value=0.0))
                 self._instruments[k].write(d.output.format(state=0))
-            except Exception:  # noqa: BLE001, S112 - best effort: the others must still go off
+            except Exception as err:  # noqa: BLE001 - best effort: the others must still go off
+                self._note_unreachable(k, err)
                 continue
         self._output_on = False
         self._written = np.zeros(3)
 
-    def _guarded(self, what: str, action: Any) -> bool:
-        """Run ``action()``; on any error latch the fault (True if it went through)."""
+    def _note_unreachable(self, k: int, err: BaseException) -> None:
+        """Stop asking instrument ``k`` after a time-out or a lost link (until reopened)."""
+        if _kind(err) in ("time-out", "lost connection"):
+            self._unreachable.add(k)
+
+    def _guarded(self, what: str, action: Any, k: int | None = None) -> bool:
+        """Run ``action()`` (on instrument ``k``); on any error latch the fault.
+
+        True if it went through.
+        """
         if self._fault is not None:
             return False
         try:
             action()
         except Exception as err:  # noqa: BLE001 - PyVISA, OS and parse errors alike
-            self._fail(f"{what}: {_kind(err)}: {_one_line(err)}")
+            self._fail(f"{what}: {_kind(err)}: {_one_line(err)}")  # tries k's outputs too
+            if k is not None:
+                self._note_unreachable(k, err)
             return False
         return True
 
@@ -565,7 +591,7 @@ class ScpiCoilBackend:
                 self._select(k, ch)
                 self._instruments[k].write(d.set_current.format(value=value))
 
-            if not self._guarded(f"coil {AXES[axis]}: setting {value:.6g} A", write):
+            if not self._guarded(f"coil {AXES[axis]}: setting {value:.6g} A", write, k):
                 return
             self._written[axis] = value
 
@@ -592,7 +618,7 @@ class ScpiCoilBackend:
                         f"({self._first_error(k) or 'no error queued'})"
                     )
 
-            if not self._guarded(f"coil {AXES[axis]}: output {'on' if on else 'off'}", switch):
+            if not self._guarded(f"coil {AXES[axis]}: output {'on' if on else 'off'}", switch, k):
                 return
         self._output_on = bool(on)
 
@@ -605,10 +631,10 @@ class ScpiCoilBackend:
             or t - self._last_write_t >= self.settings.supply_update_period_s
         ):
             self._write_setpoints(self._pending, t)
-        if (
-            self._last_poll_t is None
-            or t - self._last_poll_t >= self.settings.supply_poll_period_s
-        ):
+        period = (
+            self.settings.supply_poll_period_s if self._fault is None else FAULTED_POLL_PERIOD_S
+        )
+        if self._last_poll_t is None or t - self._last_poll_t >= period:
             self._last_poll_t = t
             if self._fault is None:
                 self._poll()
@@ -617,13 +643,17 @@ class ScpiCoilBackend:
         return self._measured.copy()
 
     def _read_best_effort(self) -> FloatArray:
+        """After a fault: read back what still answers; NaN for the rest, never asked again."""
         measured = np.full(3, np.nan)
         for axis, (k, ch) in enumerate(self._channels):
+            if k in self._unreachable:
+                continue
             try:
                 self._selected[k] = None
                 self._select(k, ch)
                 measured[axis] = float(self._instruments[k].query(self._dialect.measure_current))
-            except Exception:  # noqa: BLE001, S112 - unreadable: NaN
+            except Exception as err:  # noqa: BLE001 - unreadable: NaN
+                self._note_unreachable(k, err)
                 continue
         return measured
 
@@ -640,7 +670,7 @@ class ScpiCoilBackend:
                 except ValueError:
                     raise _Refused(f"read-back {reply!r} is not a number") from None
 
-            if not self._guarded(f"coil {AXES[axis]}: reading the current", read):
+            if not self._guarded(f"coil {AXES[axis]}: reading the current", read, k):
                 self._measured = np.full(3, np.nan)
                 return
         self._measured = measured
@@ -657,7 +687,9 @@ class ScpiCoilBackend:
                             f"interlock, a protection?; {why})"
                         )
 
-                if not self._guarded(f"coil {AXES[axis]}: output off while enabled", output_state):
+                if not self._guarded(
+                    f"coil {AXES[axis]}: output off while enabled", output_state, k
+                ):
                     return
         for k, name in enumerate(self.settings.visa_resources):
             first: list[str] = []
@@ -667,7 +699,7 @@ class ScpiCoilBackend:
                 if queued:
                     first.append(queued)
 
-            if not self._guarded(f"{name}: reading the error queue", errors):
+            if not self._guarded(f"{name}: reading the error queue", errors, k):
                 return
             if first:
                 self._fail(f"{name} reported {first[0]}")
@@ -724,7 +756,7 @@ class ScpiCoilBackend:
     def _release(self, *, best_effort_off: bool) -> None:
         d = self._dialect
         if best_effort_off and self._instruments:
-            self._all_off()
+            self._all_off(retry_unreachable=True)
             if self.settings.supply_watchdog_s > 0.0 and d.watchdog_enable is not None:
                 for inst in self._instruments:
                     try:
