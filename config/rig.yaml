@@ -18,5 +18,6 @@ overcurrent_margin_a: 0.2         # trip when a measured current exceeds current
 tracking_tolerance_a: 0.5         # trip when a settled coil's measured current is off the commanded one by more than
 tracking_tolerance_rel: 0.05      #   this + this x |commanded| (0.5 A + 5 %: a supply off or at its voltage limit), A, >= margin
 tracking_settle_s: 0.1            # ... once its command moved slower than tolerance / this for this long, s (ramp, L/R lag)
+coil_resistance_ohm: 2.0          # DC resistance of one coil pair with leads, ohm (scpi compliance = this x current_limit_a)
 temperature_limit_c: 70.0         # driver faults above this coil temperature, degC
 power_limit_w: 1500.0             # driver faults above this total coil power (sum R I^2), W

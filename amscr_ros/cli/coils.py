@@ -275,7 +275,13 @@ def register(add: AddCommand) -> dict[str, Handler]:
         help="VISA resource: one three-channel supply, or three (x, y, z; repeat or commas)",
     )
     g.add_argument("--dialect", metavar="NAME", help="SCPI dialect (default inst_nsel)")
-    g.add_argument("--compliance-v", type=float, metavar="V", help="voltage compliance (24)")
+    g.add_argument(
+        "--compliance-v",
+        type=float,
+        metavar="V",
+        help="voltage compliance (default 0: R x I_max, coil_resistance_ohm x current_limit_a "
+        "of the rig config, 40 V)",
+    )
     g.add_argument("--visa-timeout-s", type=float, metavar="S", help="read time-out (0.5)")
     g.add_argument(
         "--supply-watchdog-s",

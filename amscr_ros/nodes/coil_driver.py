@@ -166,9 +166,10 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "supply_compliance_v",
         _SCPI.supply_compliance_v,
-        "scpi backend: voltage compliance of every output (above R I_max of the coils)",
+        "scpi backend: voltage compliance of every output, read back (0: R x I_max, "
+        "rig.yaml's coil_resistance_ohm x current_limit_a; else at least 0.1 V)",
         unit="V",
-        low=0.1,
+        low=0.0,
         high=1000.0,
     ),
     ParamSpec(

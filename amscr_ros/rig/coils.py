@@ -383,6 +383,10 @@ class RigConfig:
         once its commanded current has moved slower than ``tolerance / tracking_settle_s``
         for this long (the ramp, the coil's L/R lag, the supply's latency; a backend adds
         its own read-back lag, ``measurement_lag_s``).
+    coil_resistance_ohm : float
+        DC resistance of one coil (pair) with its leads, ohm, in [1e-3, 100]; the scpi
+        backend's default voltage compliance is ``coil_resistance_ohm x current_limit_a``
+        (the voltage the supply needs to push the limit through the coil).
     temperature_limit_c : float
         The driver faults above this coil temperature, deg C.
     power_limit_w : float
@@ -400,6 +404,7 @@ class RigConfig:
     tracking_tolerance_a: float = 0.5
     tracking_tolerance_rel: float = 0.05
     tracking_settle_s: float = 0.1
+    coil_resistance_ohm: float = 2.0
     temperature_limit_c: float = 70.0
     power_limit_w: float = 1500.0
 
@@ -469,6 +474,14 @@ class RigConfig:
             "tracking_settle_s", self.tracking_settle_s, low=1e-3, high=10.0, unit="s", error=e
         )
         validate_scalar(
+            "coil_resistance_ohm",
+            self.coil_resistance_ohm,
+            low=1e-3,
+            high=100.0,
+            unit="ohm",
+            error=e,
+        )
+        validate_scalar(
             "temperature_limit_c",
             self.temperature_limit_c,
             low=-50.0,
@@ -502,6 +515,7 @@ class RigConfig:
             "tracking_tolerance_a",
             "tracking_tolerance_rel",
             "tracking_settle_s",
+            "coil_resistance_ohm",
             "temperature_limit_c",
             "power_limit_w",
         ):

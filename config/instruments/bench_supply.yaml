@@ -31,6 +31,7 @@
 #   TCPIP0::coil-supply-timeout.sim::inst0::INSTR  never answers MEAS:CURR? (time-out)
 #   TCPIP0::coil-supply-protect.sim::inst0::INSTR  refuses OUTP 1 (-221, protection)
 #   TCPIP0::coil-supply-10a.sim::inst0::INSTR      a +-10.2 A supply (below a 20 A limit)
+#   TCPIP0::coil-supply-vcap.sim::inst0::INSTR     takes any VOLT but reads back 10 V (capped)
 spec: "1.1"
 
 _shared:
@@ -201,6 +202,31 @@ devices:
           voltage: *voltage
           output: *output
 
+  bipolar_3ch_vcap:   # the compliance does not take: VOLT? answers 10 V whatever was set
+    eom: *eom
+    error: *error
+    dialogues: *dialogues
+    properties:
+      selected_channel: *selected_3
+      watchdog_enabled: *watchdog_enabled
+      watchdog_delay: *watchdog_delay
+    channels:
+      output:
+        ids: ["1", "2", "3"]
+        can_select: "False"
+        dialogues:
+          - {q: "CURR? MAX", r: "+2.040000E+01"}
+          - {q: "CURR? MIN", r: "-2.040000E+01"}
+          - {q: "VOLT? MAX", r: "+4.000000E+01"}
+          - {q: "VOLT?", r: "+1.000000E+01"}
+        properties:
+          current: *current_20a
+          voltage:
+            default: 0.0
+            setter: {q: "VOLT {:f}"}
+            specs: {type: float, min: 0.0, max: 40.0}
+          output: *output
+
 resources:
   TCPIP0::coil-supply.sim::inst0::INSTR: {device: bipolar_3ch}
   TCPIP0::coil-x.sim::inst0::INSTR: {device: bipolar_1ch}
@@ -209,3 +235,4 @@ resources:
   TCPIP0::coil-supply-timeout.sim::inst0::INSTR: {device: bipolar_3ch_timeout}
   TCPIP0::coil-supply-protect.sim::inst0::INSTR: {device: bipolar_3ch_protect}
   TCPIP0::coil-supply-10a.sim::inst0::INSTR: {device: bipolar_3ch_10a}
+  TCPIP0::coil-supply-vcap.sim::inst0::INSTR: {device: bipolar_3ch_vcap}

@@ -19,7 +19,7 @@ coil_driver:
     visa_resources: ["TCPIP0::coil-supply.sim::inst0::INSTR"]   # one three-channel supply, or three (x, y, z)
     visa_timeout_s: 0.5       # time-out of every read, in [0.01, 10] s
     supply_dialect: inst_nsel # one of inst_nsel, inst_nsel_no_watchdog (amscr_ros.rig.backends.DIALECTS)
-    supply_compliance_v: 24.0 # voltage compliance of every output, in [0.1, 1000] V (above R I_max of the coils)
+    supply_compliance_v: 0.0  # voltage compliance of every output, in [0, 1000] V: 0 = R x I_max (rig.yaml coil_resistance_ohm x current_limit_a), else >= 0.1
     supply_watchdog_s: 0.5    # the supplies' output watchdog (off without SCPI traffic), in [0, 60] s (0 = not armed)
     supply_poll_period_s: 0.02    # read-back of the currents and error queues, in [0.001, 1] s (below half the watchdog)
     supply_update_period_s: 0.005 # shortest time between setpoint writes, in [0, 1] s (0 A goes at once)

@@ -31,6 +31,7 @@ THREE = tuple(f"TCPIP0::coil-{a}.sim::inst0::INSTR" for a in "xyz")
 TIMEOUT = "TCPIP0::coil-supply-timeout.sim::inst0::INSTR"
 PROTECT = "TCPIP0::coil-supply-protect.sim::inst0::INSTR"
 SMALL = "TCPIP0::coil-supply-10a.sim::inst0::INSTR"
+VCAP = "TCPIP0::coil-supply-vcap.sim::inst0::INSTR"
 LIMIT = 20.0
 DT = 0.005
 
@@ -58,7 +59,7 @@ class Spy:
 
     def channel(self, name: str, channel: int, query: str) -> str:
         s = self.session(name)
-        if name == ONE or name in (TIMEOUT, PROTECT, SMALL):
+        if name == ONE or name in (TIMEOUT, PROTECT, SMALL, VCAP):
             s.write(f"INST:NSEL {channel}")
         return str(s.query(query)).strip()
 
@@ -352,6 +353,33 @@ def test_a_supply_that_cannot_reach_the_limit_is_refused(library: str, spy: Spy)
         backend(library, supply_compliance_v=60.0)
 
 
+def test_the_compliance_defaults_to_r_times_the_limit_and_is_read_back(
+    library: str, spy: Spy
+) -> None:
+    b = backend(library)  # rig.yaml: 2 ohm x 20 A
+    assert b.compliance_v == pytest.approx(40.0)
+    assert [float(spy.channel(ONE, ch, "VOLT?")) for ch in (1, 2, 3)] == [40.0] * 3
+    b.close()
+    rig = dataclasses.replace(RigConfig(), current_limit_a=15.0, working_field_a_per_m=20_000.0)
+    b = make_backend("scpi", config=rig, visa_library=library)
+    assert b.compliance_v == pytest.approx(30.0)  # follows a lowered limit
+    b.close()
+    b = backend(library, supply_compliance_v=24.0)  # given: taken as is
+    assert float(spy.channel(ONE, 1, "VOLT?")) == 24.0
+    b.close()
+    hot = dataclasses.replace(RigConfig(), coil_resistance_ohm=2.5)  # 50 V > VOLT? MAX 40 V
+    with pytest.raises(BackendError, match=r"supply_compliance_v=50 V \(R x I_max"):
+        make_backend("scpi", config=hot, visa_library=library)
+    with pytest.raises(BackendError, match="needs the coils' resistance"):
+        ScpiCoilBackend(ScpiSettings(visa_library=library), current_limit_a=20.0)
+
+
+def test_a_compliance_that_does_not_read_back_refuses_to_open(library: str, spy: Spy) -> None:
+    with pytest.raises(InstrumentError, match="compliance set to 40 V reads back as 10 V"):
+        backend(library, VCAP)
+    assert [int(spy.channel(VCAP, ch, "OUTP?")) for ch in (1, 2, 3)] == [0, 0, 0]
+
+
 def test_unknown_resources_and_libraries_are_one_line_errors(library: str, tmp_path: Path) -> None:
     with pytest.raises(InstrumentError, match="did not identify itself"):
         backend(library, "TCPIP0::nowhere.sim::inst0::INSTR")
@@ -369,6 +397,7 @@ def test_unknown_resources_and_libraries_are_one_line_errors(library: str, tmp_p
         ({"supply_watchdog_s": 0.01}, r"supply_watchdog_s must be 0 or in \[0.05, 60\]"),
         ({"supply_poll_period_s": 0.3}, "below half the watchdog"),
         ({"supply_compliance_v": math.nan}, "supply_compliance_v must be a finite number"),
+        ({"supply_compliance_v": 0.05}, r"must be 0 \(R x I_max\) or in \[0.1, 1000\] V"),
     ],
 )
 def test_invalid_settings(options: dict[str, Any], match: str) -> None:

@@ -9,9 +9,10 @@ instruments (three names, in the order x, y, z).
 What reaches an instrument (the driver has limited every command before; this backend
 refuses anything beyond ``current_limit_a`` as a programming error):
 
-- at open: ``*IDN?``, ``*RST``, ``*CLS``, the protection cleared; per output 0 A, the
-  compliance voltage, output off; the output's range (``CURR? MAX``/``MIN``, ``VOLT?
-  MAX``) must cover the limit and the compliance, or the backend refuses to open; the
+- at open: ``*IDN?``, ``*RST``, ``*CLS``, the protection cleared; per output 0 A,
+  output off, the output's range (``CURR? MAX``/``MIN``, ``VOLT? MAX``) must cover the
+  limit and the compliance, or the backend refuses to open; the compliance voltage
+  (``R x I_max`` of the rig config unless given) set and read back (``VOLT?``); the
   supply's I/O watchdog armed with ``supply_watchdog_s`` where the dialect has one (so
   that a driver process that dies leaves the outputs off), read back; the error queue
   must be empty;
@@ -75,6 +76,9 @@ FAULTED_POLL_PERIOD_S = 1.0
 ones that timed out or lost their link are not asked again until the backend reopens:
 each ask would stall the driver for ``visa_timeout_s``)."""
 
+COMPLIANCE_READBACK_V = 1e-3
+"""The compliance must read back within this (or 1e-4 relative, whichever is larger), V."""
+
 MAX_ERRORS_READ = 10
 """Entries read from an error queue per poll (the first one is the fault's reason)."""
 
@@ -119,6 +123,9 @@ class ScpiDialect:
         Read back the selected output's current, A.
     current_max, current_min, voltage_max : str
         The selected output's programmable range.
+    voltage_query : str or None
+        Reads back the selected output's voltage compliance, V (checked after it is set
+        at open); None where the family cannot.
     error_query : str
         Pops the error queue; the answer starts with the error number (0: no error).
     watchdog_delay, watchdog_enable, watchdog_query : str or None
@@ -139,6 +146,7 @@ class ScpiDialect:
     current_max: str = "CURR? MAX"
     current_min: str = "CURR? MIN"
     voltage_max: str = "VOLT? MAX"
+    voltage_query: str | None = "VOLT?"
     error_query: str = "SYST:ERR?"
     watchdog_delay: str | None = "OUTP:PROT:WDOG:DEL {value:.6f}"
     watchdog_enable: str | None = "OUTP:PROT:WDOG {state:d}"
@@ -211,9 +219,11 @@ class ScpiSettings:
     visa_timeout_s : float
         Time-out of every read, s, in [0.01, 10].
     supply_compliance_v : float
-        Voltage compliance of every output, V, in [0.1, 1000]: above ``R I_max`` of the
-        coils (2 ohm x 20 A = 40 V) the supply regulates the current; below, it runs
-        into the voltage limit and delivers less.
+        Voltage compliance of every output, V, in [0.1, 1000], or 0 (the default) for
+        ``R x I_max``: the rig config's ``coil_resistance_ohm`` times its (or the node's)
+        ``current_limit_a`` (2 ohm x 20 A = 40 V for the shipped rig.yaml). At or above
+        ``R I_max`` the supply regulates the current up to the limit; below, it runs into
+        the voltage limit and delivers less (the driver's tracking check then trips).
     supply_watchdog_s : float
         The supplies' I/O watchdog delay, s, in [0.05, 60], or 0 to leave it off (only
         with a dialect that has none, or on purpose).
@@ -228,7 +238,7 @@ class ScpiSettings:
     visa_library: str = ""
     supply_dialect: str = "inst_nsel"
     visa_timeout_s: float = 0.5
-    supply_compliance_v: float = 24.0
+    supply_compliance_v: float = 0.0
     supply_watchdog_s: float = 0.5
     supply_poll_period_s: float = 0.02
     supply_update_period_s: float = 0.005
@@ -257,7 +267,6 @@ class ScpiSettings:
             )
         for name, low, high, unit in (
             ("visa_timeout_s", 0.01, 10.0, "s"),
-            ("supply_compliance_v", 0.1, 1000.0, "V"),
             ("supply_poll_period_s", 1e-3, 1.0, "s"),
             ("supply_update_period_s", 0.0, 1.0, "s"),
         ):
@@ -265,6 +274,19 @@ class ScpiSettings:
                 name, getattr(self, name), low=low, high=high, unit=unit, error=e
             )
             object.__setattr__(self, name, value)
+        volts = validate_scalar(
+            "supply_compliance_v",
+            self.supply_compliance_v,
+            low=0.0,
+            high=1000.0,
+            unit="V",
+            error=e,
+        )
+        if 0.0 < volts < 0.1:
+            raise e(
+                f"supply_compliance_v must be 0 (R x I_max) or in [0.1, 1000] V, got {volts:g}"
+            )
+        object.__setattr__(self, "supply_compliance_v", volts)
         wd = validate_scalar(
             "supply_watchdog_s", self.supply_watchdog_s, low=0.0, high=60.0, unit="s", error=e
         )
@@ -309,12 +331,20 @@ class ScpiCoilBackend:
     current_limit_a : float
         The driver's per-coil limit, A: the outputs' range must cover it, and a command
         above it is refused.
+    coil_resistance_ohm : float, optional
+        The coils' resistance, ohm: with ``supply_compliance_v`` 0 the compliance is
+        ``coil_resistance_ohm x current_limit_a`` (required then).
+
+    Attributes
+    ----------
+    compliance_v : float
+        The voltage compliance set on (and read back from) every output, V.
 
     Raises
     ------
     InstrumentError
         An instrument cannot be opened, does not answer, reports an error while it is
-        set up, or its watchdog cannot be armed.
+        set up, its compliance or its watchdog does not read back as set.
     BackendError
         Invalid settings, or an output whose range cannot reach the limit or the
         compliance voltage.
@@ -325,7 +355,13 @@ class ScpiCoilBackend:
     OPTIONS: tuple[str, ...] = _OPTION_NAMES
     """Keyword options of :meth:`from_config` (the coil driver's parameters of the same names)."""
 
-    def __init__(self, settings: ScpiSettings, *, current_limit_a: float) -> None:
+    def __init__(
+        self,
+        settings: ScpiSettings,
+        *,
+        current_limit_a: float,
+        coil_resistance_ohm: float | None = None,
+    ) -> None:
         if not isinstance(settings, ScpiSettings):
             raise BackendError(f"settings must be ScpiSettings, got {type(settings).__name__}")
         self.settings = settings
@@ -337,6 +373,24 @@ class ScpiCoilBackend:
             unit="A",
             error=BackendError,
         )
+        self._compliance_derived = settings.supply_compliance_v == 0.0
+        if not self._compliance_derived:
+            self.compliance_v = settings.supply_compliance_v
+        elif coil_resistance_ohm is None:
+            raise BackendError(
+                "supply_compliance_v=0 (R x I_max) needs the coils' resistance: give "
+                "coil_resistance_ohm (rig.yaml) or a supply_compliance_v in [0.1, 1000] V"
+            )
+        else:
+            r = validate_scalar(
+                "coil_resistance_ohm",
+                coil_resistance_ohm,
+                low=0.0,
+                low_open=True,
+                unit="ohm",
+                error=BackendError,
+            )
+            self.compliance_v = r * self.current_limit_a
         self._dialect = settings.dialect
         self._channels = settings.channels
         self._library = settings.visa_library or default_visa_library()
@@ -376,7 +430,11 @@ class ScpiCoilBackend:
             options["visa_resources"] = tuple(options["visa_resources"])
         if not options.get("visa_resources"):
             options.pop("visa_resources", None)
-        return cls(ScpiSettings(**options), current_limit_a=config.current_limit_a)
+        return cls(
+            ScpiSettings(**options),
+            current_limit_a=config.current_limit_a,
+            coil_resistance_ohm=config.coil_resistance_ohm,
+        )
 
     # -- opening -------------------------------------------------------------------------
     def _open(self) -> None:
@@ -432,12 +490,27 @@ class ScpiCoilBackend:
                     f"cover current_limit_a +-{self.current_limit_a:g} A (bipolar supplies "
                     "needed); lower current_limit_a or use a larger supply"
                 )
-            if s.supply_compliance_v > vmax:
-                raise BackendError(
-                    f"scpi backend: supply_compliance_v={s.supply_compliance_v:g} V is above "
-                    f"{where}'s {vmax:g} V"
+            volts = self.compliance_v
+            if volts > vmax:
+                derived = (
+                    f" (R x I_max: coil_resistance_ohm x current_limit_a "
+                    f"{self.current_limit_a:g} A)"
+                    if self._compliance_derived
+                    else ""
                 )
-            self._setup_write(k, d.set_voltage.format(value=s.supply_compliance_v), where)
+                raise BackendError(
+                    f"scpi backend: supply_compliance_v={volts:g} V{derived} is above "
+                    f"{where}'s {vmax:g} V; lower current_limit_a, or set supply_compliance_v "
+                    "to what the supply can give (it then limits the current below that)"
+                )
+            self._setup_write(k, d.set_voltage.format(value=volts), where)
+            if d.voltage_query is not None:
+                got = self._setup_number(k, d.voltage_query, where)
+                if abs(got - volts) > max(COMPLIANCE_READBACK_V, 1e-4 * volts):
+                    raise InstrumentError(
+                        f"scpi backend: {where}: compliance set to {volts:g} V reads back as "
+                        f"{got:g} V"
+                    )
         if s.supply_watchdog_s > 0.0:
             for k, name in enumerate(s.visa_resources):
                 assert d.watchdog_delay and d.watchdog_enable and d.watchdog_query
