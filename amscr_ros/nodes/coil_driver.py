@@ -89,7 +89,7 @@ from std_srvs.srv import Trigger
 from amscr_ros.bags import topics
 from amscr_ros.errors import AmscrError
 from amscr_ros.nodes import common, convert, params
-from amscr_ros.params import ParamSpec, config_check, replace_spec
+from amscr_ros.params import ParameterError, ParamSpec, config_check, replace_spec
 from amscr_ros.rig import (
     BACKENDS,
     CoilDriver,
@@ -106,6 +106,7 @@ from amscr_ros.rig.backends.scpi import (
     ScpiSettings,
     step_rate_problem,
 )
+from amscr_ros.rig.coils import smallest_current_limit_a
 
 NODE_NAME = "coil_driver"
 
@@ -245,6 +246,23 @@ def specs_for_rig(rig: RigConfig) -> tuple[ParamSpec, ...]:
     return replace_spec(specs, "command_timeout_s", default=rig.command_timeout_s)
 
 
+def check_current_limit(limit_a: float, rig: RigConfig) -> None:
+    """Refuse a ``current_limit_a`` override below what ``rig`` needs, naming the parameter.
+
+    Raises
+    ------
+    ParameterError
+        The smallest value accepted and why (the working field's current, or the
+        over-current margin's 10 %).
+    """
+    smallest, why = smallest_current_limit_a(rig)
+    if limit_a * (1.0 + 1e-12) < smallest:
+        raise ParameterError(
+            f"parameter current_limit_a={limit_a:g} A is below the smallest this rig accepts, "
+            f"{smallest:.4g} A: {why}"
+        )
+
+
 STATE_CODES = {
     DriverMode.DISABLED: CoilCurrents.STATE_DISABLED,
     DriverMode.ENABLED: CoilCurrents.STATE_ENABLED,
@@ -279,6 +297,7 @@ class CoilDriverNode(LifecycleNode):
         rig_path = params.initial_value(self, RIG_CONFIG)
         rig = load_rig_config(rig_path or None)
         values = params.declare_parameters(self, specs_for_rig(rig))
+        check_current_limit(values["current_limit_a"], rig)
         self.config = dataclasses.replace(
             rig,
             current_limit_a=values["current_limit_a"],

@@ -529,6 +529,31 @@ RIG_CONFIG_KEYS: tuple[str, ...] = (
 """Keys of ``config/rig.yaml``; ``coil_constant_matrix`` holds the rows of K in (A/m)/A."""
 
 
+def smallest_current_limit_a(config: RigConfig) -> tuple[float, str]:
+    """The smallest ``current_limit_a`` (A) the rest of ``config`` accepts, and why.
+
+    Two things bound a lowered limit from below: the working field must be reachable in
+    every in-plane direction (``working_field_a_per_m x max_k |row k of K^-1|``), and the
+    over-current margin may be at most 10 % of the limit. The reason names the one that
+    decides, with its numbers.
+    """
+    work = config.working_field_a_per_m
+    need = work * config.calibration.max_in_plane_current_per_field()
+    margin = config.overcurrent_margin_a
+    for_margin = margin / 0.1
+    if need >= for_margin and need >= MIN_CURRENT_LIMIT_A:
+        return need, (
+            f"the working field {work:g} A/m (working_field_a_per_m of the rig config) needs "
+            f"{need:.4g} A in some in-plane direction"
+        )
+    if for_margin >= MIN_CURRENT_LIMIT_A:
+        return for_margin, (
+            f"the over-current margin {margin:g} A (overcurrent_margin_a of the rig config) "
+            "may be at most 10 % of the limit"
+        )
+    return MIN_CURRENT_LIMIT_A, "below it nothing useful flows"
+
+
 def rig_config_from_dict(data: Any, *, source: str = "rig config") -> RigConfig:
     """Build a :class:`RigConfig` from a parsed ``rig.yaml`` mapping (missing keys: defaults)."""
     if data is None:

@@ -64,6 +64,9 @@ from amscr_ros.rig.errors import (
 
 FloatArray = NDArray[np.float64]
 
+RESET_HINT = "reset the driver (coil_driver/reset service, or CoilDriver.reset())"
+"""How a refused enable/disable says to leave the e-stop (ROS users and Python alike)."""
+
 
 class DriverMode(str, enum.Enum):
     """Driver states; the values are the names used in messages and diagnostics."""
@@ -236,12 +239,12 @@ class CoilDriver:
 
     # -- transitions -------------------------------------------------------------------
     def enable(self) -> Transition:
-        """DISABLED -> ENABLED: outputs on. Refused while ESTOP is latched (``reset()`` first)."""
+        """DISABLED -> ENABLED: outputs on. Refused while ESTOP is latched (reset first)."""
         self._check_open("enable")
         if self._mode is DriverMode.ESTOP:
             why = self._fault or "e-stop"
             return Transition(
-                False, f"emergency stop latched ({why}); call reset() first", self._mode
+                False, f"emergency stop latched ({why}); {RESET_HINT} first", self._mode
             )
         if self._mode is DriverMode.ENABLED:
             return Transition(True, "already enabled", self._mode)
@@ -255,7 +258,7 @@ class CoilDriver:
         """ENABLED -> DISABLED: the safe ramp to 0 A, then outputs off. ESTOP stays latched."""
         self._check_open("disable")
         if self._mode is DriverMode.ESTOP:
-            return Transition(False, "emergency stop latched; call reset() first", self._mode)
+            return Transition(False, f"emergency stop latched; {RESET_HINT} first", self._mode)
         if self._mode is DriverMode.DISABLED:
             return Transition(True, "already disabled", self._mode)
         self._mode = DriverMode.DISABLED

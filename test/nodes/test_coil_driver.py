@@ -402,3 +402,20 @@ def test_a_step_rate_too_slow_for_the_supply_watchdog_is_refused(graph) -> None:
     assert node.get_parameter("rate_hz").value == 200.0
     assert node.set_parameters(params(rate_hz=4.0))[0].successful  # exactly 2 x 0.25 s
     node.close()
+
+
+def test_a_current_limit_below_what_the_rig_needs_names_current_limit_a(graph) -> None:
+    from amscr_ros.params import ParameterError
+
+    with pytest.raises(ParameterError) as err:
+        CoilDriverNode(context=graph.context, parameter_overrides=params(current_limit_a=5.0))
+    assert str(err.value) == (
+        "parameter current_limit_a=5 A is below the smallest this rig accepts, 12 A: the "
+        "working field 30000 A/m (working_field_a_per_m of the rig config) needs 12 A in some "
+        "in-plane direction"
+    )
+    assert "overcurrent_margin_a" not in str(err.value)
+    node = graph.add(
+        CoilDriverNode(context=graph.context, parameter_overrides=params(current_limit_a=12.0))
+    )
+    assert node.config.current_limit_a == 12.0  # exactly what the working field needs

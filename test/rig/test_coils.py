@@ -207,3 +207,13 @@ def test_rig_config_errors(tmp_path, text: str, match: str | None) -> None:
 def test_rig_config_missing_file(tmp_path) -> None:
     with pytest.raises(RigConfigError, match="rig config file not found"):
         load_rig_config(tmp_path / "nope.yaml")
+
+
+def test_the_smallest_current_limit_says_why() -> None:
+    from amscr_ros.rig.coils import smallest_current_limit_a
+
+    smallest, why = smallest_current_limit_a(RigConfig())
+    assert smallest == pytest.approx(12.0) and "working field 30000 A/m" in why
+    weak = RigConfig(current_limit_a=3.0, working_field_a_per_m=2000.0)  # needs 0.8 A
+    smallest, why = smallest_current_limit_a(weak)
+    assert smallest == pytest.approx(2.0) and "overcurrent_margin_a" in why and "10 %" in why

@@ -280,6 +280,9 @@ def test_estop_latches_and_zeroes_until_reset() -> None:
         d.backend.measured_currents(0.0), np.zeros(3)
     )  # at once, before any step
     assert not d.enable().ok and not d.disable().ok
+    hint = "reset the driver (coil_driver/reset service, or CoilDriver.reset()) first"
+    assert d.enable().message == f"emergency stop latched (e-stop); {hint}"
+    assert d.disable().message == f"emergency stop latched; {hint}"
     d.request_field(40_000.0, 1.0, 0.01)
     s = d.step(0.01)
     assert s.state is DriverMode.ESTOP and np.all(s.commanded_a == 0.0)
