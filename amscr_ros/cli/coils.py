@@ -55,6 +55,8 @@ def _backend_options(args: argparse.Namespace) -> dict[str, Any]:
             ("--compliance-v", args.compliance_v),
             ("--visa-timeout-s", args.visa_timeout_s),
             ("--supply-watchdog-s", args.supply_watchdog_s),
+            ("--supply-poll-period-s", args.supply_poll_period_s),
+            ("--supply-update-period-s", args.supply_update_period_s),
         )
         if value is not None
     ]
@@ -83,6 +85,8 @@ def _backend_options(args: argparse.Namespace) -> dict[str, Any]:
         ("supply_compliance_v", args.compliance_v),
         ("visa_timeout_s", args.visa_timeout_s),
         ("supply_watchdog_s", args.supply_watchdog_s),
+        ("supply_poll_period_s", args.supply_poll_period_s),
+        ("supply_update_period_s", args.supply_update_period_s),
     ):
         if value is not None:
             options[key] = value
@@ -288,5 +292,18 @@ def register(add: AddCommand) -> dict[str, Handler]:
         type=float,
         metavar="S",
         help="the supplies' output watchdog delay (0.5; 0 = not armed)",
+    )
+    g.add_argument(
+        "--supply-poll-period-s",
+        type=float,
+        metavar="S",
+        help="read-back of the currents, output states and error queues (0.02; below half "
+        "the watchdog)",
+    )
+    g.add_argument(
+        "--supply-update-period-s",
+        type=float,
+        metavar="S",
+        help="shortest time between setpoint writes (0.005; 0 A goes at once)",
     )
     return {"coils": cmd_coils}

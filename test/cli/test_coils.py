@@ -83,6 +83,18 @@ def test_a_fault_prints_the_summary_and_exits_non_zero(capsys) -> None:
             ["--backend", "simulated", "--hold-s", "-1", "--field-a-per-m", "1", "--phi-deg", "0"],
             "--hold-s",
         ),
+        (
+            ["--backend", "simulated", "--supply-poll-period-s", "0.05", "--field-a-per-m", "1"],
+            "--supply-poll-period-s applies to --backend scpi only",
+        ),
+        (
+            ["--backend", "scpi", "--supply-poll-period-s", "0.3", "--field-a-per-m", "1"],
+            "supply_poll_period_s=0.3 s must be below half the watchdog",
+        ),
+        (
+            ["--backend", "scpi", "--supply-update-period-s", "2", "--field-a-per-m", "1"],
+            r"supply_update_period_s must be in [0, 1] s, got 2 s",
+        ),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(capsys, argv: list[str], match: str) -> None:
@@ -91,3 +103,24 @@ def test_bad_input_is_one_line_and_exit_2(capsys, argv: list[str], match: str) -
     code = main(["coils", *argv])
     err = capsys.readouterr().err
     assert code == 2 and match in err and err.count("\n") == 1, err
+
+
+def test_the_supply_periods_can_be_set(capsys) -> None:
+    code, out, err = run(
+        capsys,
+        "--backend",
+        "scpi",
+        "--supply-poll-period-s",
+        "0.05",
+        "--supply-update-period-s",
+        "0.01",
+        "--field-a-per-m",
+        "20000",
+        "--phi-deg",
+        "-60",
+        "--hold-s",
+        "0.2",
+    )
+    assert code == EXIT_OK, err
+    assert out is not None and out["fault"] is None
+    np.testing.assert_allclose(out["measured_a"], expected_currents(20_000.0, -60.0), atol=1e-3)
