@@ -419,3 +419,66 @@ def test_a_current_limit_below_what_the_rig_needs_names_current_limit_a(graph) -
         CoilDriverNode(context=graph.context, parameter_overrides=params(current_limit_a=12.0))
     )
     assert node.config.current_limit_a == 12.0  # exactly what the working field needs
+
+
+@pytest.fixture
+def supplies(tmp_path: Path) -> str:
+    """A private copy of the simulated supplies (pyvisa-sim: one instrument set per file)."""
+    import shutil
+
+    pytest.importorskip("pyvisa_sim")
+    copy = tmp_path / "bench_supply.yaml"
+    shutil.copy(config_path("instruments", "bench_supply.yaml"), copy)
+    return f"{copy}@sim"
+
+
+def test_the_scpi_backend_drives_current_through_configure_and_activate(graph, supplies) -> None:
+    node = start_driver(graph, activate=False, backend="scpi", visa_library=supplies)
+    assert change_state(graph, node, Transition.TRANSITION_CONFIGURE)
+    assert node.driver.backend.name == "scpi" and not node.driver.output_on
+    assert change_state(graph, node, Transition.TRANSITION_ACTIVATE)
+    expected = K_INV @ in_plane_field(FIELD, 0.3)
+    request(graph, FIELD, 0.3)
+    msg = wait_currents(graph, expected, tol=1e-4, what="scpi read-back")  # 7 digits
+    assert msg.state == CoilCurrents.STATE_ENABLED and not msg.fault and node.driver.output_on
+    assert change_state(graph, node, Transition.TRANSITION_DEACTIVATE)
+    wait_zero_state(graph)
+    node.close()
+
+
+def test_an_injected_scpi_fault_shows_in_diagnostics_and_latches(graph, supplies) -> None:
+    import pyvisa
+
+    node = start_driver(graph, backend="scpi", visa_library=supplies)
+    request(graph, FIELD, 0.3)
+    wait_currents(graph, K_INV @ in_plane_field(FIELD, 0.3), tol=1e-4, what="scpi read-back")
+    front = pyvisa.ResourceManager(supplies).open_resource(
+        "TCPIP0::coil-supply.sim::inst0::INSTR", read_termination="\n", write_termination="\n"
+    )
+    front.write("SIM:INJECT:ERROR")  # unknown to the supply: it queues -100
+    front.close()
+    latched = graph.wait_for(
+        lambda: (
+            (m := graph.probe.last(topics.COIL_CURRENTS))
+            and m.state == CoilCurrents.STATE_ESTOP
+            and m
+        ),
+        what="the e-stop",
+    )
+    assert "Command error" in latched.fault and not any(latched.commanded_a)
+
+    def error_status():
+        diag = graph.probe.last(topics.DIAGNOSTICS)
+        st = diag.status[0] if diag is not None and diag.status else None
+        error = st is not None and st.level == DiagnosticStatus.ERROR
+        return st if error and "Command error" in st.message else None
+
+    st = graph.wait_for(error_status, timeout=5.0, what="diagnostics at ERROR")
+    assert {kv.key: kv.value for kv in st.values}["state"] == "estop"
+    assert not trigger(graph, node, "enable").success  # latched
+    graph.probe.clear(topics.COIL_CURRENTS)
+    request(graph, FIELD, 0.3)
+    graph.wait_for(lambda: len(graph.probe.got(topics.COIL_CURRENTS)) >= 10, what="currents")
+    msgs = graph.probe.got(topics.COIL_CURRENTS)
+    assert all(m.state == CoilCurrents.STATE_ESTOP and not any(m.commanded_a) for m in msgs)
+    node.close()
