@@ -54,7 +54,9 @@ ramp_tau_s and command_timeout_s can be changed at run time; the rest is read-on
 current_limit_a (an override may only lower rig.yaml's), rig_config, backend, scene
 (simulated backend), and the scpi backend's visa_library, visa_resources,
 visa_timeout_s, supply_dialect, supply_compliance_v, supply_watchdog_s,
-supply_poll_period_s, supply_update_period_s.
+supply_poll_period_s, supply_update_period_s. With the scpi backend's watchdog armed, a
+rate_hz whose period times 2 exceeds supply_watchdog_s is refused at configure and at run
+time (the steps are what feeds the supplies' watchdog).
 
 Stopping: SIGINT and SIGTERM are recorded by the shared stop handler
 (:data:`amscr_ros.nodes.entry.STOP`; rclpy's handlers, which would shut the context down
@@ -79,6 +81,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from amscr_msgs.msg import CoilCurrents, FieldRequest, FieldState
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.duration import Duration
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from std_srvs.srv import Trigger
@@ -86,7 +89,7 @@ from std_srvs.srv import Trigger
 from amscr_ros.bags import topics
 from amscr_ros.errors import AmscrError
 from amscr_ros.nodes import common, convert, params
-from amscr_ros.params import ParamSpec, config_check, replace_spec
+from amscr_ros.params import ParameterError, ParamSpec, config_check, replace_spec
 from amscr_ros.rig import (
     BACKENDS,
     CoilDriver,
@@ -97,7 +100,13 @@ from amscr_ros.rig import (
     load_rig_config,
     make_backend,
 )
-from amscr_ros.rig.backends.scpi import DEFAULT_RESOURCES, DIALECTS, ScpiSettings
+from amscr_ros.rig.backends.scpi import (
+    DEFAULT_RESOURCES,
+    DIALECTS,
+    ScpiSettings,
+    step_rate_problem,
+)
+from amscr_ros.rig.coils import smallest_current_limit_a
 
 NODE_NAME = "coil_driver"
 
@@ -158,9 +167,10 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "supply_compliance_v",
         _SCPI.supply_compliance_v,
-        "scpi backend: voltage compliance of every output (above R I_max of the coils)",
+        "scpi backend: voltage compliance of every output, read back (0: R x I_max, "
+        "rig.yaml's coil_resistance_ohm x current_limit_a; else at least 0.1 V)",
         unit="V",
-        low=0.1,
+        low=0.0,
         high=1000.0,
     ),
     ParamSpec(
@@ -236,6 +246,23 @@ def specs_for_rig(rig: RigConfig) -> tuple[ParamSpec, ...]:
     return replace_spec(specs, "command_timeout_s", default=rig.command_timeout_s)
 
 
+def check_current_limit(limit_a: float, rig: RigConfig) -> None:
+    """Refuse a ``current_limit_a`` override below what ``rig`` needs, naming the parameter.
+
+    Raises
+    ------
+    ParameterError
+        The smallest value accepted and why (the working field's current, or the
+        over-current margin's 10 %).
+    """
+    smallest, why = smallest_current_limit_a(rig)
+    if limit_a * (1.0 + 1e-12) < smallest:
+        raise ParameterError(
+            f"parameter current_limit_a={limit_a:g} A is below the smallest this rig accepts, "
+            f"{smallest:.4g} A: {why}"
+        )
+
+
 STATE_CODES = {
     DriverMode.DISABLED: CoilCurrents.STATE_DISABLED,
     DriverMode.ENABLED: CoilCurrents.STATE_ENABLED,
@@ -270,6 +297,7 @@ class CoilDriverNode(LifecycleNode):
         rig_path = params.initial_value(self, RIG_CONFIG)
         rig = load_rig_config(rig_path or None)
         values = params.declare_parameters(self, specs_for_rig(rig))
+        check_current_limit(values["current_limit_a"], rig)
         self.config = dataclasses.replace(
             rig,
             current_limit_a=values["current_limit_a"],
@@ -293,6 +321,7 @@ class CoilDriverNode(LifecycleNode):
         """After a lifecycle shutdown, shut the context down too (``main`` sets it: the
         process then exits with status 0; in a shared context nothing else stops)."""
 
+        self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._on_parameters_set)
         self._pub_currents = self.create_publisher(
             CoilCurrents, topics.COIL_CURRENTS, common.publisher_qos(topics.COIL_CURRENTS)
@@ -350,6 +379,10 @@ class CoilDriverNode(LifecycleNode):
         """Open the backend (outputs off, 0 A): inactive, disabled."""
         with self._lock:
             if self._closed:
+                return TransitionCallbackReturn.FAILURE
+            why = self._step_rate_problem(self._rate_hz)
+            if why is not None:
+                self.get_logger().error(f"configure failed: {why}")
                 return TransitionCallbackReturn.FAILURE
             try:
                 backend = make_backend(
@@ -531,6 +564,22 @@ class CoilDriverNode(LifecycleNode):
             return response
 
         return handle
+
+    def _step_rate_problem(self, rate_hz: float) -> str | None:
+        """Why ``rate_hz`` cannot feed the supplies' watchdog (scpi backend), or None."""
+        watchdog = self._backend_options.get("supply_watchdog_s")
+        if not isinstance(watchdog, (int, float)):
+            return None
+        return step_rate_problem(float(rate_hz), float(watchdog))
+
+    def _check_parameters(self, changed: Sequence[Any]) -> SetParametersResult:
+        """Refuse a ``rate_hz`` too slow for the supplies' watchdog (ranges: params.py)."""
+        for p in changed:
+            if p.name == "rate_hz" and isinstance(p.value, (int, float)):
+                why = self._step_rate_problem(float(p.value))
+                if why is not None:
+                    return SetParametersResult(successful=False, reason=why)
+        return SetParametersResult(successful=True)
 
     def _on_parameters_set(self, changed: Sequence[Any]) -> None:
         updates: dict[str, float] = {}

@@ -371,6 +371,22 @@ class RigConfig:
         The driver trips (latched) when a *measured* current exceeds
         ``current_limit_a + overcurrent_margin_a``; the margin covers the current
         sensors' noise, A, in [0.001, 0.1 current_limit_a].
+    tracking_tolerance_a, tracking_tolerance_rel : float
+        The driver trips (latched) when a *measured* current differs from the commanded
+        one by more than ``tracking_tolerance_a + tracking_tolerance_rel |commanded|``
+        (a supply that switched itself off or runs into its voltage limit), A in
+        [``overcurrent_margin_a``, 1e4] (at least the margin, so that the scene check of
+        the sensors' noise against the margin covers this check too) and a fraction in
+        [0, 0.5].
+    tracking_settle_s : float
+        Settling allowance of the tracking check, s, in [0.001, 10]: a coil is checked
+        once its commanded current has moved slower than ``tolerance / tracking_settle_s``
+        for this long (the ramp, the coil's L/R lag, the supply's latency; a backend adds
+        its own read-back lag, ``measurement_lag_s``).
+    coil_resistance_ohm : float
+        DC resistance of one coil (pair) with its leads, ohm, in [1e-3, 100]; the scpi
+        backend's default voltage compliance is ``coil_resistance_ohm x current_limit_a``
+        (the voltage the supply needs to push the limit through the coil).
     temperature_limit_c : float
         The driver faults above this coil temperature, deg C.
     power_limit_w : float
@@ -385,6 +401,10 @@ class RigConfig:
     command_timeout_s: float = 0.5
     safe_ramp_s: float = 0.1
     overcurrent_margin_a: float = 0.2
+    tracking_tolerance_a: float = 0.5
+    tracking_tolerance_rel: float = 0.05
+    tracking_settle_s: float = 0.1
+    coil_resistance_ohm: float = 2.0
     temperature_limit_c: float = 70.0
     power_limit_w: float = 1500.0
 
@@ -440,6 +460,28 @@ class RigConfig:
             error=e,
         )
         validate_scalar(
+            "tracking_tolerance_a",
+            self.tracking_tolerance_a,
+            low=float(self.overcurrent_margin_a),
+            high=1e4,
+            unit="A",
+            error=e,
+        )
+        validate_scalar(
+            "tracking_tolerance_rel", self.tracking_tolerance_rel, low=0.0, high=0.5, error=e
+        )
+        validate_scalar(
+            "tracking_settle_s", self.tracking_settle_s, low=1e-3, high=10.0, unit="s", error=e
+        )
+        validate_scalar(
+            "coil_resistance_ohm",
+            self.coil_resistance_ohm,
+            low=1e-3,
+            high=100.0,
+            unit="ohm",
+            error=e,
+        )
+        validate_scalar(
             "temperature_limit_c",
             self.temperature_limit_c,
             low=-50.0,
@@ -470,6 +512,10 @@ class RigConfig:
             "command_timeout_s",
             "safe_ramp_s",
             "overcurrent_margin_a",
+            "tracking_tolerance_a",
+            "tracking_tolerance_rel",
+            "tracking_settle_s",
+            "coil_resistance_ohm",
             "temperature_limit_c",
             "power_limit_w",
         ):
@@ -481,6 +527,31 @@ RIG_CONFIG_KEYS: tuple[str, ...] = (
     *(f.name for f in dataclasses.fields(RigConfig) if f.name != "calibration"),
 )
 """Keys of ``config/rig.yaml``; ``coil_constant_matrix`` holds the rows of K in (A/m)/A."""
+
+
+def smallest_current_limit_a(config: RigConfig) -> tuple[float, str]:
+    """The smallest ``current_limit_a`` (A) the rest of ``config`` accepts, and why.
+
+    Two things bound a lowered limit from below: the working field must be reachable in
+    every in-plane direction (``working_field_a_per_m x max_k |row k of K^-1|``), and the
+    over-current margin may be at most 10 % of the limit. The reason names the one that
+    decides, with its numbers.
+    """
+    work = config.working_field_a_per_m
+    need = work * config.calibration.max_in_plane_current_per_field()
+    margin = config.overcurrent_margin_a
+    for_margin = margin / 0.1
+    if need >= for_margin and need >= MIN_CURRENT_LIMIT_A:
+        return need, (
+            f"the working field {work:g} A/m (working_field_a_per_m of the rig config) needs "
+            f"{need:.4g} A in some in-plane direction"
+        )
+    if for_margin >= MIN_CURRENT_LIMIT_A:
+        return for_margin, (
+            f"the over-current margin {margin:g} A (overcurrent_margin_a of the rig config) "
+            "may be at most 10 % of the limit"
+        )
+    return MIN_CURRENT_LIMIT_A, "below it nothing useful flows"
 
 
 def rig_config_from_dict(data: Any, *, source: str = "rig config") -> RigConfig:

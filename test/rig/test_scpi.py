@@ -31,6 +31,7 @@ THREE = tuple(f"TCPIP0::coil-{a}.sim::inst0::INSTR" for a in "xyz")
 TIMEOUT = "TCPIP0::coil-supply-timeout.sim::inst0::INSTR"
 PROTECT = "TCPIP0::coil-supply-protect.sim::inst0::INSTR"
 SMALL = "TCPIP0::coil-supply-10a.sim::inst0::INSTR"
+VCAP = "TCPIP0::coil-supply-vcap.sim::inst0::INSTR"
 LIMIT = 20.0
 DT = 0.005
 
@@ -58,7 +59,7 @@ class Spy:
 
     def channel(self, name: str, channel: int, query: str) -> str:
         s = self.session(name)
-        if name == ONE or name in (TIMEOUT, PROTECT, SMALL):
+        if name == ONE or name in (TIMEOUT, PROTECT, SMALL, VCAP):
             s.write(f"INST:NSEL {channel}")
         return str(s.query(query)).strip()
 
@@ -239,6 +240,41 @@ def test_a_time_out_latches_with_every_output_off(library: str, spy: Spy) -> Non
     d.shutdown()
 
 
+def test_after_a_time_out_the_silent_instrument_is_not_asked_again(library: str) -> None:
+    b = backend(library, TIMEOUT, visa_timeout_s=0.05)
+    log: list[str] = []
+    b._instruments = [Recording(i, log) for i in b._instruments]
+    d = driver_on(b)
+    d.enable()
+    s = d.step(DT)  # the first read-back times out: latched
+    assert s.state is DriverMode.ESTOP and "time-out" in s.fault
+    assert "OUTP 0" in log  # it was told to switch off all the same
+    asked = len(log)
+    for k in range(2, 400):  # 2 s of steps (the e-stop service waits for each of them)
+        s = d.step(k * DT)
+        assert np.all(np.isnan(s.measured_a))  # never a stale value
+    assert len(log) == asked, log[asked:]  # not one more ask of the silent supply
+    d.shutdown()
+
+
+def test_after_a_fault_the_instruments_that_answer_are_polled_slowly(library: str) -> None:
+    b = backend(library, *THREE)
+    log: list[str] = []
+    b._instruments = [Recording(i, log) for i in b._instruments]
+    d = driver_on(b)
+    d.enable()
+    s = run(d, DT, 0.05, request=(30_000.0, 0.7))
+    b._instruments[1].close()  # coil y's link goes away
+    s = run(d, s.t + DT, s.t + 0.05, request=(30_000.0, 0.7))
+    assert s.state is DriverMode.ESTOP and "lost connection" in s.fault
+    log.clear()
+    s = run(d, s.t + DT, s.t + 2.0)  # 2 s at 200 Hz
+    reads = log.count("MEAS:CURR?")
+    assert 2 <= reads <= 2 * 3  # x and z, about once a second: not 2 x 400
+    assert math.isnan(s.measured_a[1]) and s.measured_a[0] == 0.0 and s.measured_a[2] == 0.0
+    d.shutdown()
+
+
 def test_a_lost_connection_latches_and_switches_the_others_off(library: str, spy: Spy) -> None:
     b = backend(library, *THREE)
     d = driver_on(b)
@@ -264,6 +300,50 @@ def test_an_output_that_does_not_switch_on_is_a_fault(library: str, spy: Spy) ->
     d.shutdown()
 
 
+def test_an_output_the_supply_switches_off_by_itself_is_a_fault(library: str, spy: Spy) -> None:
+    b = backend(library)
+    d = driver_on(b)
+    d.enable()
+    s = run(d, DT, 0.1, request=(30_000.0, 0.7))
+    assert s.state is DriverMode.ENABLED and [o for _, o in spy.outputs((ONE,))] == [1, 1, 1]
+    front = spy.session(ONE)  # an interlock opens coil y's output (the setpoint stays)
+    front.write("INST:NSEL 2")
+    front.write("OUTP 0")
+    front.write(f"INST:NSEL {b._selected[0]}")  # leave the selection as the backend has it
+    s = run(d, s.t + DT, s.t + 0.05, request=(30_000.0, 0.7))
+    assert s.state is DriverMode.ESTOP, s.fault
+    assert "coil y: output off while enabled" in s.fault and "switched it off" in s.fault
+    assert spy.outputs((ONE,)) == [(0.0, 0), (0.0, 0), (0.0, 0)]
+    d.shutdown()
+
+
+class Limited(Recording):
+    """A supply that delivers at most ``cap`` A whatever it is told (its voltage limit)."""
+
+    cap = 5.0
+
+    def query(self, command: str) -> Any:
+        reply = super().query(command)
+        if command == "MEAS:CURR?":
+            return f"{max(-self.cap, min(self.cap, float(reply))):+.6E}"
+        return reply
+
+
+def test_a_supply_that_delivers_less_than_commanded_latches_once_settled(library: str) -> None:
+    b = backend(library)
+    assert b.measurement_lag_s == pytest.approx(0.02 + 0.005)  # poll + update periods
+    b._instruments = [Limited(i, []) for i in b._instruments]
+    d = driver_on(b)
+    d.enable()
+    settle = RigConfig().tracking_settle_s + b.measurement_lag_s
+    s = run(d, DT, settle - DT, request=(30_000.0, 0.0))  # 12 A asked of coil y
+    assert s.state is DriverMode.ENABLED  # still within the settling allowance
+    s = run(d, settle, settle + 0.01, request=(30_000.0, 0.0))
+    assert s.state is DriverMode.ESTOP
+    assert s.fault == "coil y: measured 5 A, commanded 12 A (supply output off or limited?)"
+    d.shutdown()
+
+
 # ------------------------------------------------------------------------------ refused at open
 def test_a_supply_that_cannot_reach_the_limit_is_refused(library: str, spy: Spy) -> None:
     with pytest.raises(BackendError, match=r"-10.2 to 10.2 A, which does not cover .* \+-20 A"):
@@ -271,6 +351,33 @@ def test_a_supply_that_cannot_reach_the_limit_is_refused(library: str, spy: Spy)
     assert spy.outputs((SMALL,)) == [(0.0, 0), (0.0, 0), (0.0, 0)]  # left off
     with pytest.raises(BackendError, match="supply_compliance_v=60 V is above"):
         backend(library, supply_compliance_v=60.0)
+
+
+def test_the_compliance_defaults_to_r_times_the_limit_and_is_read_back(
+    library: str, spy: Spy
+) -> None:
+    b = backend(library)  # rig.yaml: 2 ohm x 20 A
+    assert b.compliance_v == pytest.approx(40.0)
+    assert [float(spy.channel(ONE, ch, "VOLT?")) for ch in (1, 2, 3)] == [40.0] * 3
+    b.close()
+    rig = dataclasses.replace(RigConfig(), current_limit_a=15.0, working_field_a_per_m=20_000.0)
+    b = make_backend("scpi", config=rig, visa_library=library)
+    assert b.compliance_v == pytest.approx(30.0)  # follows a lowered limit
+    b.close()
+    b = backend(library, supply_compliance_v=24.0)  # given: taken as is
+    assert float(spy.channel(ONE, 1, "VOLT?")) == 24.0
+    b.close()
+    hot = dataclasses.replace(RigConfig(), coil_resistance_ohm=2.5)  # 50 V > VOLT? MAX 40 V
+    with pytest.raises(BackendError, match=r"supply_compliance_v=50 V \(R x I_max"):
+        make_backend("scpi", config=hot, visa_library=library)
+    with pytest.raises(BackendError, match="needs the coils' resistance"):
+        ScpiCoilBackend(ScpiSettings(visa_library=library), current_limit_a=20.0)
+
+
+def test_a_compliance_that_does_not_read_back_refuses_to_open(library: str, spy: Spy) -> None:
+    with pytest.raises(InstrumentError, match="compliance set to 40 V reads back as 10 V"):
+        backend(library, VCAP)
+    assert [int(spy.channel(VCAP, ch, "OUTP?")) for ch in (1, 2, 3)] == [0, 0, 0]
 
 
 def test_unknown_resources_and_libraries_are_one_line_errors(library: str, tmp_path: Path) -> None:
@@ -290,6 +397,7 @@ def test_unknown_resources_and_libraries_are_one_line_errors(library: str, tmp_p
         ({"supply_watchdog_s": 0.01}, r"supply_watchdog_s must be 0 or in \[0.05, 60\]"),
         ({"supply_poll_period_s": 0.3}, "below half the watchdog"),
         ({"supply_compliance_v": math.nan}, "supply_compliance_v must be a finite number"),
+        ({"supply_compliance_v": 0.05}, r"must be 0 \(R x I_max\) or in \[0.1, 1000\] V"),
     ],
 )
 def test_invalid_settings(options: dict[str, Any], match: str) -> None:
@@ -300,3 +408,13 @@ def test_invalid_settings(options: dict[str, Any], match: str) -> None:
 def test_unknown_option_names_the_known_ones() -> None:
     with pytest.raises(BackendError, match="unknown option 'visa_resource'; known options: visa"):
         make_backend("scpi", config=RigConfig(), visa_resource=ONE)
+
+
+def test_the_step_rate_must_feed_the_supply_watchdog() -> None:
+    from amscr_ros.rig.backends.scpi import step_rate_problem
+
+    why = step_rate_problem(3.0, 0.5)
+    assert why is not None and "rate_hz=3 Hz" in why and "supply_watchdog_s=0.5 s" in why
+    assert "at least 4 Hz" in why and "\n" not in why
+    assert step_rate_problem(4.0, 0.5) is None  # 2 x 0.25 s = 0.5 s
+    assert step_rate_problem(1.0, 0.0) is None  # not armed

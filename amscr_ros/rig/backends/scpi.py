@@ -9,23 +9,29 @@ instruments (three names, in the order x, y, z).
 What reaches an instrument (the driver has limited every command before; this backend
 refuses anything beyond ``current_limit_a`` as a programming error):
 
-- at open: ``*IDN?``, ``*RST``, ``*CLS``, the protection cleared; per output 0 A, the
-  compliance voltage, output off; the output's range (``CURR? MAX``/``MIN``, ``VOLT?
-  MAX``) must cover the limit and the compliance, or the backend refuses to open; the
+- at open: ``*IDN?``, ``*RST``, ``*CLS``, the protection cleared; per output 0 A,
+  output off, the output's range (``CURR? MAX``/``MIN``, ``VOLT? MAX``) must cover the
+  limit and the compliance, or the backend refuses to open; the compliance voltage
+  (``R x I_max`` of the rig config unless given) set and read back (``VOLT?``); the
   supply's I/O watchdog armed with ``supply_watchdog_s`` where the dialect has one (so
   that a driver process that dies leaves the outputs off), read back; the error queue
   must be empty;
 - setpoints when they change, at most every ``supply_update_period_s`` (0 A at once);
 - ``OUTP 1``/``OUTP 0`` on :meth:`ScpiCoilBackend.set_output`, read back;
-- read-back of every output current and one ``SYST:ERR?`` per instrument every
-  ``supply_poll_period_s`` (this traffic also keeps the supply's watchdog fed);
+- read-back of every output current, of every output's state while the outputs are on
+  (``OUTP?``, where the dialect has it: an output the supply switched off by itself is
+  a fault), and one ``SYST:ERR?`` per instrument every ``supply_poll_period_s`` (this
+  traffic also keeps the supply's watchdog fed);
 - at close: 0 A, outputs off, the watchdog disarmed, the sessions closed.
 
 Any instrument error (a non-empty error queue), time-out, lost connection, unreadable
 answer or an output that does not switch as told becomes a latched fault: every output
 this backend can still reach gets 0 A and is switched off, and
 :meth:`ScpiCoilBackend.status` reports the reason until the backend is closed (the
-driver latches its e-stop; cleanup + configure opens the instruments again).
+driver latches its e-stop; cleanup + configure opens the instruments again). Once
+faulted, an instrument that timed out or lost its link is not asked again (each ask
+would stall the driver's step for ``visa_timeout_s``; its currents read NaN), and the
+others are read back every :data:`FAULTED_POLL_PERIOD_S` only.
 
 The SCPI commands come from a :class:`ScpiDialect` (:data:`DIALECTS`), so another family
 of supplies is a new entry, not new code. PyVISA is imported when a backend opens; the
@@ -61,6 +67,18 @@ SIMULATED_INSTRUMENTS = "instruments/bench_supply.yaml"
 DEFAULT_RESOURCES: tuple[str, ...] = ("TCPIP0::coil-supply.sim::inst0::INSTR",)
 """The three-channel supply of the simulated definitions."""
 
+WATCHDOG_SAFETY_FACTOR = 2.0
+"""The driver's step period times this must not exceed ``supply_watchdog_s``: the
+supply's watchdog is fed only by the traffic of the driver's steps."""
+
+FAULTED_POLL_PERIOD_S = 1.0
+"""After a fault, the outputs that still answer are read back at most this often, s (the
+ones that timed out or lost their link are not asked again until the backend reopens:
+each ask would stall the driver for ``visa_timeout_s``)."""
+
+COMPLIANCE_READBACK_V = 1e-3
+"""The compliance must read back within this (or 1e-4 relative, whichever is larger), V."""
+
 MAX_ERRORS_READ = 10
 """Entries read from an error queue per poll (the first one is the fault's reason)."""
 
@@ -71,6 +89,7 @@ __all__ = [
     "ScpiDialect",
     "ScpiSettings",
     "default_visa_library",
+    "step_rate_problem",
 ]
 
 
@@ -95,12 +114,18 @@ class ScpiDialect:
         Program the selected output's current (A) and voltage compliance (V).
     output : str
         Switch the selected output (``{state}`` 1 or 0).
-    output_query : str
-        Read back the selected output's state (answers 1/0 or ON/OFF).
+    output_query : str or None
+        Read back the selected output's state (answers 1/0 or ON/OFF): after every
+        switch, and at every poll while the outputs are on (an output the supply switched
+        off by itself, its watchdog or an interlock, is a fault). None where the family
+        cannot tell.
     measure_current : str
         Read back the selected output's current, A.
     current_max, current_min, voltage_max : str
         The selected output's programmable range.
+    voltage_query : str or None
+        Reads back the selected output's voltage compliance, V (checked after it is set
+        at open); None where the family cannot.
     error_query : str
         Pops the error queue; the answer starts with the error number (0: no error).
     watchdog_delay, watchdog_enable, watchdog_query : str or None
@@ -116,11 +141,12 @@ class ScpiDialect:
     set_current: str = "CURR {value:.6f}"
     set_voltage: str = "VOLT {value:.6f}"
     output: str = "OUTP {state:d}"
-    output_query: str = "OUTP?"
+    output_query: str | None = "OUTP?"
     measure_current: str = "MEAS:CURR?"
     current_max: str = "CURR? MAX"
     current_min: str = "CURR? MIN"
     voltage_max: str = "VOLT? MAX"
+    voltage_query: str | None = "VOLT?"
     error_query: str = "SYST:ERR?"
     watchdog_delay: str | None = "OUTP:PROT:WDOG:DEL {value:.6f}"
     watchdog_enable: str | None = "OUTP:PROT:WDOG {state:d}"
@@ -150,6 +176,26 @@ DIALECTS: dict[str, ScpiDialect] = {
 """SCPI dialects by name."""
 
 
+def step_rate_problem(rate_hz: float, supply_watchdog_s: float) -> str | None:
+    """Why the driver's step rate cannot feed the supply's watchdog, or None if it can.
+
+    The scpi backend talks to the supplies only when the driver steps, so the step period
+    ``1 / rate_hz`` (s) times :data:`WATCHDOG_SAFETY_FACTOR` must not exceed
+    ``supply_watchdog_s`` (s; 0: not armed, anything goes).
+    """
+    if supply_watchdog_s <= 0.0 or not rate_hz > 0.0:
+        return None
+    period = 1.0 / rate_hz
+    if WATCHDOG_SAFETY_FACTOR * period <= supply_watchdog_s:
+        return None
+    return (
+        f"rate_hz={rate_hz:g} Hz steps every {period:g} s, too slow for supply_watchdog_s="
+        f"{supply_watchdog_s:g} s (the steps feed the supplies' watchdog: "
+        f"{WATCHDOG_SAFETY_FACTOR:g} x the period must not exceed it); raise rate_hz to at "
+        f"least {WATCHDOG_SAFETY_FACTOR / supply_watchdog_s:g} Hz or supply_watchdog_s"
+    )
+
+
 def default_visa_library() -> str:
     """``<config>/instruments/bench_supply.yaml@sim``: the simulated supplies."""
     from amscr_ros.config_paths import config_path
@@ -173,9 +219,11 @@ class ScpiSettings:
     visa_timeout_s : float
         Time-out of every read, s, in [0.01, 10].
     supply_compliance_v : float
-        Voltage compliance of every output, V, in [0.1, 1000]: above ``R I_max`` of the
-        coils (2 ohm x 20 A = 40 V) the supply regulates the current; below, it runs
-        into the voltage limit and delivers less.
+        Voltage compliance of every output, V, in [0.1, 1000], or 0 (the default) for
+        ``R x I_max``: the rig config's ``coil_resistance_ohm`` times its (or the node's)
+        ``current_limit_a`` (2 ohm x 20 A = 40 V for the shipped rig.yaml). At or above
+        ``R I_max`` the supply regulates the current up to the limit; below, it runs into
+        the voltage limit and delivers less (the driver's tracking check then trips).
     supply_watchdog_s : float
         The supplies' I/O watchdog delay, s, in [0.05, 60], or 0 to leave it off (only
         with a dialect that has none, or on purpose).
@@ -190,7 +238,7 @@ class ScpiSettings:
     visa_library: str = ""
     supply_dialect: str = "inst_nsel"
     visa_timeout_s: float = 0.5
-    supply_compliance_v: float = 24.0
+    supply_compliance_v: float = 0.0
     supply_watchdog_s: float = 0.5
     supply_poll_period_s: float = 0.02
     supply_update_period_s: float = 0.005
@@ -219,7 +267,6 @@ class ScpiSettings:
             )
         for name, low, high, unit in (
             ("visa_timeout_s", 0.01, 10.0, "s"),
-            ("supply_compliance_v", 0.1, 1000.0, "V"),
             ("supply_poll_period_s", 1e-3, 1.0, "s"),
             ("supply_update_period_s", 0.0, 1.0, "s"),
         ):
@@ -227,6 +274,19 @@ class ScpiSettings:
                 name, getattr(self, name), low=low, high=high, unit=unit, error=e
             )
             object.__setattr__(self, name, value)
+        volts = validate_scalar(
+            "supply_compliance_v",
+            self.supply_compliance_v,
+            low=0.0,
+            high=1000.0,
+            unit="V",
+            error=e,
+        )
+        if 0.0 < volts < 0.1:
+            raise e(
+                f"supply_compliance_v must be 0 (R x I_max) or in [0.1, 1000] V, got {volts:g}"
+            )
+        object.__setattr__(self, "supply_compliance_v", volts)
         wd = validate_scalar(
             "supply_watchdog_s", self.supply_watchdog_s, low=0.0, high=60.0, unit="s", error=e
         )
@@ -271,12 +331,20 @@ class ScpiCoilBackend:
     current_limit_a : float
         The driver's per-coil limit, A: the outputs' range must cover it, and a command
         above it is refused.
+    coil_resistance_ohm : float, optional
+        The coils' resistance, ohm: with ``supply_compliance_v`` 0 the compliance is
+        ``coil_resistance_ohm x current_limit_a`` (required then).
+
+    Attributes
+    ----------
+    compliance_v : float
+        The voltage compliance set on (and read back from) every output, V.
 
     Raises
     ------
     InstrumentError
         An instrument cannot be opened, does not answer, reports an error while it is
-        set up, or its watchdog cannot be armed.
+        set up, its compliance or its watchdog does not read back as set.
     BackendError
         Invalid settings, or an output whose range cannot reach the limit or the
         compliance voltage.
@@ -287,7 +355,13 @@ class ScpiCoilBackend:
     OPTIONS: tuple[str, ...] = _OPTION_NAMES
     """Keyword options of :meth:`from_config` (the coil driver's parameters of the same names)."""
 
-    def __init__(self, settings: ScpiSettings, *, current_limit_a: float) -> None:
+    def __init__(
+        self,
+        settings: ScpiSettings,
+        *,
+        current_limit_a: float,
+        coil_resistance_ohm: float | None = None,
+    ) -> None:
         if not isinstance(settings, ScpiSettings):
             raise BackendError(f"settings must be ScpiSettings, got {type(settings).__name__}")
         self.settings = settings
@@ -299,6 +373,24 @@ class ScpiCoilBackend:
             unit="A",
             error=BackendError,
         )
+        self._compliance_derived = settings.supply_compliance_v == 0.0
+        if not self._compliance_derived:
+            self.compliance_v = settings.supply_compliance_v
+        elif coil_resistance_ohm is None:
+            raise BackendError(
+                "supply_compliance_v=0 (R x I_max) needs the coils' resistance: give "
+                "coil_resistance_ohm (rig.yaml) or a supply_compliance_v in [0.1, 1000] V"
+            )
+        else:
+            r = validate_scalar(
+                "coil_resistance_ohm",
+                coil_resistance_ohm,
+                low=0.0,
+                low_open=True,
+                unit="ohm",
+                error=BackendError,
+            )
+            self.compliance_v = r * self.current_limit_a
         self._dialect = settings.dialect
         self._channels = settings.channels
         self._library = settings.visa_library or default_visa_library()
@@ -314,6 +406,7 @@ class ScpiCoilBackend:
         self._last_write_t: float | None = None
         self._last_poll_t: float | None = None
         self._measured = np.zeros(3)
+        self._unreachable: set[int] = set()  # instruments that timed out or went away
         try:
             self._open()
         except BaseException:
@@ -337,7 +430,11 @@ class ScpiCoilBackend:
             options["visa_resources"] = tuple(options["visa_resources"])
         if not options.get("visa_resources"):
             options.pop("visa_resources", None)
-        return cls(ScpiSettings(**options), current_limit_a=config.current_limit_a)
+        return cls(
+            ScpiSettings(**options),
+            current_limit_a=config.current_limit_a,
+            coil_resistance_ohm=config.coil_resistance_ohm,
+        )
 
     # -- opening -------------------------------------------------------------------------
     def _open(self) -> None:
@@ -393,12 +490,27 @@ class ScpiCoilBackend:
                     f"cover current_limit_a +-{self.current_limit_a:g} A (bipolar supplies "
                     "needed); lower current_limit_a or use a larger supply"
                 )
-            if s.supply_compliance_v > vmax:
-                raise BackendError(
-                    f"scpi backend: supply_compliance_v={s.supply_compliance_v:g} V is above "
-                    f"{where}'s {vmax:g} V"
+            volts = self.compliance_v
+            if volts > vmax:
+                derived = (
+                    f" (R x I_max: coil_resistance_ohm x current_limit_a "
+                    f"{self.current_limit_a:g} A)"
+                    if self._compliance_derived
+                    else ""
                 )
-            self._setup_write(k, d.set_voltage.format(value=s.supply_compliance_v), where)
+                raise BackendError(
+                    f"scpi backend: supply_compliance_v={volts:g} V{derived} is above "
+                    f"{where}'s {vmax:g} V; lower current_limit_a, or set supply_compliance_v "
+                    "to what the supply can give (it then limits the current below that)"
+                )
+            self._setup_write(k, d.set_voltage.format(value=volts), where)
+            if d.voltage_query is not None:
+                got = self._setup_number(k, d.voltage_query, where)
+                if abs(got - volts) > max(COMPLIANCE_READBACK_V, 1e-4 * volts):
+                    raise InstrumentError(
+                        f"scpi backend: {where}: compliance set to {volts:g} V reads back as "
+                        f"{got:g} V"
+                    )
         if s.supply_watchdog_s > 0.0:
             for k, name in enumerate(s.visa_resources):
                 assert d.watchdog_delay and d.watchdog_enable and d.watchdog_query
@@ -462,28 +574,45 @@ class ScpiCoilBackend:
         self._all_off()
         self._last_poll_t = None  # read back what still answers at the next call
 
-    def _all_off(self) -> None:
-        """0 A and output off on every output that still answers (errors ignored)."""
+    def _all_off(self, *, retry_unreachable: bool = False) -> None:
+        """0 A and output off on every output that still answers (errors ignored).
+
+        Instruments that timed out or lost their link are skipped, unless
+        ``retry_unreachable`` (at close: one last try).
+        """
         d = self._dialect
         for k, ch in self._channels:
+            if k in self._unreachable and not retry_unreachable:
+                continue
             try:
                 self._selected[k] = None
                 self._select(k, ch)
                 self._instruments[k].write(d.set_current.format(value=0.0))
                 self._instruments[k].write(d.output.format(state=0))
-            except Exception:  # noqa: BLE001, S112 - best effort: the others must still go off
+            except Exception as err:  # noqa: BLE001 - best effort: the others must still go off
+                self._note_unreachable(k, err)
                 continue
         self._output_on = False
         self._written = np.zeros(3)
 
-    def _guarded(self, what: str, action: Any) -> bool:
-        """Run ``action()``; on any error latch the fault (True if it went through)."""
+    def _note_unreachable(self, k: int, err: BaseException) -> None:
+        """Stop asking instrument ``k`` after a time-out or a lost link (until reopened)."""
+        if _kind(err) in ("time-out", "lost connection"):
+            self._unreachable.add(k)
+
+    def _guarded(self, what: str, action: Any, k: int | None = None) -> bool:
+        """Run ``action()`` (on instrument ``k``); on any error latch the fault.
+
+        True if it went through.
+        """
         if self._fault is not None:
             return False
         try:
             action()
         except Exception as err:  # noqa: BLE001 - PyVISA, OS and parse errors alike
-            self._fail(f"{what}: {_kind(err)}: {_one_line(err)}")
+            self._fail(f"{what}: {_kind(err)}: {_one_line(err)}")  # tries k's outputs too
+            if k is not None:
+                self._note_unreachable(k, err)
             return False
         return True
 
@@ -535,7 +664,7 @@ class ScpiCoilBackend:
                 self._select(k, ch)
                 self._instruments[k].write(d.set_current.format(value=value))
 
-            if not self._guarded(f"coil {AXES[axis]}: setting {value:.6g} A", write):
+            if not self._guarded(f"coil {AXES[axis]}: setting {value:.6g} A", write, k):
                 return
             self._written[axis] = value
 
@@ -553,6 +682,8 @@ class ScpiCoilBackend:
             def switch(k: int = k, ch: int = ch, axis: int = axis) -> None:
                 self._select(k, ch)
                 self._instruments[k].write(d.output.format(state=int(bool(on))))
+                if d.output_query is None:
+                    return
                 state = _truthy(str(self._instruments[k].query(d.output_query)).strip())
                 if state != bool(on):
                     raise _Refused(
@@ -560,7 +691,7 @@ class ScpiCoilBackend:
                         f"({self._first_error(k) or 'no error queued'})"
                     )
 
-            if not self._guarded(f"coil {AXES[axis]}: output {'on' if on else 'off'}", switch):
+            if not self._guarded(f"coil {AXES[axis]}: output {'on' if on else 'off'}", switch, k):
                 return
         self._output_on = bool(on)
 
@@ -573,10 +704,10 @@ class ScpiCoilBackend:
             or t - self._last_write_t >= self.settings.supply_update_period_s
         ):
             self._write_setpoints(self._pending, t)
-        if (
-            self._last_poll_t is None
-            or t - self._last_poll_t >= self.settings.supply_poll_period_s
-        ):
+        period = (
+            self.settings.supply_poll_period_s if self._fault is None else FAULTED_POLL_PERIOD_S
+        )
+        if self._last_poll_t is None or t - self._last_poll_t >= period:
             self._last_poll_t = t
             if self._fault is None:
                 self._poll()
@@ -585,13 +716,17 @@ class ScpiCoilBackend:
         return self._measured.copy()
 
     def _read_best_effort(self) -> FloatArray:
+        """After a fault: read back what still answers; NaN for the rest, never asked again."""
         measured = np.full(3, np.nan)
         for axis, (k, ch) in enumerate(self._channels):
+            if k in self._unreachable:
+                continue
             try:
                 self._selected[k] = None
                 self._select(k, ch)
                 measured[axis] = float(self._instruments[k].query(self._dialect.measure_current))
-            except Exception:  # noqa: BLE001, S112 - unreadable: NaN
+            except Exception as err:  # noqa: BLE001 - unreadable: NaN
+                self._note_unreachable(k, err)
                 continue
         return measured
 
@@ -608,10 +743,27 @@ class ScpiCoilBackend:
                 except ValueError:
                     raise _Refused(f"read-back {reply!r} is not a number") from None
 
-            if not self._guarded(f"coil {AXES[axis]}: reading the current", read):
+            if not self._guarded(f"coil {AXES[axis]}: reading the current", read, k):
                 self._measured = np.full(3, np.nan)
                 return
         self._measured = measured
+        if self._output_on and d.output_query is not None:
+            query = d.output_query
+            for axis, (k, ch) in enumerate(self._channels):
+
+                def output_state(k: int = k, ch: int = ch, query: str = query) -> None:
+                    self._select(k, ch)
+                    if not _truthy(str(self._instruments[k].query(query)).strip()):
+                        why = self._first_error(k) or "no error queued"
+                        raise _Refused(
+                            "the supply switched it off by itself (its watchdog, an "
+                            f"interlock, a protection?; {why})"
+                        )
+
+                if not self._guarded(
+                    f"coil {AXES[axis]}: output off while enabled", output_state, k
+                ):
+                    return
         for k, name in enumerate(self.settings.visa_resources):
             first: list[str] = []
 
@@ -620,7 +772,7 @@ class ScpiCoilBackend:
                 if queued:
                     first.append(queued)
 
-            if not self._guarded(f"{name}: reading the error queue", errors):
+            if not self._guarded(f"{name}: reading the error queue", errors, k):
                 return
             if first:
                 self._fail(f"{name} reported {first[0]}")
@@ -655,6 +807,14 @@ class ScpiCoilBackend:
         return self._closed
 
     @property
+    def measurement_lag_s(self) -> float:
+        """How old a read-back can be behind a command, s: one poll and one update period.
+
+        The driver adds it to the settling allowance of its tracking check.
+        """
+        return self.settings.supply_poll_period_s + self.settings.supply_update_period_s
+
+    @property
     def fault(self) -> str | None:
         """The latched fault, if any."""
         return self._fault
@@ -669,7 +829,7 @@ class ScpiCoilBackend:
     def _release(self, *, best_effort_off: bool) -> None:
         d = self._dialect
         if best_effort_off and self._instruments:
-            self._all_off()
+            self._all_off(retry_unreachable=True)
             if self.settings.supply_watchdog_s > 0.0 and d.watchdog_enable is not None:
                 for inst in self._instruments:
                     try:
