@@ -44,7 +44,7 @@ def _is_node_program(argv: list[str]) -> bool:
         return False
     if argv[1] == "-m":
         module = argv[2] if len(argv) > 2 else ""
-        return module == "amscr_ros.nodes" or module.startswith("amscr_ros.nodes.")
+        return module == "amscr_ros.nodes" or module in {f"amscr_ros.nodes.{n}" for n in _NODES}
     return os.path.basename(argv[1]) in _NODES
 
 

@@ -118,8 +118,10 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     """``main()`` the Jazzy way (ros2/demos), with the exit codes and signals of every node.
 
     1. SIGINT / SIGTERM are handled by :data:`amscr_ros.nodes.entry.STOP` (rclpy's own
-       handlers are not installed): during start-up a signal ends the process at once,
-       while spinning it ends the spin within :data:`~amscr_ros.nodes.entry.SPIN_POLL_S`;
+       handlers are not installed): before ``rclpy.init`` (imports, argument checks) a
+       signal ends the process at once; from ``rclpy.init`` on it is only recorded, the
+       start goes no further than the step it is in (init, the node's constructor), and
+       a spin ends within :data:`~amscr_ros.nodes.entry.SPIN_POLL_S`;
     2. the command line is checked (:func:`~amscr_ros.nodes.entry.check_arguments`:
        no unknown arguments, readable params files), then ``rclpy.init``, then the node
        (``factory()``: its parameters are validated from their specs);
@@ -163,13 +165,19 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     try:
         stop.install()  # a signal held back until now (see entry.py) arrives here
         argv = entry.check_arguments(args)
-        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-        context = rclpy.get_default_context()
-        node = factory()
-        stop.finish()  # from here on a signal is only recorded: callbacks and close() run whole
-        executor = make_executor()
-        executor.add_node(node)
-        _spin(node, executor, context, stop)
+        # From rclpy.init on a signal is only recorded, never raised: a KeyboardInterrupt
+        # raised inside rclpy's C++ (a pybind11 call, a half-built executor) can be lost
+        # or turned into another error. The start checks the request between its steps.
+        stop.finish()
+        if stop.requested is None:
+            rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+            context = rclpy.get_default_context()
+        if stop.requested is None:
+            node = factory()
+        if node is not None and stop.requested is None:
+            executor = make_executor()
+            executor.add_node(node)
+            _spin(node, executor, context, stop)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as err:  # noqa: BLE001 - the promise: one line, never a traceback

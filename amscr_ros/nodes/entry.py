@@ -5,11 +5,12 @@ and ``python -m amscr_ros.nodes NAME`` start here. This module imports no rclpy 
 node module at import time, so SIGINT and SIGTERM are handled from the program's first
 line on, not only once rclpy (a second of imports) is loaded:
 
-- while the node starts (imports, argument checks, ``rclpy.init``, the node's
-  constructor) a signal raises ``KeyboardInterrupt`` at once, which ends the process
-  quietly with status 0;
-- once it spins (:func:`amscr_ros.nodes.common.run_node`) a signal only records the
-  request; the executor wakes within :data:`SPIN_POLL_S`, the node's ``close()`` runs
+- while the node starts in pure Python (imports, argument checks) a signal raises
+  ``KeyboardInterrupt`` at once, which ends the process quietly with status 0;
+- from ``rclpy.init`` on (:func:`amscr_ros.nodes.common.run_node`) a signal only records
+  the request, never raises inside rclpy's C++ (where a ``KeyboardInterrupt`` could be
+  lost or become another error): the start stops after the step it is in (init, the
+  node's constructor), a spin within :data:`SPIN_POLL_S`, then the node's ``close()`` runs
   with the ROS context still valid (the coil driver ramps to 0 A and publishes the zero
   state, the recorder finishes its bag, nothing logs "Failed to publish log message to
   rosout"), then the node is destroyed and the context shut down;
@@ -75,12 +76,13 @@ class ArgumentError(InputError):
 
 
 class StopSignals:
-    """SIGINT and SIGTERM as a request to stop: raised while starting, recorded after.
+    """SIGINT and SIGTERM as a request to stop: raised at first, recorded after.
 
-    While the node starts, a signal raises ``KeyboardInterrupt`` (nothing to finish yet,
-    and the start can take seconds). After :meth:`finish` (the node spins, or the
-    process is ending) it is only recorded in :attr:`requested`: the spin loop polls it,
-    so a callback is never interrupted halfway and ``close()`` is never cut short.
+    Until :meth:`finish` (imports and argument checks, pure Python) a signal raises
+    ``KeyboardInterrupt`` (nothing to finish yet). After it (``rclpy.init`` on, the
+    spin, the process ending) it is only recorded in :attr:`requested`: the start and
+    the spin loop poll it, so rclpy's C++, a callback or ``close()`` is never
+    interrupted halfway.
     """
 
     def __init__(self) -> None:
