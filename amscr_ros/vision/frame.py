@@ -247,6 +247,9 @@ def prepare_frame(image: object, spec: CameraGeometry, options: TrackerOptions) 
         if k >= 3:
             kernel = np.ones((k, k), np.uint8)
             fg = np.asarray(cv2.morphologyEx(fg, cv2.MORPH_OPEN, kernel), dtype=np.float32)
+    # below the sheet is never the robot: a mat's light lines (or a highlight on the
+    # sheet) beside a dark robot would otherwise make its edges look stronger there
+    np.maximum(fg, np.float32(0.0), out=fg)
     _remove_clamp(fg, start_u, start_v, start_angle, s, w_px, spec)
     return Frame(
         fg=fg,
@@ -358,7 +361,12 @@ def foreground_map(
     """
     h, w = chan.shape
     f = 4
-    small = cv2.resize(chan, (max(1, w // f), max(1, h // f)), interpolation=cv2.INTER_AREA)
+    # thin lines of the other polarity (a cutting mat's light lines beside a dark robot:
+    # dark in ``chan``) are closed first, so that the sheet estimate does not dip along
+    # them and leave a ghost of foreground on both sides of every line
+    t = max(3, int(0.3 * robot_width_px) | 1)
+    closed = cv2.morphologyEx(chan, cv2.MORPH_CLOSE, np.ones((t, t), np.uint8))
+    small = cv2.resize(closed, (max(1, w // f), max(1, h // f)), interpolation=cv2.INTER_AREA)
     k = 2 * int(math.ceil(1.5 * robot_width_px / f)) + 1
     kernel = np.ones((k, k), np.uint8)
     sheet_small = cv2.blur(cv2.dilate(cv2.erode(small, kernel), kernel), (3, 3))
