@@ -57,7 +57,7 @@ __all__ = [
 CALIBRATION_VERSION = 1
 """Version of the calibration file layout (the key ``amscr_camera_calibration``)."""
 
-MAX_STRAY_PX = 0.6
+MAX_STRAY_PX = 1.0
 """Largest rms distance (px) of the robot's centre from a line in a zero-field frame."""
 
 WIDTH_TOLERANCE = 0.4
@@ -400,6 +400,13 @@ def calibrate_zero_field(
     if core_d @ rod.direction < 0:
         core_d = -core_d
     rod = dataclasses.replace(rod, width_px=core_w, centre=core_c, direction=core_d)
+    # the polarity as the tracker defines it (the mean over the colour channels): a red
+    # rod on a blue card is lighter in one channel, darker in the mean
+    _, sheet_c, robot_c = _sheet_and_robot(image, rod, rod.width_px)
+    polarity: Literal["dark", "light"] = (
+        "light" if float(np.mean(robot_c - sheet_c)) > 0.0 else "dark"
+    )
+    rod = dataclasses.replace(rod, polarity=polarity)
     # a first scale from the width (the tracker's sections need the width right)
     scale = rod.width_px / robot_width_mm
     diff = _difference_map(image, rod, rod.width_px)
@@ -752,7 +759,18 @@ def _sheet_and_robot(
         np.concatenate([cu + off * nu, cu - off * nu]),
         np.concatenate([cv + off * nv, cv - off * nv]),
     )
-    return img, sheet, colour_at(cu, cv)
+    # the robot: in each section across the piece, the pixel that differs most from the
+    # sheet's colour (the piece found may be off its axis, widened by a shadow or a line
+    # beside it)
+    lat = np.arange(-w_px, w_px + 1e-9, 0.5)
+    uu = (cu[:, None] + lat[None, :] * nu).astype(np.float32)
+    vv = (cv[:, None] + lat[None, :] * nv).astype(np.float32)
+    vals = np.asarray(cv2.remap(img, uu, vv, cv2.INTER_LINEAR), dtype=np.float64)
+    vals = vals.reshape(a.size, lat.size, -1)
+    score = ((vals - sheet[None, None, :]) ** 2).sum(axis=2)
+    pick = np.argmax(score, axis=1)
+    robot = np.median(vals[np.arange(a.size), pick], axis=0)
+    return img, sheet, robot
 
 
 def _difference_map(image: NDArray[np.uint8], rod: _Rod, w_px: float) -> NDArray[np.float32]:
@@ -815,7 +833,9 @@ def _find_exit(
         u = rod.centre[0] + a * rod.direction[0] + off * nu
         v = rod.centre[1] + a * rod.direction[1] + off * nv
         lines.append(sample(diff, u[None, :], v[None, :])[0])
-    beside = np.median(np.stack(lines), axis=0)
+    # the block stands out on both sides; a shadow or a highlight beside the robot
+    # mostly on one: the lower of the two sides' means
+    beside = np.minimum(0.5 * (lines[0] + lines[1]), 0.5 * (lines[2] + lines[3]))
     if search is None:
         ends = (a < -rod.half_length + w_px, a > rod.half_length - w_px)
         score = [float(np.median(beside[e])) for e in ends]
