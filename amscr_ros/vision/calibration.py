@@ -700,10 +700,10 @@ def _core(
             "(a zero-field frame shows the straight robot)"
         )
     c, direction, stray = _robust_line(np.asarray(mids, dtype=np.float64))
-    if stray > 4.0 * MAX_STRAY_PX:
+    if stray > 2.4:  # px, a first look (the measured centreline is checked finer)
         raise CalibrationError(
             f"the robot is not straight: its middle strays {stray:.1f} px rms from a line "
-            f"(at most {MAX_STRAY_PX:g} px; a zero-field frame shows it straight)"
+            "(at most 2.4 px; a zero-field frame shows it straight)"
         )
     # the piece's middle, moved onto the core's axis
     c = c + float((rod.centre - c) @ direction) * direction
