@@ -41,6 +41,7 @@ __all__ = [
     "Condition",
     "Look",
     "bench_tracker",
+    "fit_confidence",
     "run_condition",
     "section_tracker",
 ]
@@ -441,8 +442,12 @@ def run_condition(
     frames: int = 25,
     seed: int = 0,
     options: TrackerOptions | None = None,
+    stages: Any = None,
 ) -> dict[str, Any]:
     """Measure the tracker on one condition (see the module docstring).
+
+    ``stages`` (a :class:`~amscr_ros.vision.tip.Stages`) replaces the tracker's stages
+    (:func:`fit_confidence` records the confidence's features that way).
 
     Returns
     -------
@@ -480,7 +485,9 @@ def run_condition(
                     ms.append(math.nan)
                 continue
             cal_errors.append(cal_err)
-            tracker = Tracker(cal, options)
+            tracker = (
+                Tracker(cal, options) if stages is None else Tracker(cal, options, stages=stages)
+            )
             for i in range(frames):
                 family = condition.families[i % len(condition.families)]
                 shape, truth = shapes.draw(family, look.camera)
@@ -680,3 +687,94 @@ def bench_tracker(
 
 def _replace_options(options: TrackerOptions | None, **kw: Any) -> TrackerOptions:
     return replace(options if options is not None else TrackerOptions(), **kw)
+
+
+# ------------------------------------------------------------- the confidence's fit
+TRAINING_SEEDS = (101, 102)
+"""Seeds of the frames :func:`fit_confidence` fits on (the benchmark runs seed 0)."""
+
+
+def fit_confidence(
+    *,
+    seeds: Sequence[int] = TRAINING_SEEDS,
+    sessions: int = 2,
+    frames: int = 25,
+    ridge: float = 1e-3,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Fit the confidence's logistic map (:mod:`amscr_ros.vision.confidence`).
+
+    Every condition is run on the training ``seeds`` (not the benchmark's) with a
+    confidence stage that records :func:`~amscr_ros.vision.confidence.features` of each
+    frame that passes the length check; the label is "within :data:`GOOD_DEG` of the
+    truth"; the fit is a ridge-regularised logistic regression (Newton steps).
+
+    Returns
+    -------
+    dict
+        ``coefficients`` (intercept first, as
+        :data:`~amscr_ros.vision.confidence.COEFFICIENTS`), ``frames``, ``good`` (the
+        fraction of good frames) and the separation at 0.5 on the training frames
+        (``trusted_good_pct``, ``good_trusted_pct``).
+    """
+    from amscr_ros.vision import confidence as conf_mod
+    from amscr_ros.vision.tip import DEFAULT_STAGES
+
+    rows: list[np.ndarray] = []
+    record: list[np.ndarray] = []
+
+    def recorder(frame: Any, march: Any, tangent: Any, world: Any, opts: Any) -> Any:
+        refused = conf_mod.length_check(world, opts)
+        if refused is not None:
+            return refused
+        record.append(conf_mod.features(frame, march, tangent, world, opts))
+        return 1.0
+
+    stages = replace(DEFAULT_STAGES, confidence=recorder)
+    labels: list[float] = []
+    for seed in seeds:
+        for cond in CONDITIONS:
+            record.clear()
+            run = run_condition(cond, sessions=sessions, frames=frames, seed=seed, stages=stages)
+            err = np.asarray(run["errors_deg"], dtype=float)
+            ok = err[np.isfinite(err)]
+            assert len(ok) == len(record)
+            rows.extend(record)
+            labels.extend((np.abs(ok) <= GOOD_DEG).astype(float).tolist())
+            if progress is not None:
+                progress(f"{seed} {cond.name}: {len(ok)} frames")
+    x = np.asarray(rows, dtype=float)
+    y = np.asarray(labels, dtype=float)
+    a = np.hstack([np.ones((len(x), 1)), x])
+    beta = np.zeros(a.shape[1])
+    pen = ridge * len(y) * np.eye(a.shape[1])
+    pen[0, 0] = 0.0
+    for _ in range(50):
+        p = 1.0 / (1.0 + np.exp(-np.clip(a @ beta, -50, 50)))
+        grad = a.T @ (y - p) - pen @ beta
+        hess = (a * (p * (1 - p))[:, None]).T @ a + pen
+        step = np.linalg.solve(hess, grad)
+        beta += step
+        if float(np.abs(step).max()) < 1e-8:
+            break
+    p = 1.0 / (1.0 + np.exp(-np.clip(a @ beta, -50, 50)))
+    trusted, good = p >= CONFIDENCE_THRESHOLD, y > 0.5
+    return {
+        "coefficients": [float(b) for b in beta],
+        "features": list(conf_mod.FEATURES),
+        "frames": int(len(y)),
+        "good": float(y.mean()) if len(y) else math.nan,
+        "trusted_good_pct": 100.0 * float(good[trusted].mean()) if trusted.any() else math.nan,
+        "good_trusted_pct": 100.0 * float(trusted[good].mean()) if good.any() else math.nan,
+        "x": x,
+        "y": y,
+    }
+
+
+if __name__ == "__main__":  # python -m amscr_ros.bench.tracker --fit-confidence
+    import sys
+
+    if sys.argv[1:] != ["--fit-confidence"]:
+        raise SystemExit("usage: python -m amscr_ros.bench.tracker --fit-confidence")
+    fit = fit_confidence(progress=lambda line: print(line, file=sys.stderr, flush=True))
+    print({k: v for k, v in fit.items() if k not in ("x", "y")})

@@ -1,10 +1,19 @@
 """Stage 6 of the tracker: sanity and confidence.
 
 The visible length must match ``expected_length_mm`` within ``length_tolerance_mm`` (an
-occluded or cut-off tip is refused instead of reported). The confidence, 0..1, is the
-product of the robot's contrast, the consistency of the cross-section widths with the
-robot's width, the quality of the tip fit and the agreement with the expected length,
-halved after a tie-break.
+occluded or cut-off tip is refused instead of reported). The confidence, 0..1, is a
+logistic map of a few features of the image evidence (:func:`features`: the robot's
+contrast and signal-to-noise ratio, the consistency of the cross-section widths, the
+quality of the tip fit and how far it had to correct the chord estimate, the agreement
+with the expected length, the robot's width in pixels, the curvature at the tip, how
+even the robot's level is along it and how smoothly the centreline turns, a tie-break).
+Its coefficients (:data:`COEFFICIENTS`) were fitted on rendered lab frames whose truth
+is known, to the event "the tip angle is within 1 deg" (``python -m
+amscr_ros.bench.tracker --fit-confidence``, on training seeds the benchmark does not
+use): a confidence of 0.5 is meant to be an even chance of 1 deg. It is halved when
+the march had to break a tie with the previous frame's tip angle. A frame whose
+confidence is below :data:`MIN_CONFIDENCE` is refused as unreliable (its evidence says
+it is most likely wrong), not reported.
 """
 
 from __future__ import annotations
@@ -12,6 +21,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import NDArray
 
 from amscr_ros.vision.frame import Frame
 from amscr_ros.vision.march import March
@@ -20,13 +30,127 @@ from amscr_ros.vision.result import Invalid
 from amscr_ros.vision.tangent import Tangent
 from amscr_ros.vision.world import World
 
-__all__ = ["assess"]
+__all__ = [
+    "COEFFICIENTS",
+    "FEATURES",
+    "MIN_CONFIDENCE",
+    "assess",
+    "features",
+    "length_check",
+    "logistic",
+]
+
+FEATURES = (
+    "log_contrast",
+    "log_snr",
+    "width_fraction",
+    "width_spread",
+    "fit_rms",
+    "fit_failed",
+    "correction_deg",
+    "length_error",
+    "tie_broken",
+    "log_width_px",
+    "tip_curvature",
+    "level_spread",
+    "wiggle",
+)
+"""The names of :func:`features`, in order."""
+
+# fitted by `python -m amscr_ros.bench.tracker --fit-confidence` (see the module docstring):
+# 2381 frames of seeds 101 and 102, 91.8 % of them within 1 deg; on them, 93.7 % of the
+# frames at >= 0.5 are within 1 deg and 99.8 % of those within 1 deg reach 0.5; all 10
+# frames below 0.1 were more than 1 deg off
+COEFFICIENTS: tuple[float, ...] = (
+    -3.8766,  # intercept
+    -0.6077,  # log_contrast
+    0.8349,  # log_snr
+    -0.0398,  # width_fraction
+    -0.6384,  # width_spread
+    -0.1285,  # fit_rms
+    0.0257,  # fit_failed
+    -0.3065,  # correction_deg
+    -4.7342,  # length_error
+    -0.2834,  # tie_broken
+    1.3020,  # log_width_px
+    -1.3920,  # tip_curvature
+    -0.1316,  # level_spread
+    -0.4266,  # wiggle
+)
+"""Intercept, then one weight per :data:`FEATURES` entry."""
+
+MIN_CONFIDENCE = 0.1
+"""A valid frame below this confidence is refused as unreliable."""
+
+
+def features(
+    frame: Frame, march: March, tangent: Tangent, world: World, options: TrackerOptions
+) -> NDArray[np.float64]:
+    """The confidence's features of one measurement (:data:`FEATURES`), shape (13,).
+
+    All are cheap summaries of what the earlier stages found: nothing here knows the
+    truth.
+    """
+    w = max(frame.robot_width_px, 1e-9)
+    rms = tangent.rms_px / max(frame.radius_px, 1e-9) if tangent.fit_ok else 5.0
+    widths = march.widths / w if march.widths.size else np.ones(1)
+    if options.expected_length_mm is not None and options.length_tolerance_mm > 0:
+        dl = abs(world.length_mm - options.expected_length_mm) / options.length_tolerance_mm
+    else:
+        dl = 0.0
+    peaks = march.peaks if march.peaks.size else np.ones(1)
+    pts = march.points
+    if len(pts) >= 4:
+        d = np.diff(pts, axis=0)
+        ang = np.unwrap(np.arctan2(-d[:, 0], -d[:, 1]))
+        wiggle = float(np.sqrt(np.mean(np.diff(ang, 2) ** 2))) if ang.size >= 3 else 0.0
+    else:
+        wiggle = 0.0
+    return np.array(
+        [
+            math.log(max(frame.contrast, 1e-3)),
+            math.log(1.0 / max(frame.noise, 1e-4)),
+            float(np.mean(np.abs(widths - 1.0) < 0.3)),
+            min(float(np.median(np.abs(widths - 1.0))), 2.0),
+            min(float(rms), 5.0),
+            0.0 if tangent.fit_ok else 1.0,
+            min(abs(math.degrees(tangent.correction)), 10.0)
+            if math.isfinite(tangent.correction)
+            else 10.0,
+            min(float(dl), 1.0),
+            1.0 if march.tie_broken else 0.0,
+            math.log(w),
+            min(abs(march.kappa) * w, 2.0),
+            min(float(np.std(peaks) / max(abs(march.ref), 1e-9)), 2.0),
+            min(wiggle, 2.0),
+        ]
+    )
+
+
+def logistic(x: NDArray[np.float64], coefficients: tuple[float, ...] = COEFFICIENTS) -> float:
+    """The logistic map of the features ``x`` (0..1)."""
+    z = coefficients[0] + float(np.dot(np.asarray(coefficients[1:]), x))
+    return 1.0 / (1.0 + math.exp(-min(max(z, -50.0), 50.0)))
+
+
+def length_check(world: World, options: TrackerOptions) -> Invalid | None:
+    """The refusal of a visible length outside the tolerance, or None."""
+    if options.expected_length_mm is not None:
+        dl = world.length_mm - options.expected_length_mm
+        if abs(dl) > options.length_tolerance_mm:
+            return Invalid(
+                f"visible length {world.length_mm:.1f} mm differs "
+                f"from the expected {options.expected_length_mm:g} mm "
+                f"by more than {options.length_tolerance_mm:g} mm (tip occluded or out of view?)",
+                world.centreline_mm,
+            )
+    return None
 
 
 def assess(
     frame: Frame, march: March, tangent: Tangent, world: World, options: TrackerOptions
 ) -> float | Invalid:
-    """The confidence of a measurement (0..1), or why it is refused (wrong visible length).
+    """The confidence of a measurement (0..1), or why it is refused.
 
     Parameters
     ----------
@@ -44,22 +168,19 @@ def assess(
     Returns
     -------
     float or Invalid
+        Invalid for a visible length outside the tolerance, or a confidence below
+        :data:`MIN_CONFIDENCE`.
     """
-    rms = tangent.rms_px / max(frame.radius_px, 1e-9)  # residual, in robot half-widths
-    if options.expected_length_mm is not None:
-        dl = world.length_mm - options.expected_length_mm
-        if abs(dl) > options.length_tolerance_mm:
-            return Invalid(
-                f"visible length {world.length_mm:.1f} mm differs "
-                f"from the expected {options.expected_length_mm:g} mm "
-                f"by more than {options.length_tolerance_mm:g} mm (tip occluded or out of view?)",
-                world.centreline_mm,
-            )
-        length_q = 1.0 - 0.5 * abs(dl) / options.length_tolerance_mm
-    else:
-        length_q = 1.0
-    width_q = float(np.mean(np.abs(march.widths / frame.robot_width_px - 1.0) < 0.3))
-    contrast_q = min(1.0, frame.contrast / 0.25)
-    fit_q = math.exp(-max(0.0, rms - 0.6) / 0.2) if tangent.fit_ok else 0.3
-    confidence = contrast_q * width_q * fit_q * length_q * (0.5 if march.tie_broken else 1.0)
+    wrong_length = length_check(world, options)
+    if wrong_length is not None:
+        return wrong_length
+    confidence = logistic(features(frame, march, tangent, world, options))
+    if march.tie_broken:  # the previous frame, not this one, chose the branch
+        confidence *= 0.5
+    if confidence < MIN_CONFIDENCE:
+        return Invalid(
+            f"unreliable measurement: confidence {confidence:.2f} < {MIN_CONFIDENCE:g} "
+            "(weak, uneven or ragged robot in this frame)",
+            world.centreline_mm,
+        )
     return float(min(max(confidence, 0.0), 1.0))
