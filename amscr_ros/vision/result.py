@@ -37,8 +37,8 @@ class TipResult:
     tip_x_mm, tip_y_mm : float
         Tip position relative to the clamp exit, mm (x right, y up).
     confidence : float
-        0..1: contrast x consistency of the cross-section widths x quality of the tip
-        fit x agreement with the expected length (halved after a tie-break).
+        0..1: the fitted chance that the tip angle is within 1 deg, from the image
+        evidence (:mod:`amscr_ros.vision.confidence`; halved after a tie-break).
     length_mm : float
         Visible centreline length from the clamp exit to the tip, mm.
     centreline_mm : ndarray, shape (k, 2)
