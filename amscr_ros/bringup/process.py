@@ -351,7 +351,13 @@ class NodeProcess:
             return "".join(self.lines)
 
     def tail(self, n: int = 3) -> str:
-        """Its last ``n`` non-empty output lines, joined with `` | ``."""
+        """Its last ``n`` non-empty output lines, joined with `` | ``.
+
+        Once the process has exited, the reader thread is given a moment to take the
+        last lines from the pipe first (they are the ones that say why it ended).
+        """
+        if self.proc is not None and self.proc.poll() is not None and self._reader is not None:
+            self._reader.join(timeout=2.0)
         with self._lines_lock:
             lines = [line.strip() for line in self.lines if line.strip()]
         return " | ".join(lines[-n:])

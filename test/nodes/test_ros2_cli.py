@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import shutil
 import sys
+import uuid
 from pathlib import Path
 
 import pytest
@@ -74,8 +75,12 @@ def test_ros2_run_starts_each_node_and_ctrl_c_ends_it(
     }.get(node, {})
     (tmp_path / "long.yaml").write_text(LONG)
     graph.start()
-    proc = start_node(NodeSpec(node, launcher="ros2", overrides=overrides))
-    proc.wait_for(lambda: node in node_names(graph), timeout_s=120.0, what=f"{node} in the graph")
+    # a name of its own: a node of that name from an earlier test (its process gone, its
+    # entry still in the DDS graph) would pass the wait before this one even started, and
+    # the Ctrl-C would reach only `ros2 run`, before it had spawned the node
+    name = f"{node}_{uuid.uuid4().hex[:8]}"
+    proc = start_node(NodeSpec(node, launcher="ros2", overrides=overrides, name=name))
+    proc.wait_for(lambda: name in node_names(graph), timeout_s=120.0, what=f"{name} in the graph")
     assert proc.stop(grace_s=30.0) == 0, proc.output()
     assert "Traceback" not in proc.output(), proc.output()
 
