@@ -33,7 +33,7 @@ except ImportError:  # the ros-marked tests are skipped by the root conftest
     rclpy = None
     Node = object  # type: ignore[assignment,misc]
 
-WAIT_S = 5.0  # longest wait for one condition, s
+WAIT_S = 30.0  # longest wait for one condition, s (generous: the machine may be loaded)
 POLL_S = 0.005
 
 

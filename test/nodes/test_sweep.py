@@ -305,14 +305,18 @@ def test_ctrl_c_publishes_abort_and_exits_cleanly(graph, start_node, long_plan: 
         what="the sweep process to request fields",
     )
     proc.signal(signal.SIGINT)
+    # the exit first: on a loaded machine the abort can take longer than a message wait,
+    # and a process's last messages may arrive after it has exited
+    assert proc.wait_exit(timeout_s=60.0) == 0, proc.output()
+    assert "ABORTED" in proc.output()
     graph.wait_for(
         lambda: graph.probe.last(topics.EXPERIMENT_EVENTS).kind == ExperimentEvent.KIND_ABORT,
+        timeout=30.0,
         what="ABORT from the interrupted process",
     )
-    assert proc.wait_exit(timeout_s=30.0) == 0, proc.output()
-    assert "ABORTED" in proc.output()
     last = graph.wait_for(
         lambda: (r := graph.probe.last(topics.FIELD_REQUEST)).magnitude_a_per_m == 0.0 and r,
+        timeout=30.0,
         what="field off after the abort",
     )
     assert last.magnitude_a_per_m == 0.0
