@@ -63,6 +63,7 @@ from typing import Any
 from amscr_msgs.msg import CoilCurrents, ExperimentEvent, FieldRequest
 from lifecycle_msgs.msg import State
 from lifecycle_msgs.srv import GetState
+from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_srvs.srv import Trigger
@@ -79,6 +80,8 @@ RECORDER_STOP = "recorder/stop"
 DRIVER_GET_STATE = "coil_driver/get_state"
 ABORT_WAIT_S = 1.0
 """How long an abort waits for the recorder to confirm the stop, s."""
+FLUSH_TIMEOUT_S = 1.0
+"""How long the end of a sweep waits for its last messages to be acknowledged, s."""
 EXIT_FAILURE = 1
 
 LIFECYCLE_LABELS = {
@@ -698,6 +701,22 @@ class SweepNode(Node):
                     self._finish(completed=False, failure=self._abort_failure)
         if self._recording_note and self.summary is not None and not self.summary.completed:
             self.get_logger().warning(f"recording: {self._recording_note}")
+        self.flush()
+
+    def flush(self, timeout_s: float = FLUSH_TIMEOUT_S) -> None:
+        """Wait until the subscribers have the last events and field requests.
+
+        The process may end right after the sweep does, and a reliable message still in
+        the writer's queue would then be lost (the ABORT event and the zero field went
+        missing under load). Best effort, at most ``timeout_s`` per publisher.
+        """
+        if not self.context.ok():
+            return
+        for pub in (self._pub_event, self._pub_request):
+            try:
+                pub.wait_for_all_acked(Duration(seconds=timeout_s))
+            except Exception:  # noqa: BLE001, S112 - best effort: the context is going
+                continue
 
 
 def _describe_segment(seg: Segment) -> str:
@@ -711,6 +730,7 @@ def _describe_segment(seg: Segment) -> str:
 
 
 def _shutdown_context(node: SweepNode) -> None:
+    node.flush()  # the last event and the zero field reach the driver and the recorder
     node.context.try_shutdown()
 
 
