@@ -391,58 +391,124 @@ def calibrate_zero_field(
         else default_matrix(w, h, float(focal_px) if focal_px else float(w))
     )
     d = tuple(intrinsics.distortion) if intrinsics is not None else None
-    rod = _find_rod(image)
+    found = _find_rod(image)
+    # the robot's colour is read two ways (_sheet_and_robot): the pixel most different
+    # from the sheet across the piece (right beside a shadow or a line), or on the piece's
+    # axis (right when the robot's edges are darker than its middle, a front-lit rod);
+    # the first that gives a consistent calibration is kept
+    first: CalibrationError | None = None
+    for pick in _PICKS:
+        try:
+            result = _zero_field_pass(
+                image,
+                found,
+                pick,
+                k,
+                d,
+                free_length_mm,
+                robot_width_mm,
+                clamp_block_width_mm,
+                clamp_block_length_mm,
+                source,
+            )
+        except CalibrationError as err:
+            first = first or err
+            continue
+        return dataclasses.replace(
+            result,
+            reprojection_error_px=None if intrinsics is None else intrinsics.reprojection_error_px,
+        )
+    assert first is not None
+    raise first
+
+
+_WIDE = "wide at the scale its length gives"
+
+_PICKS: tuple[Literal["extreme", "axis"], ...] = ("extreme", "axis")
+
+
+def _zero_field_pass(
+    image: NDArray[np.uint8],
+    rod: _Rod,
+    pick: Literal["extreme", "axis"],
+    k: NDArray[np.float64],
+    d: tuple[float, ...] | None,
+    free_length_mm: float,
+    robot_width_mm: float,
+    clamp_block_width_mm: float,
+    clamp_block_length_mm: float,
+    source: str,
+) -> CameraCalibration:
+    """:func:`calibrate_zero_field` with the robot's colour read one way (``pick``)."""
     # the piece found may be widened by a shadow; its length (robot, maybe clamp) bounds
     # the scale from above, and so the robot's width in px
     bound = robot_width_mm * 2.0 * rod.half_length / free_length_mm * 1.1
     rod = dataclasses.replace(rod, width_px=min(rod.width_px, bound))
-    core_w, core_c, core_d = _core(image, rod)
+    core_w, core_c, core_d = _core(image, rod, pick)
     if core_d @ rod.direction < 0:
         core_d = -core_d
     rod = dataclasses.replace(rod, width_px=core_w, centre=core_c, direction=core_d)
     # the polarity as the tracker defines it (the mean over the colour channels): a red
     # rod on a blue card is lighter in one channel, darker in the mean
-    _, sheet_c, robot_c = _sheet_and_robot(image, rod, rod.width_px)
+    _, sheet_c, robot_c = _sheet_and_robot(image, rod, rod.width_px, pick)
     polarity: Literal["dark", "light"] = (
         "light" if float(np.mean(robot_c - sheet_c)) > 0.0 else "dark"
     )
     rod = dataclasses.replace(rod, polarity=polarity)
     # a first scale from the width (the tracker's sections need the width right)
     scale = rod.width_px / robot_width_mm
-    diff = _difference_map(image, rod, rod.width_px)
+    diff = _difference_map(image, rod, rod.width_px, pick)
     exit_a = _find_exit(diff, rod, rod.width_px, None)
     if exit_a > 0:  # make the axis run from the clamp toward the tip
         rod = dataclasses.replace(rod, direction=-rod.direction)
         exit_a = -exit_a
-    base = rod.centre + exit_a * rod.direction
-    guess = _provisional(
-        image,
-        k,
-        d,
-        base,
-        rod.direction,
-        scale,
-        robot_width_mm,
-        free_length_mm,
-        clamp_block_width_mm,
-        clamp_block_length_mm,
-        rod.polarity,
-    )
+    # the piece from the exit to its far end is about the free length: a second scale
+    # that does not rest on the core's width (a stripe of highlight or a dark edge along
+    # a front-lit rod can pass for a narrow core, a shadow beside it for a wide one); it
+    # is tried when they disagree, unless a core wider than the length allows failed the
+    # width check (that check is what refuses a wrong free length or robot width)
+    by_length = (rod.half_length - exit_a) / free_length_mm
+    tries: list[tuple[float, float]] = [(scale, 0.0)]
+    if abs(scale / by_length - 1.0) > WIDTH_TOLERANCE:
+        # the core may be an edge of the robot: the march is tried from beside it too
+        tries += [(by_length, shift) for shift in (0.0, -0.4, 0.4, -0.2, 0.2)]
+    normal = np.array([-rod.direction[1], rod.direction[0]])
     result = None
-    for _ in range(2):
-        result = _measure_straight(image, guess, diff, free_length_mm, robot_width_mm, source)
-        guess = dataclasses.replace(
-            guess,
-            base_u_px=result.base_u_px,
-            base_v_px=result.base_v_px,
-            roll_deg=result.roll_deg,
-            px_per_mm=result.px_per_mm,
+    failure: CalibrationError | None = None
+    for scale, shift in tries:
+        base = rod.centre + exit_a * rod.direction + shift * scale * robot_width_mm * normal
+        guess = _provisional(
+            image,
+            k,
+            d,
+            base,
+            rod.direction,
+            scale,
+            robot_width_mm,
+            free_length_mm,
+            clamp_block_width_mm,
+            clamp_block_length_mm,
+            rod.polarity,
         )
-    assert result is not None
-    return dataclasses.replace(
-        result,
-        reprojection_error_px=None if intrinsics is None else intrinsics.reprojection_error_px,
+        try:
+            result = _measure_straight(image, guess, diff, free_length_mm, robot_width_mm, source)
+            break
+        except CalibrationError as err:
+            failure = failure or err
+            if _WIDE in str(err) and scale > by_length * (1.0 + WIDTH_TOLERANCE):
+                raise
+    if result is None:
+        assert failure is not None
+        raise failure
+    # a second pass from the first result
+    guess = dataclasses.replace(
+        guess,
+        base_u_px=result.base_u_px,
+        base_v_px=result.base_v_px,
+        roll_deg=result.roll_deg,
+        px_per_mm=result.px_per_mm,
     )
+    return _measure_straight(image, guess, diff, free_length_mm, robot_width_mm, source)
 
 
 def _provisional(
@@ -545,7 +611,7 @@ def _measure_straight(
     width_mm = float(np.median(march.widths)) / scale
     if abs(width_mm / robot_width_mm - 1.0) > WIDTH_TOLERANCE:
         raise CalibrationError(
-            f"the robot found is {width_mm:.2f} mm wide at the scale its length gives "
+            f"the robot found is {width_mm:.2f} mm {_WIDE} "
             f"({scale:.3f} px/mm), not {robot_width_mm:g} mm: check --free-length-mm and "
             "--robot-width-mm, and that the frame shows the straight robot"
         )
@@ -658,7 +724,7 @@ def _longest_piece(grey: NDArray[np.uint8], f: int) -> tuple[tuple[float, _Rod] 
 
 
 def _core(
-    image: NDArray[np.uint8], rod: _Rod
+    image: NDArray[np.uint8], rod: _Rod, pick: Literal["extreme", "axis"] = "extreme"
 ) -> tuple[float, NDArray[np.float64], NDArray[np.float64]]:
     """The robot's core: width (px), a point on its axis and the axis' direction.
 
@@ -666,7 +732,7 @@ def _core(
     section's peak (a shadow beside it is not as dark, a highlight not that wide); the
     median width, and the robust line through the runs' middles.
     """
-    chan = _axis_map(image, rod, rod.width_px)  # the robot bright, in any colour
+    chan = _axis_map(image, rod, rod.width_px, pick)  # the robot bright, in any colour
     fg = foreground_map(chan, 2.0 * rod.width_px, 1.0, ratio=False)
     along = np.arange(-0.6, 0.6 + 1e-9, 0.02) * rod.half_length
     th = image_angle(*rod.direction)
@@ -733,7 +799,7 @@ def _robust_line(
 
 
 def _sheet_and_robot(
-    image: NDArray[np.uint8], rod: _Rod, w_px: float
+    image: NDArray[np.uint8], rod: _Rod, w_px: float, pick: Literal["extreme", "axis"] = "extreme"
 ) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.float64]]:
     """The frame as float (H, W, C), and the sheet's and the robot's median colours (C,).
 
@@ -759,6 +825,8 @@ def _sheet_and_robot(
         np.concatenate([cu + off * nu, cu - off * nu]),
         np.concatenate([cv + off * nv, cv - off * nv]),
     )
+    if pick == "axis":  # on the piece's axis
+        return img, sheet, colour_at(cu, cv)
     # the robot: in each section across the piece, the pixel that differs most from the
     # sheet's colour (the piece found may be off its axis, widened by a shadow or a line
     # beside it)
@@ -773,24 +841,28 @@ def _sheet_and_robot(
     return img, sheet, robot
 
 
-def _difference_map(image: NDArray[np.uint8], rod: _Rod, w_px: float) -> NDArray[np.float32]:
+def _difference_map(
+    image: NDArray[np.uint8], rod: _Rod, w_px: float, pick: Literal["extreme", "axis"] = "extreme"
+) -> NDArray[np.float32]:
     """How much each pixel differs from the sheet, in the robot's contrast (any colour).
 
     A clamp block stands out whether it is darker or lighter than the sheet.
     """
-    img, sheet, robot = _sheet_and_robot(image, rod, w_px)
+    img, sheet, robot = _sheet_and_robot(image, rod, w_px, pick)
     contrast = max(float(np.linalg.norm(robot - sheet)), 1.0)
     diff = np.sqrt(((img - sheet.astype(np.float32)) ** 2).sum(axis=2)) / np.float32(contrast)
     return np.asarray(diff, dtype=np.float32)
 
 
-def _axis_map(image: NDArray[np.uint8], rod: _Rod, w_px: float) -> NDArray[np.float32]:
+def _axis_map(
+    image: NDArray[np.uint8], rod: _Rod, w_px: float, pick: Literal["extreme", "axis"] = "extreme"
+) -> NDArray[np.float32]:
     """Each pixel projected on the sheet-to-robot colour axis: sheet 0, robot 1.
 
     Lines of the other polarity (a mat's light lines beside a dark robot) come out
     negative, a shadow in between.
     """
-    img, sheet, robot = _sheet_and_robot(image, rod, w_px)
+    img, sheet, robot = _sheet_and_robot(image, rod, w_px, pick)
     axis = robot - sheet
     norm2 = max(float(axis @ axis), 1.0)
     proj = (img - sheet.astype(np.float32)) @ (axis / norm2).astype(np.float32)

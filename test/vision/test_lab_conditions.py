@@ -96,3 +96,18 @@ def test_the_confidence_is_a_logistic_map_of_its_features():
     assert res.valid and res.confidence >= 0.5
     assert logistic(np.zeros(len(FEATURES)), (50.0, *[0.0] * len(FEATURES))) == pytest.approx(1.0)
     assert callable(features)
+
+
+@pytest.mark.parametrize("seed", [21, 22])
+def test_a_front_lit_glossy_rod_on_a_mat_calibrates(seed):
+    # its edges are darker than its middle and a highlight runs along it: the core found
+    # across the piece was a 2 px stripe, and the scale from it failed the width check
+    pose = CameraPose(roll_deg=-1.4)
+    lamp = Lighting(
+        mode="front", elevation_deg=62.0, azimuth_deg=-35.0, ambient=0.45, specular=70.0
+    )
+    effects = [pose, Rod(end="flat"), MAT, lamp]
+    cal = calibrate_zero_field(_frame(arc_shape(0.0, n=400), effects, seed, colour=True))
+    assert cal.polarity == "dark"
+    assert cal.roll_deg == pytest.approx(_truth_roll(pose), abs=0.2)
+    assert cal.px_per_mm == pytest.approx(DEFAULT_CAMERA.px_per_mm, rel=0.005)
