@@ -715,7 +715,8 @@ def fit_confidence(
         ``coefficients`` (intercept first, as
         :data:`~amscr_ros.vision.confidence.COEFFICIENTS`), ``frames``, ``good`` (the
         fraction of good frames) and the separation at 0.5 on the training frames
-        (``trusted_good_pct``, ``good_trusted_pct``).
+        (``trusted_good_pct``, ``good_trusted_pct``); and the training frames: ``x``
+        (features), ``y`` (labels), ``errors_deg`` (|error|) and ``conditions``.
     """
     from amscr_ros.vision import confidence as conf_mod
     from amscr_ros.vision.tip import DEFAULT_STAGES
@@ -732,6 +733,8 @@ def fit_confidence(
 
     stages = replace(DEFAULT_STAGES, confidence=recorder)
     labels: list[float] = []
+    errors: list[float] = []
+    names: list[str] = []
     for seed in seeds:
         for cond in CONDITIONS:
             record.clear()
@@ -741,6 +744,8 @@ def fit_confidence(
             assert len(ok) == len(record)
             rows.extend(record)
             labels.extend((np.abs(ok) <= GOOD_DEG).astype(float).tolist())
+            errors.extend(np.abs(ok).tolist())
+            names.extend([cond.name] * len(ok))
             if progress is not None:
                 progress(f"{seed} {cond.name}: {len(ok)} frames")
     x = np.asarray(rows, dtype=float)
@@ -768,6 +773,8 @@ def fit_confidence(
         "good_trusted_pct": 100.0 * float(trusted[good].mean()) if good.any() else math.nan,
         "x": x,
         "y": y,
+        "errors_deg": np.asarray(errors, dtype=float),
+        "conditions": names,
     }
 
 

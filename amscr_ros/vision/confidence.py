@@ -23,7 +23,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from amscr_ros.vision.frame import Frame
+from amscr_ros.vision.frame import Frame, sample
 from amscr_ros.vision.march import March
 from amscr_ros.vision.options import TrackerOptions
 from amscr_ros.vision.result import Invalid
@@ -54,8 +54,15 @@ FEATURES = (
     "tip_curvature",
     "level_spread",
     "wiggle",
+    "shape_residual",
+    "tip_disagreement",
+    "side_asymmetry",
+    "tip_side_asymmetry",
 )
 """The names of :func:`features`, in order."""
+
+SHAPE_ORDER = 4
+"""Order of the polynomial tangent angle along the arc the centreline is compared with."""
 
 # fitted by `python -m amscr_ros.bench.tracker --fit-confidence` (see the module docstring):
 # 2381 frames of seeds 101 and 102, 91.8 % of them within 1 deg; on them, 93.7 % of the
@@ -76,6 +83,10 @@ COEFFICIENTS: tuple[float, ...] = (
     -1.3920,  # tip_curvature
     -0.1316,  # level_spread
     -0.4266,  # wiggle
+    0.0,  # shape_residual
+    0.0,  # tip_disagreement
+    0.0,  # side_asymmetry
+    0.0,  # tip_side_asymmetry
 )
 """Intercept, then one weight per :data:`FEATURES` entry."""
 
@@ -86,7 +97,7 @@ MIN_CONFIDENCE = 0.1
 def features(
     frame: Frame, march: March, tangent: Tangent, world: World, options: TrackerOptions
 ) -> NDArray[np.float64]:
-    """The confidence's features of one measurement (:data:`FEATURES`), shape (13,).
+    """The confidence's features of one measurement (:data:`FEATURES`), shape (17,).
 
     All are cheap summaries of what the earlier stages found: nothing here knows the
     truth.
@@ -106,6 +117,8 @@ def features(
         wiggle = float(np.sqrt(np.mean(np.diff(ang, 2) ** 2))) if ang.size >= 3 else 0.0
     else:
         wiggle = 0.0
+    residual, disagreement = smooth_shape_residual(world)
+    side, tip_side = side_asymmetry(frame, march, options)
     return np.array(
         [
             math.log(max(frame.contrast, 1e-3)),
@@ -123,8 +136,81 @@ def features(
             min(abs(march.kappa) * w, 2.0),
             min(float(np.std(peaks) / max(abs(march.ref), 1e-9)), 2.0),
             min(wiggle, 2.0),
+            min(residual, 5.0),
+            min(disagreement, 10.0),
+            min(side, 2.0),
+            min(tip_side, 2.0),
         ]
     )
+
+
+def smooth_shape_residual(world: World) -> tuple[float, float]:
+    """How far the measured centreline is from a smooth elastica-like curve.
+
+    The robot's tangent angle is a smooth function of its arc length (an elastica in a
+    uniform field): the centreline's chord angles are fitted by a polynomial of order
+    :data:`SHAPE_ORDER` in the arc length (least squares, weighted by the chords'
+    lengths). Returns the rms residual of the chord angles about it (deg) and how far
+    the tip tangent measured over the fit window is from the smooth curve's angle at
+    the tip (deg): a steady bias of the edges near the tip (an oblique cut, a shadow, a
+    blur) turns the tip tangent away from the rest of the robot's shape.
+    """
+    xy = world.centreline_mm
+    if xy.shape[0] < SHAPE_ORDER + 3 or not math.isfinite(world.tip_angle_rad):
+        return 0.0, 0.0
+    d = np.diff(xy, axis=0)
+    seg = np.hypot(d[:, 0], d[:, 1])
+    keep = seg > 1e-9
+    d, seg = d[keep], seg[keep]
+    if seg.size < SHAPE_ORDER + 2:
+        return 0.0, 0.0
+    ang = np.unwrap(np.arctan2(-d[:, 0], d[:, 1]))
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    length = float(cum[-1])
+    u = (0.5 * (cum[:-1] + cum[1:])) / length  # 0..1 along the robot
+    basis = np.vander(u, SHAPE_ORDER + 1)
+    wts = np.sqrt(seg / seg.mean())
+    coef, *_ = np.linalg.lstsq(basis * wts[:, None], ang * wts, rcond=None)
+    res = ang - basis @ coef
+    rms = math.degrees(float(np.sqrt(np.average(res**2, weights=seg))))
+    tip_smooth = float(np.polyval(coef, 1.0))
+    tip = float(world.tip_angle_rad)
+    tip += 2.0 * math.pi * round((tip_smooth - tip) / (2.0 * math.pi))
+    return rms, abs(math.degrees(tip - tip_smooth))
+
+
+def side_asymmetry(frame: Frame, march: March, options: TrackerOptions) -> tuple[float, float]:
+    """How differently the sheet looks on the robot's two sides, along it and at the tip.
+
+    The foreground just outside each edge (1.5 and 3 px beyond the robot's half-width)
+    is sampled along the coarse centreline: a shadow, a highlight or a line along one
+    side moves that side's edge, and the centreline with it. Returns the mean absolute
+    left-minus-right difference over the robot and over its last ``fit_window_mm``, as
+    fractions of the robot's level.
+    """
+    pts = march.points
+    if len(pts) < 3:
+        return 0.0, 0.0
+    d = np.diff(pts, axis=0)
+    n = np.hypot(d[:, 0], d[:, 1])
+    ok = n > 1e-9
+    if ok.sum() < 2:
+        return 0.0, 0.0
+    mid = 0.5 * (pts[:-1] + pts[1:])[ok]
+    t = d[ok] / n[ok, None]
+    normal = np.stack([-t[:, 1], t[:, 0]], axis=-1)
+    offs = np.array([frame.radius_px + 1.5, frame.radius_px + 3.0])
+    left_u = mid[:, 0, None] + offs[None, :] * normal[:, 0, None]
+    left_v = mid[:, 1, None] + offs[None, :] * normal[:, 1, None]
+    right_u = mid[:, 0, None] - offs[None, :] * normal[:, 0, None]
+    right_v = mid[:, 1, None] - offs[None, :] * normal[:, 1, None]
+    left = sample(frame.fg, left_u, left_v).mean(axis=1)
+    right = sample(frame.fg, right_u, right_v).mean(axis=1)
+    level = max(abs(march.ref), 1e-9)
+    diff = np.abs(left - right) / level
+    s = np.concatenate([[0.0], np.cumsum(n[ok])])[1:]
+    tip = s >= s[-1] - options.fit_window_mm * frame.px_per_mm
+    return float(np.mean(diff)), float(np.mean(diff[tip])) if tip.any() else 0.0
 
 
 def logistic(x: NDArray[np.float64], coefficients: tuple[float, ...] = COEFFICIENTS) -> float:
