@@ -52,7 +52,7 @@ WRONG_DEG = 2.0
 GOOD_DEG = 1.0
 """The confidence separates frames within this (deg) from the rest."""
 
-CONFIDENCE_THRESHOLD = 0.5
+CONFIDENCE_THRESHOLD = 0.8
 """The documented threshold: confidence >= this should mean within :data:`GOOD_DEG`."""
 
 SINGLE_TARGETS = {"median": 0.3, "p95": 1.0, "invalid": 2.0, "wrong": 0.5}
@@ -713,9 +713,12 @@ def fit_confidence(
     -------
     dict
         ``coefficients`` (intercept first, as
-        :data:`~amscr_ros.vision.confidence.COEFFICIENTS`), ``frames``, ``good`` (the
-        fraction of good frames) and the separation at 0.5 on the training frames
-        (``trusted_good_pct``, ``good_trusted_pct``); and the training frames: ``x``
+        :data:`~amscr_ros.vision.confidence.COEFFICIENTS`); ``reference``: the median
+        features of the frames within 1 deg (as
+        :data:`~amscr_ros.vision.confidence.REFERENCE`); ``frames``, ``good`` (the
+        fraction of good frames) and the separation at :data:`CONFIDENCE_THRESHOLD` on
+        the training frames (``trusted_good_pct``, ``good_trusted_pct``); and the
+        training frames: ``x``
         (features), ``y`` (labels), ``errors_deg`` (|error|) and ``conditions``.
     """
     from amscr_ros.vision import confidence as conf_mod
@@ -773,6 +776,7 @@ def fit_confidence(
         "good_trusted_pct": 100.0 * float(trusted[good].mean()) if good.any() else math.nan,
         "x": x,
         "y": y,
+        "reference": [float(v) for v in np.median(x[y > 0.5], axis=0)] if len(y) else [],
         "errors_deg": np.asarray(errors, dtype=float),
         "conditions": names,
     }
@@ -784,4 +788,4 @@ if __name__ == "__main__":  # python -m amscr_ros.bench.tracker --fit-confidence
     if sys.argv[1:] != ["--fit-confidence"]:
         raise SystemExit("usage: python -m amscr_ros.bench.tracker --fit-confidence")
     fit = fit_confidence(progress=lambda line: print(line, file=sys.stderr, flush=True))
-    print({k: v for k, v in fit.items() if k not in ("x", "y")})
+    print({k: v for k, v in fit.items() if k not in ("x", "y", "errors_deg", "conditions")})

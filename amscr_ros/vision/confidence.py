@@ -2,18 +2,22 @@
 
 The visible length must match ``expected_length_mm`` within ``length_tolerance_mm`` (an
 occluded or cut-off tip is refused instead of reported). The confidence, 0..1, is a
-logistic map of a few features of the image evidence (:func:`features`: the robot's
-contrast and signal-to-noise ratio, the consistency of the cross-section widths, the
-quality of the tip fit and how far it had to correct the chord estimate, the agreement
-with the expected length, the robot's width in pixels, the curvature at the tip, how
-even the robot's level is along it and how smoothly the centreline turns, a tie-break).
-Its coefficients (:data:`COEFFICIENTS`) were fitted on rendered lab frames whose truth
-is known, to the event "the tip angle is within 1 deg" (``python -m
-amscr_ros.bench.tracker --fit-confidence``, on training seeds the benchmark does not
-use): a confidence of 0.5 is meant to be an even chance of 1 deg. It is halved when
-the march had to break a tie with the previous frame's tip angle. A frame whose
-confidence is below :data:`MIN_CONFIDENCE` is refused as unreliable (its evidence says
-it is most likely wrong), not reported.
+logistic map of features of the image evidence (:func:`features`: the robot's contrast
+and signal-to-noise ratio, the consistency of the cross-section widths, the quality of
+the tip fit and how far it had to correct the chord estimate, the agreement with the
+expected length, the robot's width in pixels, the curvature at the tip, how even the
+robot's level is along it and how smoothly the centreline turns, a tie-break; and the
+two that catch a steady bias of the edges: how far the centreline is from a smooth
+elastica-like curve and the tip tangent from that curve's end
+(:func:`smooth_shape_residual`), and how differently the sheet looks on the robot's two
+sides (:func:`side_asymmetry`)). Its coefficients (:data:`COEFFICIENTS`) were fitted on
+rendered lab frames whose truth is known, to the event "the tip angle is within 1 deg"
+(``python -m amscr_ros.bench.tracker --fit-confidence``, on training seeds the
+benchmark does not use): the confidence is meant as the chance of 1 deg given that
+evidence. It is halved when the march had to break a tie with the previous frame's tip
+angle. A frame whose confidence is below :data:`MIN_CONFIDENCE` is refused as
+unreliable (its evidence says it is most likely wrong), not reported; the reason names
+the evidence that weighed most (:func:`weakest_evidence`).
 """
 
 from __future__ import annotations
@@ -32,12 +36,17 @@ from amscr_ros.vision.world import World
 
 __all__ = [
     "COEFFICIENTS",
+    "EVIDENCE",
     "FEATURES",
     "MIN_CONFIDENCE",
+    "REFERENCE",
     "assess",
     "features",
     "length_check",
     "logistic",
+    "side_asymmetry",
+    "smooth_shape_residual",
+    "weakest_evidence",
 ]
 
 FEATURES = (
@@ -65,33 +74,85 @@ SHAPE_ORDER = 4
 """Order of the polynomial tangent angle along the arc the centreline is compared with."""
 
 # fitted by `python -m amscr_ros.bench.tracker --fit-confidence` (see the module docstring):
-# 2381 frames of seeds 101 and 102, 91.8 % of them within 1 deg; on them, 93.7 % of the
-# frames at >= 0.5 are within 1 deg and 99.8 % of those within 1 deg reach 0.5; all 10
-# frames below 0.1 were more than 1 deg off
+# 2425 frames of seeds 101 and 102, 90.3 % of them within 1 deg; on them, 96.6 % of the
+# frames at >= 0.8 (the benchmark's threshold) are within 1 deg and 95.4 % of those within
+# 1 deg reach 0.8; of the 71 frames below 0.3, 91.5 % were more than 1 deg off (81.7 %
+# more than 2 deg)
 COEFFICIENTS: tuple[float, ...] = (
-    -3.8766,  # intercept
-    -0.6077,  # log_contrast
-    0.8349,  # log_snr
-    -0.0398,  # width_fraction
-    -0.6384,  # width_spread
-    -0.1285,  # fit_rms
-    0.0257,  # fit_failed
-    -0.3065,  # correction_deg
-    -4.7342,  # length_error
-    -0.2834,  # tie_broken
-    1.3020,  # log_width_px
-    -1.3920,  # tip_curvature
-    -0.1316,  # level_spread
-    -0.4266,  # wiggle
-    0.0,  # shape_residual
-    0.0,  # tip_disagreement
-    0.0,  # side_asymmetry
-    0.0,  # tip_side_asymmetry
+    -2.4027,  # intercept
+    -0.1758,  # log_contrast
+    0.5299,  # log_snr
+    0.0080,  # width_fraction
+    -0.3263,  # width_spread
+    -0.0630,  # fit_rms
+    0.0178,  # fit_failed
+    -0.1424,  # correction_deg
+    -3.5443,  # length_error
+    -0.1071,  # tie_broken
+    1.6163,  # log_width_px
+    -1.5174,  # tip_curvature
+    0.0306,  # level_spread
+    -0.3379,  # wiggle
+    -0.1386,  # shape_residual
+    -0.7205,  # tip_disagreement
+    -1.5630,  # side_asymmetry
+    -1.4219,  # tip_side_asymmetry
 )
 """Intercept, then one weight per :data:`FEATURES` entry."""
 
-MIN_CONFIDENCE = 0.1
+REFERENCE: tuple[float, ...] = (
+    -0.0513,  # log_contrast
+    5.7991,  # log_snr
+    1.0000,  # width_fraction
+    0.0031,  # width_spread
+    0.0027,  # fit_rms
+    0.0000,  # fit_failed
+    0.1538,  # correction_deg
+    0.0045,  # length_error
+    0.0000,  # tie_broken
+    2.3026,  # log_width_px
+    0.0310,  # tip_curvature
+    0.0019,  # level_spread
+    0.0103,  # wiggle
+    0.5245,  # shape_residual
+    0.0776,  # tip_disagreement
+    0.0016,  # side_asymmetry
+    0.0022,  # tip_side_asymmetry
+)
+"""The median features of the training frames within 1 deg (same fit): a refusal names
+the feature that pulls the confidence down most from there."""
+
+EVIDENCE = {
+    "log_contrast": "contrast",
+    "log_snr": "weak robot against the noise",
+    "width_fraction": "uneven width",
+    "width_spread": "uneven width",
+    "fit_rms": "ragged tip edges",
+    "fit_failed": "tip fit failed",
+    "correction_deg": "tip fit far from the chords",
+    "length_error": "visible length off",
+    "tie_broken": "tie-break",
+    "log_width_px": "thin robot",
+    "tip_curvature": "tight curl at the tip",
+    "level_spread": "uneven level along the robot",
+    "wiggle": "ragged centreline",
+    "shape_residual": "centreline not a smooth curve",
+    "tip_disagreement": "tip tangent turned away from the robot's shape",
+    "side_asymmetry": "one side differs (shadow, highlight or line along an edge)",
+    "tip_side_asymmetry": "one side of the tip differs (shadow, highlight or cut)",
+}
+"""What each feature says when it is the main reason for a refusal."""
+
+MIN_CONFIDENCE = 0.3
 """A valid frame below this confidence is refused as unreliable."""
+
+
+def weakest_evidence(
+    x: NDArray[np.float64], coefficients: tuple[float, ...] = COEFFICIENTS
+) -> str:
+    """The feature of ``x`` that lowers the logistic's argument most from :data:`REFERENCE`."""
+    pull = np.asarray(coefficients[1:]) * (np.asarray(x) - np.asarray(REFERENCE))
+    return FEATURES[int(np.argmin(pull))]
 
 
 def features(
@@ -260,13 +321,14 @@ def assess(
     wrong_length = length_check(world, options)
     if wrong_length is not None:
         return wrong_length
-    confidence = logistic(features(frame, march, tangent, world, options))
+    x = features(frame, march, tangent, world, options)
+    confidence = logistic(x)
     if march.tie_broken:  # the previous frame, not this one, chose the branch
         confidence *= 0.5
     if confidence < MIN_CONFIDENCE:
         return Invalid(
             f"unreliable measurement: confidence {confidence:.2f} < {MIN_CONFIDENCE:g} "
-            "(weak, uneven or ragged robot in this frame)",
+            f"(mostly: {EVIDENCE[weakest_evidence(x)]})",
             world.centreline_mm,
         )
     return float(min(max(confidence, 0.0), 1.0))

@@ -61,3 +61,21 @@ def test_a_shadow_on_one_side_is_asymmetric():
     shadow = side_asymmetry(*_measured([Background(kind="paper", seed=5), lamp, Rod()], 1), opts)
     assert plain[0] < 0.05 and plain[1] < 0.05
     assert shadow[0] > 2.0 * plain[0] + 0.05
+
+
+def test_a_refusal_names_the_evidence_that_weighed_most():
+    from amscr_ros.vision.confidence import (
+        EVIDENCE,
+        FEATURES,
+        MIN_CONFIDENCE,
+        REFERENCE,
+        logistic,
+        weakest_evidence,
+    )
+
+    x = np.array(REFERENCE)
+    assert logistic(x) > 0.8  # the typical good frame is trusted
+    x[FEATURES.index("tip_disagreement")] = 8.0
+    assert weakest_evidence(x) == "tip_disagreement"
+    assert logistic(x) < MIN_CONFIDENCE
+    assert set(EVIDENCE) == set(FEATURES)

@@ -382,12 +382,24 @@ def test_previous_angle_breaks_a_fork():
     _draw_rod(img, other, 0.5 * SPEC.robot_width_mm * SPEC.px_per_mm, SPEC.robot_grey)
     options = TrackerOptions(expected_length_mm=None)
     assert_invalid(measure_tip(img, SPEC, options=options), "two branches")
+    from amscr_ros.vision.frame import prepare_frame
+    from amscr_ros.vision.march import march_centreline
+
+    frame = prepare_frame(img, SPEC, options)
     for sign in (1.0, -1.0):
+        march = march_centreline(frame, options, previous_tip_angle_rad=sign * a)
+        assert march.tie_broken
+        d = march.points[-1] - march.points[-4]
+        assert math.degrees(math.atan2(-d[0], -d[1])) == pytest.approx(sign * 35.0, abs=3.0)
+        # the kink is no robot's smooth shape: at most half confident, or refused
         res = measure_tip(img, SPEC, previous_tip_angle_rad=sign * a, options=options)
-        assert res.valid and math.degrees(res.tip_angle_rad) == pytest.approx(
-            sign * 35.0, abs=IDEAL_ANGLE_DEG
-        )
-        assert res.confidence <= 0.5
+        if res.valid:
+            assert math.degrees(res.tip_angle_rad) == pytest.approx(
+                sign * 35.0, abs=IDEAL_ANGLE_DEG
+            )
+            assert res.confidence <= 0.5
+        else:
+            assert "unreliable" in res.reason
 
 
 # ------------------------------------------------------------------ options
