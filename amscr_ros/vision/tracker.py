@@ -8,7 +8,8 @@ next (the last valid tip angle, the tie-breaker of :mod:`amscr_ros.vision.march`
 With a :class:`~amscr_ros.vision.calibration.CameraCalibration` the robot's free length
 and the end's shape seen in the zero-field frame are used unless the options say
 otherwise: ``expected_length_mm`` takes the calibration's free length, and
-``tip_cap="auto"`` becomes the calibrated end (``round``, ``flat`` or ``cut``).
+``tip_cap="auto"`` becomes the calibrated end when it is ``flat`` or ``cut`` (a ``round``
+one stays ``auto``: each frame fits both).
 """
 
 from __future__ import annotations
@@ -32,7 +33,10 @@ def options_for(camera: Any, options: TrackerOptions) -> TrackerOptions:
     if free is not None and options.expected_length_mm is not None:
         changes["expected_length_mm"] = float(free)
     end = getattr(camera, "rod_end", None)
-    if end in ("round", "flat", "cut") and options.tip_cap == "auto":
+    if end in ("flat", "cut") and options.tip_cap == "auto":
+        # a round end seen in the zero-field frame is left to each frame's choice: an
+        # oblique cut seen square can pass for round there, and fitted as round in every
+        # frame it biased the tip angle by several degrees (round or cut, "auto" fits both)
         changes["tip_cap"] = end
     return dataclasses.replace(options, **changes) if changes else options
 

@@ -79,3 +79,25 @@ def test_a_refusal_names_the_evidence_that_weighed_most():
     assert weakest_evidence(x) == "tip_disagreement"
     assert logistic(x) < MIN_CONFIDENCE
     assert set(EVIDENCE) == set(FEATURES)
+
+
+def test_a_calibrated_round_end_leaves_the_cap_to_each_frame():
+    import dataclasses
+
+    from amscr_ros.vision.calibration import calibrate_zero_field
+    from amscr_ros.vision.tracker import options_for
+
+    img = render_frame(
+        arc_shape(0.0, n=400), DEFAULT_CAMERA, [Rod()], np.random.default_rng(3), 0.0
+    )
+    cal = calibrate_zero_field(img)
+    auto = TrackerOptions(tip_cap="auto")
+    for end, want in (("round", "auto"), ("flat", "flat"), ("cut", "cut")):
+        got = options_for(dataclasses.replace(cal, rod_end=end), auto)
+        assert got.tip_cap == want
+    assert (
+        options_for(
+            dataclasses.replace(cal, rod_end="cut"), TrackerOptions(tip_cap="round")
+        ).tip_cap
+        == "round"
+    )
