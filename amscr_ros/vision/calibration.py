@@ -836,8 +836,8 @@ def _sheet_and_robot(
     vals = np.asarray(cv2.remap(img, uu, vv, cv2.INTER_LINEAR), dtype=np.float64)
     vals = vals.reshape(a.size, lat.size, -1)
     score = ((vals - sheet[None, None, :]) ** 2).sum(axis=2)
-    pick = np.argmax(score, axis=1)
-    robot = np.median(vals[np.arange(a.size), pick], axis=0)
+    most = np.argmax(score, axis=1)
+    robot = np.median(vals[np.arange(a.size), most], axis=0)
     return img, sheet, robot
 
 
