@@ -74,50 +74,50 @@ SHAPE_ORDER = 4
 """Order of the polynomial tangent angle along the arc the centreline is compared with."""
 
 # fitted by `python -m amscr_ros.bench.tracker --fit-confidence` (see the module docstring):
-# 2425 frames of seeds 101 and 102, 90.3 % of them within 1 deg; on them, 96.6 % of the
+# 2424 frames of seeds 101 and 102, 90.5 % of them within 1 deg; on them, 96.6 % of the
 # frames at >= 0.8 (the benchmark's threshold) are within 1 deg and 95.4 % of those within
-# 1 deg reach 0.8; of the 71 frames below 0.3, 91.5 % were more than 1 deg off (81.7 %
+# 1 deg reach 0.8; of the 76 frames below 0.3, 92.1 % were more than 1 deg off (76.3 %
 # more than 2 deg)
 COEFFICIENTS: tuple[float, ...] = (
-    -2.4027,  # intercept
-    -0.1758,  # log_contrast
-    0.5299,  # log_snr
-    0.0080,  # width_fraction
-    -0.3263,  # width_spread
-    -0.0630,  # fit_rms
-    0.0178,  # fit_failed
-    -0.1424,  # correction_deg
-    -3.5443,  # length_error
-    -0.1071,  # tie_broken
-    1.6163,  # log_width_px
-    -1.5174,  # tip_curvature
-    0.0306,  # level_spread
-    -0.3379,  # wiggle
-    -0.1386,  # shape_residual
-    -0.7205,  # tip_disagreement
-    -1.5630,  # side_asymmetry
-    -1.4219,  # tip_side_asymmetry
+    -2.0010,  # intercept
+    -0.2374,  # log_contrast
+    0.5958,  # log_snr
+    -0.0234,  # width_fraction
+    -0.2774,  # width_spread
+    -0.1766,  # fit_rms
+    -0.0055,  # fit_failed
+    -0.1684,  # correction_deg
+    -3.3902,  # length_error
+    -0.1129,  # tie_broken
+    1.3124,  # log_width_px
+    -1.3865,  # tip_curvature
+    -0.0661,  # level_spread
+    -0.2917,  # wiggle
+    -0.1339,  # shape_residual
+    -0.6992,  # tip_disagreement
+    -1.5618,  # side_asymmetry
+    -1.3233,  # tip_side_asymmetry
 )
 """Intercept, then one weight per :data:`FEATURES` entry."""
 
 REFERENCE: tuple[float, ...] = (
     -0.0513,  # log_contrast
-    5.7991,  # log_snr
+    5.8051,  # log_snr
     1.0000,  # width_fraction
     0.0031,  # width_spread
     0.0027,  # fit_rms
     0.0000,  # fit_failed
-    0.1538,  # correction_deg
+    0.1540,  # correction_deg
     0.0045,  # length_error
     0.0000,  # tie_broken
     2.3026,  # log_width_px
-    0.0310,  # tip_curvature
+    0.0309,  # tip_curvature
     0.0019,  # level_spread
-    0.0103,  # wiggle
-    0.5245,  # shape_residual
-    0.0776,  # tip_disagreement
+    0.0102,  # wiggle
+    0.5248,  # shape_residual
+    0.0778,  # tip_disagreement
     0.0016,  # side_asymmetry
-    0.0022,  # tip_side_asymmetry
+    0.0021,  # tip_side_asymmetry
 )
 """The median features of the training frames within 1 deg (same fit): a refusal names
 the feature that pulls the confidence down most from there."""
