@@ -70,6 +70,7 @@ from pathlib import Path
 from typing import Any
 
 from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from amscr_ros.bags import BagError, BagWriteError, BagWriter
@@ -168,6 +169,25 @@ SPECS: tuple[ParamSpec, ...] = (
 """The node's parameters (see docs/parameters.md)."""
 
 
+RECORDING_DEPTH = {"sensor": 60, "other": 1000}
+"""Queue depths of the recorder's subscriptions: 2 s of frames at 30 fps, 5 s of 200 Hz
+states. A flush (compression, write, fsync) holds the executor for tens of ms, longer on
+a busy disk; with the nodes' own depths (5 and 10) the messages that arrived meanwhile
+were dropped (the node benchmark counted 2 frames and 5 of 2000 currents)."""
+
+
+def recording_qos(topic: str) -> QoSProfile:
+    """The subscription QoS of ``topic`` (:func:`common.subscription_qos`), deeper."""
+    base = common.subscription_qos(topic)
+    kind = "sensor" if base.reliability == ReliabilityPolicy.BEST_EFFORT else "other"
+    return QoSProfile(
+        history=base.history,
+        depth=max(base.depth, RECORDING_DEPTH[kind]),
+        reliability=base.reliability,
+        durability=base.durability,
+    )
+
+
 class RecorderNode(Node):
     """The ``recorder`` node (see the module docstring).
 
@@ -212,7 +232,7 @@ class RecorderNode(Node):
                 message_class(spec.msgtype),
                 spec.name,
                 self._writer_callback(spec.name, clock),
-                common.subscription_qos(spec.name),
+                recording_qos(spec.name),
                 raw=True,
             )
             self.recorded_topics[spec.name] = sub.topic_name
@@ -466,11 +486,13 @@ def main(args: Sequence[str] | None = None) -> int:
 
 
 __all__ = [
+    "RECORDING_DEPTH",
     "RecorderConfigError",
     "RecorderNode",
     "SPECS",
     "main",
     "message_class",
+    "recording_qos",
     "resolve_topics",
 ]
 

@@ -45,6 +45,30 @@ def test_shipped_bag_opens_with_rosbags_and_mcap() -> None:
     assert summary.statistics.message_count == open_bag(SHIPPED).message_count
 
 
+def test_shipped_bag_is_written_as_rosbag2_jazzy_writes_it() -> None:
+    """The shipped bag comes from today's recorder: jazzy metadata, type hashes, CRCs."""
+    import yaml
+    from mcap.reader import make_reader
+
+    info = yaml.safe_load((SHIPPED / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["ros_distro"] == "jazzy"
+    mcap_file = next(SHIPPED.glob("*.mcap"))
+    with open(mcap_file, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    assert all("topic_type_hash" in c.metadata for c in summary.channels.values())
+    assert summary.chunk_indexes and all(
+        ci.compression in ("zstd", "") for ci in summary.chunk_indexes
+    )
+    with open(mcap_file, "rb") as f:  # every chunk's CRC is written (rosbag2 writes them)
+        from mcap.records import Chunk
+        from mcap.stream_reader import StreamReader
+
+        records = StreamReader(f, emit_chunks=True).records
+        crcs = [r.uncompressed_crc for r in records if isinstance(r, Chunk)]
+    assert crcs and all(crc != 0 for crc in crcs)
+
+
 def test_replay_of_the_shipped_bag_prints_the_table(
     capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:

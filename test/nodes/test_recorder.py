@@ -28,7 +28,12 @@ from amscr_ros.bags import (  # noqa: E402
 from amscr_ros.bringup import NodeSpec  # noqa: E402
 from amscr_ros.config_paths import config_path  # noqa: E402
 from amscr_ros.nodes import common, convert  # noqa: E402
-from amscr_ros.nodes.recorder import RecorderConfigError, RecorderNode  # noqa: E402
+from amscr_ros.nodes.recorder import (  # noqa: E402
+    RECORDING_DEPTH,
+    RecorderConfigError,
+    RecorderNode,
+    recording_qos,
+)
 
 pytestmark = pytest.mark.ros
 
@@ -433,3 +438,13 @@ def test_sigkill_leaves_a_readable_bag(graph, start_node, tmp_path: Path) -> Non
     assert directions == pytest.approx([0.01 * k for k in range(20)], abs=1e-15)
     result = salvage_bag(bag, tmp_path / "saved")
     assert result.messages == 20 and open_bag(tmp_path / "saved").count(topics.FIELD_REQUEST) == 20
+
+
+def test_the_recorder_queues_deeper_than_the_nodes_with_the_same_profiles() -> None:
+    """A flush that holds the executor must not drop what arrives meanwhile."""
+    from amscr_ros.bags import DEFAULT_TOPICS
+
+    for spec in DEFAULT_TOPICS:
+        ours, nodes = recording_qos(spec.name), common.subscription_qos(spec.name)
+        assert ours.reliability == nodes.reliability and ours.durability == nodes.durability
+        assert ours.depth >= min(RECORDING_DEPTH.values()) > nodes.depth, spec.name
