@@ -345,7 +345,12 @@ class CoilDriverNode(LifecycleNode):
         self._step_timer = self.create_timer(self._period_s, self._on_step)
 
         self.diagnostics = common.Diagnostics(self, name="coils", hardware_id=self.backend_name)
-        self._published = self.diagnostics.rate(topics.COIL_CURRENTS.lstrip("/"), self._rate_hz)
+        # judged only while active: an unconfigured driver publishes nothing on purpose
+        self._published = self.diagnostics.rate(
+            topics.COIL_CURRENTS.lstrip("/"),
+            self._rate_hz,
+            expected=lambda: self._lifecycle_label() == "active",
+        )
         for key, get in (
             ("lifecycle", self._lifecycle_label),
             ("state", lambda: self._state_value(lambda s: s.state.value, "unconfigured")),
