@@ -38,19 +38,10 @@ import yaml
 
 from amscr_ros.bringup.errors import BringupError, BringupInputError
 from amscr_ros.bringup.wait import POLL_S, wait_until
+from amscr_ros.nodes.entry import NODES  # the one list (no rclpy: entry imports none)
 
 T = TypeVar("T")
 
-NODES: tuple[str, ...] = (
-    "coil_driver",
-    "rig_sim",
-    "camera",
-    "tracker",
-    "predictor",
-    "recorder",
-    "sweep",
-)
-"""The nodes of the package (console scripts of setup.py, modules of amscr_ros.nodes)."""
 LOG_LEVELS = ("debug", "info", "warn", "error", "fatal")
 STOP_GRACE_S = 10.0
 """How long :meth:`NodeProcess.stop` waits after SIGINT before SIGTERM, s."""
