@@ -25,5 +25,6 @@ for k in $(seq 1 "$runs"); do
   make test > "run$k.log" 2>&1
   rc=$?
   echo "run $k: exit $rc after $(( $(date +%s) - start )) s: $(grep -E '(passed|failed)' "run$k.log" | tail -1)"
-  [ "$rc" -ne 0 ] && exit "$rc"
+  if [ "$rc" -ne 0 ]; then exit "$rc"; fi
 done
+echo "all $runs runs passed"
