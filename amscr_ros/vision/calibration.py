@@ -37,10 +37,11 @@ import yaml
 from numpy.typing import ArrayLike, NDArray
 
 from amscr_ros.vision.cv_compat import undistort_pixels
-from amscr_ros.vision.errors import CalibrationError
+from amscr_ros.vision.errors import CalibrationError, SourceError
 from amscr_ros.vision.frame import foreground_map, prepare_frame, sample
 from amscr_ros.vision.geometry import RigView, image_angle, similarity_homography
 from amscr_ros.vision.section import sample_sections
+from amscr_ros.vision.sources import read_frame_file
 
 __all__ = [
     "CALIBRATION_VERSION",
@@ -297,18 +298,14 @@ def _int(value: Any, name: str, low: int, high: int) -> int:
 
 
 def read_image(path: str | Path) -> NDArray[np.uint8]:
-    """An image file as uint8 (grey or BGR), or :class:`CalibrationError` naming the file."""
-    p = Path(path)
-    if not p.is_file():
-        raise CalibrationError(f"image {p} does not exist")
-    img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise CalibrationError(f"image {p} cannot be read (not an image OpenCV decodes)")
-    if img.dtype != np.uint8:
-        img = cv2.convertScaleAbs(img, alpha=255.0 / max(float(img.max()), 1.0))
-    if img.ndim == 3 and img.shape[2] == 4:
-        img = cv2.cvtColor(img, cv2.COLOR_BGRA2BGR)
-    return np.asarray(img, dtype=np.uint8)
+    """An image file as uint8 (grey or BGR), or :class:`CalibrationError` naming the file.
+
+    :func:`amscr_ros.vision.sources.read_frame_file`, with the calibration's error.
+    """
+    try:
+        return read_frame_file(path)
+    except SourceError as err:
+        raise CalibrationError(str(err)) from None
 
 
 # --------------------------------------------------------------- zero-field frame
