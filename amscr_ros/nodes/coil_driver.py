@@ -82,7 +82,6 @@ from typing import Any
 
 from amscr_msgs.msg import CoilCurrents, FieldRequest, FieldState
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.duration import Duration
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from std_srvs.srv import Trigger
 
@@ -654,14 +653,7 @@ class CoilDriverNode(LifecycleNode):
 
     def _flush(self) -> None:
         """Wait until the subscribers have the zero state (the process may end right after)."""
-        if not self.context.ok():
-            return
-        timeout = Duration(seconds=ACK_TIMEOUT_S)
-        for pub in (self._pub_currents, self._pub_field):
-            try:
-                pub.wait_for_all_acked(timeout)
-            except Exception:  # noqa: BLE001, S112 - best effort: the context is going
-                continue
+        common.flush_publishers(self, (self._pub_currents, self._pub_field), ACK_TIMEOUT_S)
 
     def close(self) -> None:
         """Ramp to 0 A, publish the zero state (acknowledged), close the backend. Safe twice.

@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import sys
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
 import rclpy
@@ -74,6 +74,24 @@ def qos_for(topic: str) -> QoSProfile:
     Publishers use :func:`publisher_qos`.
     """
     return subscription_qos(topic)
+
+
+def flush_publishers(node: Node, publishers: Iterable[Any], timeout_s: float) -> None:
+    """Wait until the subscribers have what ``publishers`` sent (reliable ones).
+
+    A process may end right after its last messages (a driver's zero state, a sweep's
+    ABORT), and a reliable message still in the writer's queue would then be lost. Best
+    effort: at most ``timeout_s`` per publisher, nothing once the context is gone.
+    """
+    if not node.context.ok():
+        return
+    from rclpy.duration import Duration
+
+    for pub in publishers:
+        try:
+            pub.wait_for_all_acked(Duration(seconds=timeout_s))
+        except Exception:  # noqa: BLE001, S112 - best effort: the context is going
+            continue
 
 
 EXECUTOR_ENV = "AMSCR_EXECUTOR"

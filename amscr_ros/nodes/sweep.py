@@ -63,7 +63,6 @@ from typing import Any
 from amscr_msgs.msg import CoilCurrents, ExperimentEvent, FieldRequest
 from lifecycle_msgs.msg import State
 from lifecycle_msgs.srv import GetState
-from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_srvs.srv import Trigger
@@ -710,13 +709,7 @@ class SweepNode(Node):
         the writer's queue would then be lost (the ABORT event and the zero field went
         missing under load). Best effort, at most ``timeout_s`` per publisher.
         """
-        if not self.context.ok():
-            return
-        for pub in (self._pub_event, self._pub_request):
-            try:
-                pub.wait_for_all_acked(Duration(seconds=timeout_s))
-            except Exception:  # noqa: BLE001, S112 - best effort: the context is going
-                continue
+        common.flush_publishers(self, (self._pub_event, self._pub_request), timeout_s)
 
 
 def _describe_segment(seg: Segment) -> str:
