@@ -229,7 +229,8 @@ class GraphMonitor:
         """
         deadline = time.monotonic() + timeout_s
         while self.lifecycle_state(node, timeout_s=1.0) is None:
-            self._give_up_if(abort, deadline, f"{node}/get_state did not answer", timeout_s)
+            why = f"{node}/get_state did not answer within {timeout_s:g} s"
+            self._give_up_if(abort, deadline, why)
         for transition, goal in (("configure", "inactive"), ("activate", "active")):
             deadline = time.monotonic() + timeout_s
             while True:
@@ -238,17 +239,16 @@ class GraphMonitor:
                     break
                 if "did not answer" not in after:
                     raise LifecycleError(f"{node} could not {transition}: {after}")
-                self._give_up_if(abort, deadline, f"{node} could not {transition}: {after}", 0)
+                self._give_up_if(abort, deadline, f"{node} could not {transition}: {after}")
 
     @staticmethod
-    def _give_up_if(
-        abort: Callable[[], str | None] | None, deadline: float, why: str, timeout_s: float
-    ) -> None:
+    def _give_up_if(abort: Callable[[], str | None] | None, deadline: float, why: str) -> None:
+        """Raise :class:`LifecycleError`: ``abort()``'s reason, or ``why`` past ``deadline``."""
         reason = abort() if abort is not None else None
         if reason:
             raise LifecycleError(reason)
         if time.monotonic() > deadline:
-            raise LifecycleError(f"{why} within {timeout_s:g} s" if timeout_s else why)
+            raise LifecycleError(why)
 
     # -- diagnostics ------------------------------------------------------------------
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
