@@ -173,7 +173,9 @@ RECORDING_DEPTH = {"sensor": 60, "other": 1000}
 """Queue depths of the recorder's subscriptions: 2 s of frames at 30 fps, 5 s of 200 Hz
 states. A flush (compression, write, fsync) holds the executor for tens of ms, longer on
 a busy disk; with the nodes' own depths (5 and 10) the messages that arrived meanwhile
-were dropped (the node benchmark counted 2 frames and 5 of 2000 currents)."""
+were dropped (the node benchmark counted 2 frames and 5 of 2000 currents; with these
+depths 0 with zstd, while uncompressed at 9 MB/s a few are still lost upstream of the
+queue: `amscr bench --only nodes`, docs/benchmarks.md)."""
 
 
 def recording_qos(topic: str) -> QoSProfile:
